@@ -1,0 +1,167 @@
+//! Headless rendering: one frame into offscreen images, read back to the
+//! host, written as PNG (display) and EXR (linear radiance). No window
+//! system is needed.
+
+use crate::gpu::{one_shot, Buffer, Context, GpuResult, Image, PassTime};
+use crate::render::{RenderSettings, Renderer};
+use crate::scene::{Camera, Scene};
+use anyhow::Context as _;
+use ash::vk;
+use gpu_allocator::MemoryLocation;
+use std::path::Path;
+use std::sync::Arc;
+
+/// One rendered frame on the host.
+pub struct HeadlessFrame {
+    pub width: u32,
+    pub height: u32,
+    /// Display colour, RGBA8 (sRGB-encoded), row 0 at the top.
+    pub ldr: Vec<u8>,
+    /// Linear radiance, RGBA32F.
+    pub hdr: Vec<f32>,
+    /// World position (xyz) and object id (w: 0 none, 1 object, 2 ground).
+    pub position_id: Vec<f32>,
+    pub pass_times: Vec<PassTime>,
+}
+
+impl HeadlessFrame {
+    pub fn id_at(&self, x: u32, y: u32) -> u32 {
+        self.position_id[((y * self.width + x) * 4 + 3) as usize].round() as u32
+    }
+
+    pub fn write_png(&self, path: &Path) -> anyhow::Result<()> {
+        write_rgba8_png(path, self.width, self.height, &self.ldr)
+    }
+
+    /// Linear radiance as an RGB float EXR.
+    pub fn write_exr(&self, path: &Path) -> anyhow::Result<()> {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let hdr = &self.hdr;
+        crate::util::atomic_write(path, |tmp| {
+            exr::prelude::write_rgb_file(tmp, w, h, |x, y| {
+                let i = (y * w + x) * 4;
+                (hdr[i], hdr[i + 1], hdr[i + 2])
+            })
+            .with_context(|| format!("{}: writing EXR", path.display()))
+        })
+    }
+}
+
+pub fn write_rgba8_png(path: &Path, width: u32, height: u32, rgba: &[u8]) -> anyhow::Result<()> {
+    let rgb: Vec<u8> = rgba
+        .chunks_exact(4)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
+    let img = image::RgbImage::from_raw(width, height, rgb)
+        .context("image buffer does not match its size")?;
+    crate::util::atomic_write(path, |tmp| {
+        img.save_with_format(tmp, image::ImageFormat::Png)
+            .with_context(|| format!("{}: writing PNG", path.display()))
+    })
+}
+
+/// What to render headless.
+#[derive(Debug, Clone)]
+pub struct HeadlessOptions {
+    pub width: u32,
+    pub height: u32,
+    /// Animation time in seconds.
+    pub time: f32,
+    pub settings: RenderSettings,
+    /// Overrides the scene's camera.
+    pub camera: Option<Camera>,
+}
+
+/// Renders one frame of `scene`.
+pub fn render_frame(
+    ctx: &Arc<Context>,
+    scene: &Scene,
+    options: &HeadlessOptions,
+) -> anyhow::Result<HeadlessFrame> {
+    let mut renderer = Renderer::new(ctx, scene, options.width, options.height, options.settings)
+        .context("creating the renderer")?;
+    render_with(ctx, &mut renderer, scene, options)
+}
+
+/// Renders one frame with an existing renderer (repeated frames re-use it).
+pub fn render_with(
+    ctx: &Arc<Context>,
+    renderer: &mut Renderer,
+    scene: &Scene,
+    options: &HeadlessOptions,
+) -> anyhow::Result<HeadlessFrame> {
+    let camera = options.camera.clone().unwrap_or_else(|| scene.camera.clone());
+    let extent = renderer.extent();
+    let pixels = (extent.width * extent.height) as u64;
+    let ldr_buf = readback_buffer(ctx, "readback ldr", pixels * 4)?;
+    let hdr_buf = readback_buffer(ctx, "readback hdr", pixels * 16)?;
+    let pos_buf = readback_buffer(ctx, "readback position/id", pixels * 16)?;
+    one_shot(ctx, |cmd| {
+        renderer.record(cmd, scene, options.time, &camera)?;
+        copy_to_buffer(ctx, cmd, renderer.ldr(), &ldr_buf);
+        copy_to_buffer(ctx, cmd, renderer.hdr(), &hdr_buf);
+        copy_to_buffer(ctx, cmd, renderer.gbuffer_position(), &pos_buf);
+        Ok(())
+    })
+    .context("rendering the frame")?;
+    let floats = |b: &Buffer| -> GpuResult<Vec<f32>> {
+        Ok(bytemuck::cast_slice::<u8, f32>(b.read_bytes()?).to_vec())
+    };
+    Ok(HeadlessFrame {
+        width: extent.width,
+        height: extent.height,
+        ldr: ldr_buf.read_bytes()?.to_vec(),
+        hdr: floats(&hdr_buf)?,
+        position_id: floats(&pos_buf)?,
+        pass_times: renderer.pass_times(),
+    })
+}
+
+fn readback_buffer(ctx: &Arc<Context>, name: &str, size: u64) -> GpuResult<Buffer> {
+    Buffer::new(
+        ctx,
+        name,
+        size,
+        vk::BufferUsageFlags::TRANSFER_DST,
+        MemoryLocation::GpuToCpu,
+    )
+}
+
+/// Copies a GENERAL-layout image into a buffer (tightly packed rows) and
+/// makes the write visible to the host.
+pub fn copy_to_buffer(ctx: &Context, cmd: vk::CommandBuffer, image: &Image, buffer: &Buffer) {
+    let region = vk::BufferImageCopy {
+        buffer_offset: 0,
+        buffer_row_length: 0,
+        buffer_image_height: 0,
+        image_subresource: vk::ImageSubresourceLayers {
+            aspect_mask: image.aspect(),
+            mip_level: 0,
+            base_array_layer: 0,
+            layer_count: 1,
+        },
+        image_offset: vk::Offset3D::default(),
+        image_extent: vk::Extent3D {
+            width: image.extent.width,
+            height: image.extent.height,
+            depth: 1,
+        },
+    };
+    unsafe {
+        ctx.device.cmd_copy_image_to_buffer(
+            cmd,
+            image.image,
+            vk::ImageLayout::GENERAL,
+            buffer.buffer,
+            &[region],
+        );
+    }
+    crate::gpu::memory_barrier(
+        &ctx.device,
+        cmd,
+        vk::PipelineStageFlags2::TRANSFER,
+        vk::AccessFlags2::TRANSFER_WRITE,
+        vk::PipelineStageFlags2::HOST,
+        vk::AccessFlags2::HOST_READ,
+    );
+}

@@ -1,0 +1,6 @@
+//! The applications on top of the renderer: the windowed viewer (winit +
+//! egui) and the headless renderer.
+
+pub mod headless;
+pub mod swapchain;
+pub mod viewer;

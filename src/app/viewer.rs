@@ -1,0 +1,692 @@
+//! The interactive viewer: a winit window presenting the renderer's output,
+//! with an egui panel (orbit camera, animation playback, view mode,
+//! exposure, per-pass GPU times). `--exit-after-frames N --screenshot F`
+//! renders N frames, saves the last one (egui panel included) and exits.
+
+use super::headless::write_rgba8_png;
+use super::swapchain::{color_range, Swapchain};
+use crate::gpu::{transition, Buffer, Context, GpuResult, PassTime, Transition, VkContext};
+use crate::render::{RenderSettings, Renderer, ViewMode};
+use crate::scene::{Camera, Scene};
+use anyhow::Context as _;
+use ash::vk;
+use glam::Vec3;
+use gpu_allocator::MemoryLocation;
+use raw_window_handle::{HasDisplayHandle, HasWindowHandle};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+use winit::application::ApplicationHandler;
+use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
+use winit::window::{Window, WindowId};
+
+#[derive(Debug, Clone)]
+pub struct ViewerOptions {
+    pub scene: Scene,
+    pub width: u32,
+    pub height: u32,
+    pub exit_after_frames: Option<u64>,
+    pub screenshot: Option<PathBuf>,
+    pub settings: RenderSettings,
+}
+
+/// Runs the viewer until the window closes (or the frame budget is spent).
+pub fn run(options: ViewerOptions) -> anyhow::Result<()> {
+    let event_loop = EventLoop::new().context(
+        "cannot connect to a window system (no DISPLAY / WAYLAND_DISPLAY?). \
+         Use `deeplight render` for headless images, or run under `xvfb-run -a`",
+    )?;
+    event_loop.set_control_flow(ControlFlow::Poll);
+    let mut app = ViewerApp {
+        options,
+        state: None,
+        error: None,
+        frames: 0,
+    };
+    event_loop.run_app(&mut app).context("window event loop")?;
+    // Tear the GPU state down (in order) before reporting.
+    drop(app.state.take());
+    match app.error {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+struct ViewerApp {
+    options: ViewerOptions,
+    state: Option<ViewerState>,
+    error: Option<anyhow::Error>,
+    frames: u64,
+}
+
+/// Orbit camera around the scene camera's target.
+#[derive(Debug, Clone, Copy)]
+struct Orbit {
+    target: Vec3,
+    distance: f32,
+    yaw: f32,
+    pitch: f32,
+    fov_y_deg: f32,
+}
+
+impl Orbit {
+    fn from_camera(c: &Camera) -> Orbit {
+        let d = c.position - c.target;
+        let distance = d.length().max(1e-3);
+        Orbit {
+            target: c.target,
+            distance,
+            yaw: d.x.atan2(d.z),
+            pitch: (d.y / distance).clamp(-1.0, 1.0).asin(),
+            fov_y_deg: c.fov_y_deg,
+        }
+    }
+
+    fn camera(&self) -> Camera {
+        let dir = Vec3::new(
+            self.pitch.cos() * self.yaw.sin(),
+            self.pitch.sin(),
+            self.pitch.cos() * self.yaw.cos(),
+        );
+        Camera {
+            position: self.target + dir * self.distance,
+            target: self.target,
+            fov_y_deg: self.fov_y_deg,
+        }
+    }
+}
+
+/// Animation playback state.
+struct Playback {
+    playing: bool,
+    speed: f32,
+    time: f32,
+}
+
+struct ViewerState {
+    // Field order is drop order: everything that uses the device before it.
+    egui_renderer: egui_ash_renderer::Renderer<egui_ash_renderer::allocator::GpuAllocator>,
+    renderer: Renderer,
+    swapchain: Swapchain,
+    sync: FrameSync,
+    screenshot_buffer: Option<Buffer>,
+    egui_ctx: egui::Context,
+    egui_winit: egui_winit::State,
+    pending_free: Vec<egui::TextureId>,
+    orbit: Orbit,
+    playback: Playback,
+    dragging: bool,
+    last_cursor: Option<(f64, f64)>,
+    last_frame: Instant,
+    frame_ms: f32,
+    pass_times: Vec<PassTime>,
+    needs_resize: bool,
+    ctx: Arc<Context>,
+    window: Arc<Window>,
+}
+
+struct FrameSync {
+    ctx: Arc<Context>,
+    cmd: vk::CommandBuffer,
+    fence: vk::Fence,
+    image_available: vk::Semaphore,
+}
+
+impl FrameSync {
+    fn new(ctx: &Arc<Context>) -> GpuResult<FrameSync> {
+        let d = &ctx.device;
+        let cmd = unsafe {
+            d.allocate_command_buffers(
+                &vk::CommandBufferAllocateInfo::default()
+                    .command_pool(ctx.command_pool)
+                    .level(vk::CommandBufferLevel::PRIMARY)
+                    .command_buffer_count(1),
+            )
+        }
+        .vk("vkAllocateCommandBuffers")?[0];
+        let fence = unsafe {
+            d.create_fence(
+                &vk::FenceCreateInfo::default().flags(vk::FenceCreateFlags::SIGNALED),
+                None,
+            )
+        }
+        .vk("vkCreateFence")?;
+        let image_available = unsafe { d.create_semaphore(&vk::SemaphoreCreateInfo::default(), None) }
+            .vk("vkCreateSemaphore")?;
+        ctx.set_name(cmd, "frame commands");
+        ctx.set_name(fence, "frame fence");
+        ctx.set_name(image_available, "image available");
+        Ok(FrameSync {
+            ctx: ctx.clone(),
+            cmd,
+            fence,
+            image_available,
+        })
+    }
+}
+
+impl Drop for FrameSync {
+    fn drop(&mut self) {
+        let d = &self.ctx.device;
+        unsafe {
+            let _ = d.device_wait_idle();
+            d.destroy_semaphore(self.image_available, None);
+            d.destroy_fence(self.fence, None);
+            d.free_command_buffers(self.ctx.command_pool, &[self.cmd]);
+        }
+    }
+}
+
+impl ApplicationHandler for ViewerApp {
+    fn resumed(&mut self, event_loop: &ActiveEventLoop) {
+        if self.state.is_some() {
+            return;
+        }
+        match ViewerState::new(event_loop, &self.options) {
+            Ok(s) => self.state = Some(s),
+            Err(e) => {
+                self.error = Some(e);
+                event_loop.exit();
+            }
+        }
+    }
+
+    fn window_event(&mut self, event_loop: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+        let Some(state) = self.state.as_mut() else {
+            return;
+        };
+        let response = state.egui_winit.on_window_event(&state.window, &event);
+        match event {
+            WindowEvent::CloseRequested => event_loop.exit(),
+            WindowEvent::Resized(_) => state.needs_resize = true,
+            WindowEvent::RedrawRequested => {
+                match state.draw(&self.options, self.frames) {
+                    Ok(drawn) => {
+                        if drawn {
+                            self.frames += 1;
+                        }
+                    }
+                    Err(e) => {
+                        self.error = Some(e);
+                        event_loop.exit();
+                        return;
+                    }
+                }
+                if let Some(limit) = self.options.exit_after_frames {
+                    if self.frames >= limit {
+                        event_loop.exit();
+                    }
+                }
+            }
+            WindowEvent::MouseInput { state: s, button: MouseButton::Left, .. } => {
+                state.dragging = s == ElementState::Pressed && !response.consumed;
+            }
+            WindowEvent::CursorMoved { position, .. } => {
+                if let (true, Some((x, y))) = (state.dragging, state.last_cursor) {
+                    state.orbit.yaw -= (position.x - x) as f32 * 0.008;
+                    state.orbit.pitch = (state.orbit.pitch + (position.y - y) as f32 * 0.008)
+                        .clamp(-1.4, 1.4);
+                }
+                state.last_cursor = Some((position.x, position.y));
+            }
+            WindowEvent::MouseWheel { delta, .. } if !response.consumed => {
+                let steps = match delta {
+                    MouseScrollDelta::LineDelta(_, y) => y,
+                    MouseScrollDelta::PixelDelta(p) => p.y as f32 / 40.0,
+                };
+                state.orbit.distance = (state.orbit.distance * 0.9f32.powf(steps)).clamp(0.05, 50.0);
+            }
+            _ => {}
+        }
+    }
+
+    fn about_to_wait(&mut self, _event_loop: &ActiveEventLoop) {
+        if let Some(state) = &self.state {
+            state.window.request_redraw();
+        }
+    }
+}
+
+impl ViewerState {
+    fn new(event_loop: &ActiveEventLoop, options: &ViewerOptions) -> anyhow::Result<ViewerState> {
+        let attributes = Window::default_attributes()
+            .with_title(format!("deeplight - {}", options.scene.object_name))
+            .with_inner_size(winit::dpi::PhysicalSize::new(options.width, options.height));
+        let window = Arc::new(event_loop.create_window(attributes).context("creating the window")?);
+        let display = window.display_handle().context("display handle")?.as_raw();
+        let handle = window.window_handle().context("window handle")?.as_raw();
+        let ctx = Arc::new(Context::new(Some((display, handle))).context("initialising Vulkan")?);
+        let size = window.inner_size();
+        let swapchain = Swapchain::new(&ctx, size.width.max(1), size.height.max(1))
+            .context("creating the swapchain")?;
+        let extent = if swapchain.is_usable() {
+            swapchain.extent
+        } else {
+            vk::Extent2D {
+                width: options.width,
+                height: options.height,
+            }
+        };
+        let renderer = Renderer::new(&ctx, &options.scene, extent.width, extent.height, options.settings)
+            .context("creating the renderer")?;
+        let egui_renderer = egui_ash_renderer::Renderer::with_gpu_allocator(
+            (*ctx.allocator).clone(),
+            ctx.device.clone(),
+            egui_ash_renderer::RenderMode::DynamicRendering(egui_ash_renderer::DynamicRendering {
+                color_attachment_format: swapchain.format,
+                depth_attachment_format: None,
+                stencil_attachment_format: None,
+            }),
+            egui_ash_renderer::Options {
+                in_flight_frames: 1,
+                srgb_framebuffer: false,
+                ..Default::default()
+            },
+        )
+        .map_err(|e| anyhow::anyhow!("creating the egui renderer: {e}"))?;
+        let egui_ctx = egui::Context::default();
+        let egui_winit = egui_winit::State::new(
+            egui_ctx.clone(),
+            egui::ViewportId::ROOT,
+            &window,
+            Some(window.scale_factor() as f32),
+            None,
+            None,
+        );
+        let sync = FrameSync::new(&ctx)?;
+        Ok(ViewerState {
+            egui_renderer,
+            renderer,
+            swapchain,
+            sync,
+            screenshot_buffer: None,
+            egui_ctx,
+            egui_winit,
+            pending_free: Vec::new(),
+            orbit: Orbit::from_camera(&options.scene.camera),
+            playback: Playback {
+                playing: true,
+                speed: 1.0,
+                time: 0.0,
+            },
+            dragging: false,
+            last_cursor: None,
+            last_frame: Instant::now(),
+            frame_ms: 0.0,
+            pass_times: Vec::new(),
+            needs_resize: false,
+            ctx,
+            window,
+        })
+    }
+
+    /// Renders and presents one frame; false when nothing was drawn
+    /// (minimised window, swapchain being recreated).
+    fn draw(&mut self, options: &ViewerOptions, frame_index: u64) -> anyhow::Result<bool> {
+        let now = Instant::now();
+        let dt = (now - self.last_frame).as_secs_f32();
+        self.last_frame = now;
+        self.frame_ms = self.frame_ms * 0.9 + dt * 1000.0 * 0.1;
+        let scene = &options.scene;
+        if self.playback.playing {
+            self.playback.time = (self.playback.time + dt * self.playback.speed) % scene.duration().max(1e-6);
+        }
+        // Headless-style runs (tests) advance by whole keyframes so the result
+        // does not depend on wall-clock speed.
+        if options.exit_after_frames.is_some() {
+            self.playback.time = scene.time_of_frame(frame_index as usize);
+        }
+
+        let d = self.ctx.device.clone();
+        unsafe { d.wait_for_fences(&[self.sync.fence], true, u64::MAX) }.vk("vkWaitForFences")?;
+        // The previous frame has retired: its timings are readable and its
+        // egui textures may be freed.
+        self.pass_times = self.renderer.pass_times();
+        for id in std::mem::take(&mut self.pending_free) {
+            self.egui_renderer
+                .free_texture(id)
+                .map_err(|e| anyhow::anyhow!("egui: {e}"))?;
+        }
+
+        if self.needs_resize || !self.swapchain.is_usable() {
+            let size = self.window.inner_size();
+            if !self.swapchain.recreate(size.width, size.height)? {
+                return Ok(false);
+            }
+            let e = self.swapchain.extent;
+            self.renderer.resize(e.width, e.height)?;
+            self.needs_resize = false;
+        }
+
+        let (image_index, _suboptimal) = match unsafe {
+            self.swapchain.loader.acquire_next_image(
+                self.swapchain.swapchain,
+                u64::MAX,
+                self.sync.image_available,
+                vk::Fence::null(),
+            )
+        } {
+            Ok(r) => r,
+            Err(vk::Result::ERROR_OUT_OF_DATE_KHR) => {
+                self.needs_resize = true;
+                return Ok(false);
+            }
+            Err(e) => return Err(e).vk("vkAcquireNextImageKHR").map_err(Into::into),
+        };
+        unsafe { d.reset_fences(&[self.sync.fence]) }.vk("vkResetFences")?;
+
+        // egui
+        let raw_input = self.egui_winit.take_egui_input(&self.window);
+        let mut settings = self.renderer.settings;
+        let ui_state = PanelState {
+            frame_ms: self.frame_ms,
+            pass_times: &self.pass_times,
+            duration: scene.duration(),
+            frame_count: scene.frame_count(),
+            device: &self.ctx.device_name,
+            extent: self.swapchain.extent,
+            triangles: self.renderer.triangle_count(),
+        };
+        let mut orbit = self.orbit;
+        let home = Orbit::from_camera(&scene.camera);
+        let playback = &mut self.playback;
+        let output = self.egui_ctx.run_ui(raw_input, |ui| {
+            panel(ui, &ui_state, &mut settings, playback, &mut orbit, home);
+        });
+        self.orbit = orbit;
+        self.renderer.settings = settings;
+        self.egui_winit
+            .handle_platform_output(&self.window, output.platform_output);
+        let primitives = self
+            .egui_ctx
+            .tessellate(output.shapes, output.pixels_per_point);
+        for (id, deltas) in &output.textures_delta.set {
+            for delta in deltas {
+                self.egui_renderer
+                    .set_texture(self.ctx.queue, self.ctx.command_pool, *id, delta)
+                    .map_err(|e| anyhow::anyhow!("egui texture upload: {e}"))?;
+            }
+        }
+        self.pending_free.extend(output.textures_delta.free.iter().copied());
+
+        let take_screenshot = options.screenshot.is_some()
+            && options.exit_after_frames.is_some_and(|n| frame_index + 1 == n);
+        let extent = self.swapchain.extent;
+        if take_screenshot {
+            if !self.swapchain.supports_transfer_src {
+                anyhow::bail!("this window surface cannot be read back (no TRANSFER_SRC usage): no screenshot possible");
+            }
+            self.screenshot_buffer = Some(Buffer::new(
+                &self.ctx,
+                "screenshot readback",
+                extent.width as u64 * extent.height as u64 * 4,
+                vk::BufferUsageFlags::TRANSFER_DST,
+                MemoryLocation::GpuToCpu,
+            )?);
+        }
+
+        let cmd = self.sync.cmd;
+        let swap_image = self.swapchain.images[image_index as usize];
+        let swap_view = self.swapchain.views[image_index as usize];
+        unsafe {
+            d.reset_command_buffer(cmd, vk::CommandBufferResetFlags::empty())
+                .vk("vkResetCommandBuffer")?;
+            d.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default())
+                .vk("vkBeginCommandBuffer")?;
+        }
+        let camera = self.orbit.camera();
+        self.renderer.record(cmd, scene, self.playback.time, &camera)?;
+
+        // Blit the display image into the swapchain image, then draw egui on top.
+        transition(
+            &d,
+            cmd,
+            &[Transition {
+                image: swap_image,
+                range: color_range(),
+                old: vk::ImageLayout::UNDEFINED,
+                new: vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                src_stage: vk::PipelineStageFlags2::TRANSFER,
+                src_access: vk::AccessFlags2::NONE,
+                dst_stage: vk::PipelineStageFlags2::TRANSFER,
+                dst_access: vk::AccessFlags2::TRANSFER_WRITE,
+            }],
+        );
+        let src = self.renderer.ldr();
+        let region = vk::ImageBlit {
+            src_subresource: layers(),
+            src_offsets: [vk::Offset3D::default(), corner(src.extent)],
+            dst_subresource: layers(),
+            dst_offsets: [vk::Offset3D::default(), corner(extent)],
+        };
+        unsafe {
+            d.cmd_blit_image(
+                cmd,
+                src.image,
+                vk::ImageLayout::GENERAL,
+                swap_image,
+                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                &[region],
+                vk::Filter::NEAREST,
+            );
+        }
+        transition(
+            &d,
+            cmd,
+            &[Transition {
+                image: swap_image,
+                range: color_range(),
+                old: vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                new: vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
+                src_stage: vk::PipelineStageFlags2::TRANSFER,
+                src_access: vk::AccessFlags2::TRANSFER_WRITE,
+                dst_stage: vk::PipelineStageFlags2::COLOR_ATTACHMENT_OUTPUT,
+                dst_access: vk::AccessFlags2::COLOR_ATTACHMENT_WRITE
+                    | vk::AccessFlags2::COLOR_ATTACHMENT_READ,
+            }],
+        );
+        let attachment = [vk::RenderingAttachmentInfo::default()
+            .image_view(swap_view)
+            .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+            .load_op(vk::AttachmentLoadOp::LOAD)
+            .store_op(vk::AttachmentStoreOp::STORE)];
+        let info = vk::RenderingInfo::default()
+            .render_area(vk::Rect2D {
+                offset: vk::Offset2D::default(),
+                extent,
+            })
+            .layer_count(1)
+            .color_attachments(&attachment);
+        unsafe { d.cmd_begin_rendering(cmd, &info) };
+        self.egui_renderer
+            .cmd_draw(cmd, extent, output.pixels_per_point, &primitives)
+            .map_err(|e| anyhow::anyhow!("egui draw: {e}"))?;
+        unsafe { d.cmd_end_rendering(cmd) };
+
+        let mut last_layout = vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL;
+        let mut last_stage = vk::PipelineStageFlags2::COLOR_ATTACHMENT_OUTPUT;
+        let mut last_access = vk::AccessFlags2::COLOR_ATTACHMENT_WRITE;
+        if let (true, Some(buffer)) = (take_screenshot, &self.screenshot_buffer) {
+            transition(
+                &d,
+                cmd,
+                &[Transition {
+                    image: swap_image,
+                    range: color_range(),
+                    old: last_layout,
+                    new: vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                    src_stage: last_stage,
+                    src_access: last_access,
+                    dst_stage: vk::PipelineStageFlags2::TRANSFER,
+                    dst_access: vk::AccessFlags2::TRANSFER_READ,
+                }],
+            );
+            let copy = vk::BufferImageCopy {
+                image_subresource: layers(),
+                image_extent: vk::Extent3D {
+                    width: extent.width,
+                    height: extent.height,
+                    depth: 1,
+                },
+                ..Default::default()
+            };
+            unsafe {
+                d.cmd_copy_image_to_buffer(
+                    cmd,
+                    swap_image,
+                    vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                    buffer.buffer,
+                    &[copy],
+                )
+            };
+            crate::gpu::memory_barrier(
+                &d,
+                cmd,
+                vk::PipelineStageFlags2::TRANSFER,
+                vk::AccessFlags2::TRANSFER_WRITE,
+                vk::PipelineStageFlags2::HOST,
+                vk::AccessFlags2::HOST_READ,
+            );
+            last_layout = vk::ImageLayout::TRANSFER_SRC_OPTIMAL;
+            last_stage = vk::PipelineStageFlags2::TRANSFER;
+            last_access = vk::AccessFlags2::TRANSFER_READ;
+        }
+        transition(
+            &d,
+            cmd,
+            &[Transition {
+                image: swap_image,
+                range: color_range(),
+                old: last_layout,
+                new: vk::ImageLayout::PRESENT_SRC_KHR,
+                src_stage: last_stage,
+                src_access: last_access,
+                dst_stage: vk::PipelineStageFlags2::BOTTOM_OF_PIPE,
+                dst_access: vk::AccessFlags2::NONE,
+            }],
+        );
+        unsafe { d.end_command_buffer(cmd) }.vk("vkEndCommandBuffer")?;
+
+        let wait = [self.sync.image_available];
+        let wait_stages = [vk::PipelineStageFlags::TRANSFER | vk::PipelineStageFlags::COLOR_ATTACHMENT_OUTPUT];
+        let signal = [self.swapchain.render_finished[image_index as usize]];
+        let cmds = [cmd];
+        let submit = vk::SubmitInfo::default()
+            .wait_semaphores(&wait)
+            .wait_dst_stage_mask(&wait_stages)
+            .command_buffers(&cmds)
+            .signal_semaphores(&signal);
+        unsafe { d.queue_submit(self.ctx.queue, &[submit], self.sync.fence) }.vk("vkQueueSubmit")?;
+        let swapchains = [self.swapchain.swapchain];
+        let indices = [image_index];
+        let present = vk::PresentInfoKHR::default()
+            .wait_semaphores(&signal)
+            .swapchains(&swapchains)
+            .image_indices(&indices);
+        match unsafe { self.swapchain.loader.queue_present(self.ctx.queue, &present) } {
+            Ok(false) => {}
+            Ok(true) | Err(vk::Result::ERROR_OUT_OF_DATE_KHR) => self.needs_resize = true,
+            Err(e) => return Err(e).vk("vkQueuePresentKHR").map_err(Into::into),
+        }
+
+        if take_screenshot {
+            unsafe { d.wait_for_fences(&[self.sync.fence], true, u64::MAX) }.vk("vkWaitForFences")?;
+            let path = options.screenshot.as_ref().unwrap();
+            let buffer = self.screenshot_buffer.take().unwrap();
+            let mut rgba = buffer.read_bytes()?.to_vec();
+            if matches!(self.swapchain.format, vk::Format::B8G8R8A8_UNORM | vk::Format::B8G8R8A8_SRGB) {
+                for p in rgba.chunks_exact_mut(4) {
+                    p.swap(0, 2);
+                }
+            }
+            write_rgba8_png(path, extent.width, extent.height, &rgba)
+                .with_context(|| format!("saving the screenshot {}", path.display()))?;
+        }
+        Ok(true)
+    }
+}
+
+fn layers() -> vk::ImageSubresourceLayers {
+    vk::ImageSubresourceLayers {
+        aspect_mask: vk::ImageAspectFlags::COLOR,
+        mip_level: 0,
+        base_array_layer: 0,
+        layer_count: 1,
+    }
+}
+
+fn corner(e: vk::Extent2D) -> vk::Offset3D {
+    vk::Offset3D {
+        x: e.width as i32,
+        y: e.height as i32,
+        z: 1,
+    }
+}
+
+struct PanelState<'a> {
+    frame_ms: f32,
+    pass_times: &'a [PassTime],
+    duration: f32,
+    frame_count: usize,
+    device: &'a str,
+    extent: vk::Extent2D,
+    triangles: u32,
+}
+
+fn panel(
+    ui: &mut egui::Ui,
+    s: &PanelState<'_>,
+    settings: &mut RenderSettings,
+    playback: &mut Playback,
+    orbit: &mut Orbit,
+    home: Orbit,
+) {
+    egui::Panel::left("controls").show(ui, |ui| {
+        ui.heading("deeplight");
+        ui.label(format!("{} - {}x{}", s.device, s.extent.width, s.extent.height));
+        ui.label(format!(
+            "frame {:.1} ms ({:.0} fps), {} triangles",
+            s.frame_ms,
+            1000.0 / s.frame_ms.max(1e-3),
+            s.triangles
+        ));
+        ui.separator();
+        ui.label("GPU time per pass");
+        let total: f64 = s.pass_times.iter().map(|p| p.ms).sum();
+        for p in s.pass_times {
+            ui.label(format!("{:<14} {:7.2} ms", p.name, p.ms));
+        }
+        ui.label(format!("{:<14} {:7.2} ms", "total", total));
+        ui.separator();
+        ui.label("Animation");
+        ui.horizontal(|ui| {
+            if ui
+                .button(if playback.playing { "pause" } else { "play" })
+                .clicked()
+            {
+                playback.playing = !playback.playing;
+            }
+            ui.add(egui::Slider::new(&mut playback.speed, 0.0..=2.0).text("speed"));
+        });
+        let duration = s.duration.max(1e-3);
+        ui.add(
+            egui::Slider::new(&mut playback.time, 0.0..=duration)
+                .text(format!("time (s), {} keyframes", s.frame_count)),
+        );
+        ui.separator();
+        egui::ComboBox::from_label("view")
+            .selected_text(settings.view_mode.label())
+            .show_ui(ui, |ui| {
+                for m in ViewMode::ALL {
+                    ui.selectable_value(&mut settings.view_mode, m, m.label());
+                }
+            });
+        ui.add(egui::Slider::new(&mut settings.exposure, 0.05..=16.0).logarithmic(true).text("exposure"));
+        ui.separator();
+        ui.label("Camera: drag to orbit, wheel to zoom");
+        if ui.button("reset camera").clicked() {
+            *orbit = home;
+        }
+    });
+}

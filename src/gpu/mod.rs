@@ -1,0 +1,68 @@
+//! Vulkan plumbing: instance and device, memory (gpu-allocator, every
+//! allocation named), buffers and images, pipelines and descriptors, command
+//! helpers and per-pass timestamp queries. Everything above this module talks
+//! to Vulkan through these types.
+
+mod commands;
+mod context;
+mod debug;
+mod memory;
+mod pipeline;
+mod timing;
+
+pub use commands::*;
+pub use context::*;
+pub use debug::{validation_error_count, validation_messages};
+pub use memory::*;
+pub use pipeline::*;
+pub use timing::*;
+
+pub use ash::vk;
+
+/// Errors of the Vulkan backend. Each says what failed and, where the cause
+/// is a missing system component, what to install.
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    #[error(
+        "cannot load the Vulkan loader (libvulkan.so.1): {0}. Install it with \
+         `apt-get install libvulkan1 mesa-vulkan-drivers` (lavapipe is Mesa's CPU driver)"
+    )]
+    NoLoader(String),
+    #[error(
+        "no Vulkan driver found ({0}). Install one, e.g. lavapipe: `apt-get install \
+         mesa-vulkan-drivers` (Mesa 25 from bookworm-backports), or point VK_DRIVER_FILES \
+         at its ICD json (/usr/share/vulkan/icd.d/lvp_icd.json)"
+    )]
+    NoDriver(String),
+    #[error("no suitable Vulkan device: {0}")]
+    NoDevice(String),
+    #[error(
+        "DEEPLIGHT_VALIDATION=1 but the Khronos validation layer is not installed: \
+         `apt-get install vulkan-validationlayers`"
+    )]
+    NoValidationLayer,
+    #[error("Vulkan call {call} failed: {result}")]
+    Vk { call: &'static str, result: vk::Result },
+    #[error("GPU allocation '{name}' ({size} bytes) failed: {source}")]
+    Alloc {
+        name: String,
+        size: u64,
+        #[source]
+        source: gpu_allocator::AllocationError,
+    },
+    #[error("{0}")]
+    Other(String),
+}
+
+pub type GpuResult<T> = Result<T, GpuError>;
+
+/// Attaches the name of the failing Vulkan call to its error code.
+pub(crate) trait VkContext<T> {
+    fn vk(self, call: &'static str) -> GpuResult<T>;
+}
+
+impl<T> VkContext<T> for Result<T, vk::Result> {
+    fn vk(self, call: &'static str) -> GpuResult<T> {
+        self.map_err(|result| GpuError::Vk { call, result })
+    }
+}

@@ -1,0 +1,468 @@
+//! Shader modules, descriptor-set layouts and pools, pipeline layouts and
+//! compute pipelines. Graphics pipelines are built by the passes that own them.
+
+use super::{Context, GpuError, GpuResult, VkContext};
+use ash::vk;
+use std::sync::Arc;
+
+pub fn shader_module(ctx: &Context, name: &str, spirv: &[u8]) -> GpuResult<vk::ShaderModule> {
+    let words = ash::util::read_spv(&mut std::io::Cursor::new(spirv))
+        .map_err(|e| GpuError::Other(format!("shader '{name}': invalid SPIR-V: {e}")))?;
+    let module = unsafe {
+        ctx.device
+            .create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&words), None)
+    }
+    .vk("vkCreateShaderModule")?;
+    ctx.set_name(module, name);
+    Ok(module)
+}
+
+/// A descriptor-set layout together with a pool sized for `max_sets` of it.
+pub struct DescriptorSets {
+    ctx: Arc<Context>,
+    pub layout: vk::DescriptorSetLayout,
+    pool: vk::DescriptorPool,
+}
+
+impl DescriptorSets {
+    /// `bindings`: (binding, type, stages), one descriptor each.
+    pub fn new(
+        ctx: &Arc<Context>,
+        name: &str,
+        bindings: &[(u32, vk::DescriptorType, vk::ShaderStageFlags)],
+        max_sets: u32,
+    ) -> GpuResult<DescriptorSets> {
+        let vk_bindings: Vec<vk::DescriptorSetLayoutBinding> = bindings
+            .iter()
+            .map(|&(binding, ty, stages)| {
+                vk::DescriptorSetLayoutBinding::default()
+                    .binding(binding)
+                    .descriptor_type(ty)
+                    .descriptor_count(1)
+                    .stage_flags(stages)
+            })
+            .collect();
+        let layout = unsafe {
+            ctx.device.create_descriptor_set_layout(
+                &vk::DescriptorSetLayoutCreateInfo::default().bindings(&vk_bindings),
+                None,
+            )
+        }
+        .vk("vkCreateDescriptorSetLayout")?;
+        ctx.set_name(layout, &format!("{name} (set layout)"));
+        let mut sizes: Vec<vk::DescriptorPoolSize> = Vec::new();
+        for &(_, ty, _) in bindings {
+            match sizes.iter_mut().find(|s| s.ty == ty) {
+                Some(s) => s.descriptor_count += max_sets,
+                None => sizes.push(vk::DescriptorPoolSize {
+                    ty,
+                    descriptor_count: max_sets,
+                }),
+            }
+        }
+        let pool = unsafe {
+            ctx.device.create_descriptor_pool(
+                &vk::DescriptorPoolCreateInfo::default()
+                    .max_sets(max_sets)
+                    .pool_sizes(&sizes),
+                None,
+            )
+        }
+        .vk("vkCreateDescriptorPool")?;
+        ctx.set_name(pool, &format!("{name} (pool)"));
+        Ok(DescriptorSets {
+            ctx: ctx.clone(),
+            layout,
+            pool,
+        })
+    }
+
+    pub fn allocate(&self) -> GpuResult<vk::DescriptorSet> {
+        let layouts = [self.layout];
+        let sets = unsafe {
+            self.ctx.device.allocate_descriptor_sets(
+                &vk::DescriptorSetAllocateInfo::default()
+                    .descriptor_pool(self.pool)
+                    .set_layouts(&layouts),
+            )
+        }
+        .vk("vkAllocateDescriptorSets")?;
+        Ok(sets[0])
+    }
+}
+
+impl Drop for DescriptorSets {
+    fn drop(&mut self) {
+        unsafe {
+            self.ctx.device.destroy_descriptor_pool(self.pool, None);
+            self.ctx
+                .device
+                .destroy_descriptor_set_layout(self.layout, None);
+        }
+    }
+}
+
+/// Descriptor writes for one set, collected then applied at once.
+#[derive(Default)]
+pub struct DescriptorWriter {
+    buffers: Vec<(u32, vk::DescriptorType, vk::DescriptorBufferInfo)>,
+    images: Vec<(u32, vk::DescriptorType, vk::DescriptorImageInfo)>,
+}
+
+impl DescriptorWriter {
+    pub fn buffer(mut self, binding: u32, ty: vk::DescriptorType, buffer: &super::Buffer) -> Self {
+        self.buffers.push((binding, ty, buffer.descriptor()));
+        self
+    }
+
+    pub fn storage_image(mut self, binding: u32, view: vk::ImageView) -> Self {
+        self.images.push((
+            binding,
+            vk::DescriptorType::STORAGE_IMAGE,
+            vk::DescriptorImageInfo {
+                sampler: vk::Sampler::null(),
+                image_view: view,
+                image_layout: vk::ImageLayout::GENERAL,
+            },
+        ));
+        self
+    }
+
+    pub fn sampled_image(
+        mut self,
+        binding: u32,
+        view: vk::ImageView,
+        sampler: vk::Sampler,
+        layout: vk::ImageLayout,
+    ) -> Self {
+        self.images.push((
+            binding,
+            vk::DescriptorType::COMBINED_IMAGE_SAMPLER,
+            vk::DescriptorImageInfo {
+                sampler,
+                image_view: view,
+                image_layout: layout,
+            },
+        ));
+        self
+    }
+
+    pub fn write(self, ctx: &Context, set: vk::DescriptorSet) {
+        let mut writes = Vec::new();
+        for (binding, ty, info) in &self.buffers {
+            writes.push(
+                vk::WriteDescriptorSet::default()
+                    .dst_set(set)
+                    .dst_binding(*binding)
+                    .descriptor_type(*ty)
+                    .buffer_info(std::slice::from_ref(info)),
+            );
+        }
+        for (binding, ty, info) in &self.images {
+            writes.push(
+                vk::WriteDescriptorSet::default()
+                    .dst_set(set)
+                    .dst_binding(*binding)
+                    .descriptor_type(*ty)
+                    .image_info(std::slice::from_ref(info)),
+            );
+        }
+        unsafe { ctx.device.update_descriptor_sets(&writes, &[]) };
+    }
+}
+
+pub fn pipeline_layout(
+    ctx: &Context,
+    name: &str,
+    set_layouts: &[vk::DescriptorSetLayout],
+    push_constant_bytes: u32,
+    stages: vk::ShaderStageFlags,
+) -> GpuResult<vk::PipelineLayout> {
+    let ranges = [vk::PushConstantRange {
+        stage_flags: stages,
+        offset: 0,
+        size: push_constant_bytes,
+    }];
+    let mut info = vk::PipelineLayoutCreateInfo::default().set_layouts(set_layouts);
+    if push_constant_bytes > 0 {
+        info = info.push_constant_ranges(&ranges);
+    }
+    let layout =
+        unsafe { ctx.device.create_pipeline_layout(&info, None) }.vk("vkCreatePipelineLayout")?;
+    ctx.set_name(layout, &format!("{name} (layout)"));
+    Ok(layout)
+}
+
+/// A compute pipeline with its layout; freed on drop.
+pub struct ComputePipeline {
+    ctx: Arc<Context>,
+    pub pipeline: vk::Pipeline,
+    pub layout: vk::PipelineLayout,
+    pub name: String,
+}
+
+impl ComputePipeline {
+    pub fn new(
+        ctx: &Arc<Context>,
+        name: &str,
+        spirv: &[u8],
+        set_layouts: &[vk::DescriptorSetLayout],
+        push_constant_bytes: u32,
+    ) -> GpuResult<ComputePipeline> {
+        let layout = pipeline_layout(
+            ctx,
+            name,
+            set_layouts,
+            push_constant_bytes,
+            vk::ShaderStageFlags::COMPUTE,
+        )?;
+        let module = shader_module(ctx, name, spirv)?;
+        let stage = vk::PipelineShaderStageCreateInfo::default()
+            .stage(vk::ShaderStageFlags::COMPUTE)
+            .module(module)
+            .name(c"main");
+        let info = vk::ComputePipelineCreateInfo::default()
+            .stage(stage)
+            .layout(layout);
+        let result = unsafe {
+            ctx.device
+                .create_compute_pipelines(vk::PipelineCache::null(), &[info], None)
+        };
+        unsafe { ctx.device.destroy_shader_module(module, None) };
+        let pipeline = result.map_err(|(_, e)| e).vk("vkCreateComputePipelines")?[0];
+        ctx.set_name(pipeline, name);
+        Ok(ComputePipeline {
+            ctx: ctx.clone(),
+            pipeline,
+            layout,
+            name: name.to_string(),
+        })
+    }
+
+    /// Binds the pipeline and `set`, pushes `constants`, dispatches `groups`.
+    pub fn dispatch<T: bytemuck::Pod>(
+        &self,
+        cmd: vk::CommandBuffer,
+        set: vk::DescriptorSet,
+        constants: &T,
+        groups: [u32; 3],
+    ) {
+        let d = &self.ctx.device;
+        unsafe {
+            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, self.pipeline);
+            d.cmd_bind_descriptor_sets(
+                cmd,
+                vk::PipelineBindPoint::COMPUTE,
+                self.layout,
+                0,
+                &[set],
+                &[],
+            );
+            let bytes: &[u8] = bytemuck::bytes_of(constants);
+            if !bytes.is_empty() {
+                d.cmd_push_constants(cmd, self.layout, vk::ShaderStageFlags::COMPUTE, 0, bytes);
+            }
+            d.cmd_dispatch(cmd, groups[0], groups[1], groups[2]);
+        }
+    }
+}
+
+impl Drop for ComputePipeline {
+    fn drop(&mut self) {
+        unsafe {
+            self.ctx.device.destroy_pipeline(self.pipeline, None);
+            self.ctx.device.destroy_pipeline_layout(self.layout, None);
+        }
+    }
+}
+
+/// A sampler; freed on drop.
+pub struct Sampler {
+    ctx: Arc<Context>,
+    pub sampler: vk::Sampler,
+}
+
+impl Sampler {
+    pub fn new(ctx: &Arc<Context>, name: &str, info: &vk::SamplerCreateInfo) -> GpuResult<Sampler> {
+        let sampler = unsafe { ctx.device.create_sampler(info, None) }.vk("vkCreateSampler")?;
+        ctx.set_name(sampler, name);
+        Ok(Sampler {
+            ctx: ctx.clone(),
+            sampler,
+        })
+    }
+}
+
+impl Drop for Sampler {
+    fn drop(&mut self) {
+        unsafe { self.ctx.device.destroy_sampler(self.sampler, None) };
+    }
+}
+
+/// What differs between the raster pipelines of the passes.
+pub struct GraphicsPipelineDesc<'a> {
+    pub name: &'a str,
+    pub vertex_spirv: &'a [u8],
+    pub fragment_spirv: Option<&'a [u8]>,
+    pub vertex_stride: u32,
+    /// (location, format, offset) per vertex attribute.
+    pub attributes: &'a [(u32, vk::Format, u32)],
+    pub color_formats: &'a [vk::Format],
+    pub depth_format: vk::Format,
+    /// Slope-scaled depth bias, for shadow maps.
+    pub depth_bias: Option<(f32, f32)>,
+    pub set_layouts: &'a [vk::DescriptorSetLayout],
+    pub push_constant_bytes: u32,
+    pub push_constant_stages: vk::ShaderStageFlags,
+}
+
+/// A raster pipeline (dynamic rendering, dynamic viewport and scissor, no
+/// culling: the scenes' surfaces are two-sided) with its layout.
+pub struct GraphicsPipeline {
+    ctx: Arc<Context>,
+    pub pipeline: vk::Pipeline,
+    pub layout: vk::PipelineLayout,
+}
+
+impl GraphicsPipeline {
+    pub fn new(ctx: &Arc<Context>, desc: &GraphicsPipelineDesc<'_>) -> GpuResult<GraphicsPipeline> {
+        let layout = pipeline_layout(
+            ctx,
+            desc.name,
+            desc.set_layouts,
+            desc.push_constant_bytes,
+            desc.push_constant_stages,
+        )?;
+        let vert = shader_module(ctx, &format!("{} (vertex)", desc.name), desc.vertex_spirv)?;
+        let frag = desc
+            .fragment_spirv
+            .map(|s| shader_module(ctx, &format!("{} (fragment)", desc.name), s))
+            .transpose()?;
+        let mut stages = vec![vk::PipelineShaderStageCreateInfo::default()
+            .stage(vk::ShaderStageFlags::VERTEX)
+            .module(vert)
+            .name(c"main")];
+        if let Some(frag) = frag {
+            stages.push(
+                vk::PipelineShaderStageCreateInfo::default()
+                    .stage(vk::ShaderStageFlags::FRAGMENT)
+                    .module(frag)
+                    .name(c"main"),
+            );
+        }
+        let bindings = [vk::VertexInputBindingDescription {
+            binding: 0,
+            stride: desc.vertex_stride,
+            input_rate: vk::VertexInputRate::VERTEX,
+        }];
+        let attributes: Vec<vk::VertexInputAttributeDescription> = desc
+            .attributes
+            .iter()
+            .map(|&(location, format, offset)| vk::VertexInputAttributeDescription {
+                location,
+                binding: 0,
+                format,
+                offset,
+            })
+            .collect();
+        let vertex_input = vk::PipelineVertexInputStateCreateInfo::default()
+            .vertex_binding_descriptions(&bindings)
+            .vertex_attribute_descriptions(&attributes);
+        let input_assembly = vk::PipelineInputAssemblyStateCreateInfo::default()
+            .topology(vk::PrimitiveTopology::TRIANGLE_LIST);
+        let viewport = vk::PipelineViewportStateCreateInfo::default()
+            .viewport_count(1)
+            .scissor_count(1);
+        let (bias_on, bias_constant, bias_slope) = match desc.depth_bias {
+            Some((c, s)) => (true, c, s),
+            None => (false, 0.0, 0.0),
+        };
+        let raster = vk::PipelineRasterizationStateCreateInfo::default()
+            .polygon_mode(vk::PolygonMode::FILL)
+            .cull_mode(vk::CullModeFlags::NONE)
+            .front_face(vk::FrontFace::COUNTER_CLOCKWISE)
+            .line_width(1.0)
+            .depth_bias_enable(bias_on)
+            .depth_bias_constant_factor(bias_constant)
+            .depth_bias_slope_factor(bias_slope);
+        let multisample = vk::PipelineMultisampleStateCreateInfo::default()
+            .rasterization_samples(vk::SampleCountFlags::TYPE_1);
+        let depth = vk::PipelineDepthStencilStateCreateInfo::default()
+            .depth_test_enable(true)
+            .depth_write_enable(true)
+            .depth_compare_op(vk::CompareOp::LESS);
+        let blend_attachments: Vec<vk::PipelineColorBlendAttachmentState> = desc
+            .color_formats
+            .iter()
+            .map(|_| {
+                vk::PipelineColorBlendAttachmentState::default()
+                    .color_write_mask(vk::ColorComponentFlags::RGBA)
+            })
+            .collect();
+        let blend =
+            vk::PipelineColorBlendStateCreateInfo::default().attachments(&blend_attachments);
+        let dynamic_states = [vk::DynamicState::VIEWPORT, vk::DynamicState::SCISSOR];
+        let dynamic = vk::PipelineDynamicStateCreateInfo::default().dynamic_states(&dynamic_states);
+        let mut rendering = vk::PipelineRenderingCreateInfo::default()
+            .color_attachment_formats(desc.color_formats)
+            .depth_attachment_format(desc.depth_format);
+        let info = vk::GraphicsPipelineCreateInfo::default()
+            .stages(&stages)
+            .vertex_input_state(&vertex_input)
+            .input_assembly_state(&input_assembly)
+            .viewport_state(&viewport)
+            .rasterization_state(&raster)
+            .multisample_state(&multisample)
+            .depth_stencil_state(&depth)
+            .color_blend_state(&blend)
+            .dynamic_state(&dynamic)
+            .layout(layout)
+            .push_next(&mut rendering);
+        let result = unsafe {
+            ctx.device
+                .create_graphics_pipelines(vk::PipelineCache::null(), &[info], None)
+        };
+        unsafe {
+            ctx.device.destroy_shader_module(vert, None);
+            if let Some(frag) = frag {
+                ctx.device.destroy_shader_module(frag, None);
+            }
+        }
+        let pipeline = result.map_err(|(_, e)| e).vk("vkCreateGraphicsPipelines")?[0];
+        ctx.set_name(pipeline, desc.name);
+        Ok(GraphicsPipeline {
+            ctx: ctx.clone(),
+            pipeline,
+            layout,
+        })
+    }
+}
+
+impl Drop for GraphicsPipeline {
+    fn drop(&mut self) {
+        unsafe {
+            self.ctx.device.destroy_pipeline(self.pipeline, None);
+            self.ctx.device.destroy_pipeline_layout(self.layout, None);
+        }
+    }
+}
+
+/// Sets a full-extent viewport and scissor.
+pub fn set_viewport(device: &ash::Device, cmd: vk::CommandBuffer, extent: vk::Extent2D) {
+    let viewport = vk::Viewport {
+        x: 0.0,
+        y: 0.0,
+        width: extent.width as f32,
+        height: extent.height as f32,
+        min_depth: 0.0,
+        max_depth: 1.0,
+    };
+    let scissor = vk::Rect2D {
+        offset: vk::Offset2D::default(),
+        extent,
+    };
+    unsafe {
+        device.cmd_set_viewport(cmd, 0, &[viewport]);
+        device.cmd_set_scissor(cmd, 0, &[scissor]);
+    }
+}

@@ -1,0 +1,13 @@
+//! deeplight: learned light transport (AO, GI, SSS) on 3D point clouds,
+//! rendered in real time with raw Vulkan. See README.md and docs/.
+
+pub mod app;
+pub mod gpu;
+pub mod render;
+pub mod scene;
+pub mod util;
+
+/// SPIR-V of every shader in shaders-glsl/, compiled by build.rs.
+pub mod shaders {
+    include!(concat!(env!("OUT_DIR"), "/shaders.rs"));
+}

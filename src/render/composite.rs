@@ -1,0 +1,134 @@
+//! Composite: direct diffuse lighting from the G-buffer and the shadow maps,
+//! written as linear radiance (HDR, for EXR output and metrics) and as
+//! tone-mapped display colour (LDR, for the screen and PNGs).
+
+use super::gbuffer::GBuffer;
+use super::shadow_map::ShadowMapPass;
+use crate::gpu::{
+    transition, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuResult,
+    Image, ImageDesc, Transition,
+};
+use crate::shaders;
+use ash::vk;
+use std::sync::Arc;
+
+pub const HDR_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
+pub const LDR_FORMAT: vk::Format = vk::Format::R8G8B8A8_UNORM;
+
+pub struct CompositePass {
+    ctx: Arc<Context>,
+    pipeline: ComputePipeline,
+    _sets: DescriptorSets,
+    set: vk::DescriptorSet,
+    pub hdr: Image,
+    pub ldr: Image,
+}
+
+impl CompositePass {
+    pub const NAME: &'static str = "composite";
+
+    pub fn create(
+        ctx: &Arc<Context>,
+        uniforms: &Buffer,
+        gbuffer: &GBuffer,
+        shadow: &ShadowMapPass,
+    ) -> GpuResult<CompositePass> {
+        let c = vk::ShaderStageFlags::COMPUTE;
+        use vk::DescriptorType as T;
+        let sets = DescriptorSets::new(
+            ctx,
+            Self::NAME,
+            &[
+                (0, T::UNIFORM_BUFFER, c),
+                (1, T::STORAGE_IMAGE, c),
+                (2, T::STORAGE_IMAGE, c),
+                (3, T::STORAGE_IMAGE, c),
+                (4, T::COMBINED_IMAGE_SAMPLER, c),
+                (5, T::STORAGE_IMAGE, c),
+                (6, T::STORAGE_IMAGE, c),
+            ],
+            1,
+        )?;
+        let extent = gbuffer.position.extent;
+        let output = |name, format| {
+            Image::new(
+                ctx,
+                ImageDesc {
+                    name,
+                    width: extent.width,
+                    height: extent.height,
+                    format,
+                    usage: vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC,
+                    layers: 1,
+                },
+            )
+        };
+        let hdr = output("composite radiance (hdr)", HDR_FORMAT)?;
+        let ldr = output("composite display (ldr)", LDR_FORMAT)?;
+        let set = sets.allocate()?;
+        DescriptorWriter::default()
+            .buffer(0, T::UNIFORM_BUFFER, uniforms)
+            .storage_image(1, gbuffer.position.view)
+            .storage_image(2, gbuffer.normal.view)
+            .storage_image(3, gbuffer.albedo.view)
+            .sampled_image(
+                4,
+                shadow.depth.view,
+                shadow.sampler.sampler,
+                vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
+            )
+            .storage_image(5, hdr.view)
+            .storage_image(6, ldr.view)
+            .write(ctx, set);
+        let pipeline = ComputePipeline::new(ctx, Self::NAME, shaders::COMPOSITE_COMP, &[sets.layout], 0)?;
+        Ok(CompositePass {
+            ctx: ctx.clone(),
+            pipeline,
+            _sets: sets,
+            set,
+            hdr,
+            ldr,
+        })
+    }
+
+    /// Leaves `hdr` and `ldr` in GENERAL layout, written, visible to transfers.
+    pub fn cmd_dispatch(&self, cmd: vk::CommandBuffer) {
+        let d = &self.ctx.device;
+        let outputs = [&self.hdr, &self.ldr];
+        let to_general: Vec<Transition> = outputs
+            .iter()
+            .map(|img| Transition {
+                image: img.image,
+                range: img.full_range(),
+                old: vk::ImageLayout::UNDEFINED,
+                new: vk::ImageLayout::GENERAL,
+                src_stage: vk::PipelineStageFlags2::TRANSFER,
+                src_access: vk::AccessFlags2::NONE,
+                dst_stage: vk::PipelineStageFlags2::COMPUTE_SHADER,
+                dst_access: vk::AccessFlags2::SHADER_STORAGE_WRITE,
+            })
+            .collect();
+        transition(d, cmd, &to_general);
+        let extent = self.hdr.extent;
+        self.pipeline.dispatch(
+            cmd,
+            self.set,
+            &(),
+            [extent.width.div_ceil(8), extent.height.div_ceil(8), 1],
+        );
+        let written: Vec<Transition> = outputs
+            .iter()
+            .map(|img| Transition {
+                image: img.image,
+                range: img.full_range(),
+                old: vk::ImageLayout::GENERAL,
+                new: vk::ImageLayout::GENERAL,
+                src_stage: vk::PipelineStageFlags2::COMPUTE_SHADER,
+                src_access: vk::AccessFlags2::SHADER_STORAGE_WRITE,
+                dst_stage: vk::PipelineStageFlags2::TRANSFER,
+                dst_access: vk::AccessFlags2::TRANSFER_READ,
+            })
+            .collect();
+        transition(d, cmd, &written);
+    }
+}

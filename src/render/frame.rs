@@ -1,0 +1,231 @@
+//! The frame graph: the passes of one frame, in order. Each pass owns its
+//! pipelines, images and descriptors; the renderer owns the passes and the
+//! per-frame uniforms, and times every pass with GPU timestamps.
+//!
+//! Order: shadow maps -> g-buffer -> composite. The learned passes (point
+//! cloud, direct light at points, hash grid, MC-conv, gather) slot in between
+//! the g-buffer and the composite.
+
+use super::composite::CompositePass;
+use super::gbuffer::GBufferPass;
+use super::lights::{raster_lights, shadow_views, RasterLight};
+use super::scene_geometry::SceneGeometry;
+use super::shadow_map::ShadowMapPass;
+use super::uniforms::{FrameUniforms, ViewMode, MAX_LIGHTS};
+use crate::gpu::{Buffer, Context, GpuError, GpuResult, GpuTimer, PassTime};
+use crate::scene::{Camera, Scene};
+use ash::vk;
+use glam::{UVec4, Vec4};
+use gpu_allocator::MemoryLocation;
+use std::sync::Arc;
+
+/// The names of the passes in the order they run (timing output uses them).
+pub const PASS_ORDER: [&str; 3] = [ShadowMapPass::NAME, GBufferPass::NAME, CompositePass::NAME];
+
+/// Knobs of the raster frame.
+#[derive(Debug, Clone, Copy)]
+pub struct RenderSettings {
+    pub view_mode: ViewMode,
+    pub exposure: f32,
+    pub shadow_map_size: u32,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings {
+            view_mode: ViewMode::Lit,
+            exposure: 1.0,
+            shadow_map_size: 1024,
+        }
+    }
+}
+
+pub struct Renderer {
+    ctx: Arc<Context>,
+    // Drop order: passes before the buffers they reference.
+    composite: CompositePass,
+    gbuffer: GBufferPass,
+    shadow: ShadowMapPass,
+    geometry: SceneGeometry,
+    uniforms: Buffer,
+    timer: GpuTimer,
+    lights: Vec<RasterLight>,
+    pub settings: RenderSettings,
+}
+
+impl Renderer {
+    pub fn new(
+        ctx: &Arc<Context>,
+        scene: &Scene,
+        width: u32,
+        height: u32,
+        settings: RenderSettings,
+    ) -> GpuResult<Renderer> {
+        validate_extent(width, height)?;
+        let lights = raster_lights(scene);
+        if lights.len() > MAX_LIGHTS {
+            return Err(GpuError::Other(format!(
+                "{} lights; at most {MAX_LIGHTS} are supported",
+                lights.len()
+            )));
+        }
+        let uniforms = Buffer::new(
+            ctx,
+            "frame uniforms",
+            std::mem::size_of::<FrameUniforms>() as u64,
+            vk::BufferUsageFlags::UNIFORM_BUFFER,
+            MemoryLocation::CpuToGpu,
+        )?;
+        let geometry = SceneGeometry::new(ctx, scene)?;
+        let (views, _) = shadow_views(&lights, scene.bounds_at(0.0));
+        let shadow = ShadowMapPass::create(ctx, settings.shadow_map_size, views.len() as u32)?;
+        let gbuffer = GBufferPass::create(ctx, &uniforms, width, height)?;
+        let composite = CompositePass::create(ctx, &uniforms, &gbuffer.targets, &shadow)?;
+        let timer = GpuTimer::new(ctx, 16)?;
+        Ok(Renderer {
+            ctx: ctx.clone(),
+            composite,
+            gbuffer,
+            shadow,
+            geometry,
+            uniforms,
+            timer,
+            lights,
+            settings,
+        })
+    }
+
+    pub fn extent(&self) -> vk::Extent2D {
+        self.composite.hdr.extent
+    }
+
+    /// Recreates the size-dependent targets. The caller makes sure the GPU
+    /// no longer uses them (the previous frame has retired).
+    pub fn resize(&mut self, width: u32, height: u32) -> GpuResult<()> {
+        validate_extent(width, height)?;
+        let gbuffer = GBufferPass::create(&self.ctx, &self.uniforms, width, height)?;
+        let composite =
+            CompositePass::create(&self.ctx, &self.uniforms, &gbuffer.targets, &self.shadow)?;
+        self.composite = composite;
+        self.gbuffer = gbuffer;
+        Ok(())
+    }
+
+    /// Updates the frame's geometry and uniforms for time `t` seen by
+    /// `camera`, then records every pass into `cmd`. The outputs end in
+    /// GENERAL layout, visible to transfer reads.
+    pub fn record(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        scene: &Scene,
+        t: f32,
+        camera: &Camera,
+    ) -> GpuResult<()> {
+        let geometry = scene.geometry_at(t);
+        self.geometry.update(&geometry)?;
+        let bounds = scene.bounds_at(t);
+        let (views, ranges) = shadow_views(&self.lights, bounds);
+        let extent = self.extent();
+        let aspect = extent.width as f32 / extent.height as f32;
+        let (near, far) = clip_range(camera, bounds);
+        let view_proj = camera.proj(aspect, near, far) * camera.view();
+
+        let mut u = FrameUniforms::zeroed();
+        u.view_proj = view_proj;
+        u.inv_view_proj = view_proj.inverse();
+        u.camera_position = camera.position.extend(1.0);
+        for (i, light) in self.lights.iter().enumerate() {
+            let (pos, intensity) = match *light {
+                RasterLight::Point {
+                    position,
+                    intensity,
+                } => (position.extend(1.0), intensity),
+                RasterLight::Directional {
+                    direction,
+                    irradiance,
+                } => (direction.extend(0.0), irradiance),
+            };
+            u.light_position[i] = pos;
+            u.light_intensity[i] = intensity.extend(0.0);
+            u.light_shadow[i] = UVec4::new(ranges[i].0, ranges[i].1, 0, 0);
+        }
+        for (i, v) in views.iter().enumerate() {
+            u.shadow_view_proj[i] = *v;
+        }
+        u.object_albedo = scene.material.albedo.extend(1.0);
+        u.ground_albedo = scene.ground.albedo.extend(1.0);
+        u.counts = UVec4::new(
+            self.lights.len() as u32,
+            self.settings.view_mode as u32,
+            extent.width,
+            extent.height,
+        );
+        // Normal offset against shadow acne: about two shadow-map texels of
+        // the scene's extent.
+        let texel = (bounds.1 - bounds.0).length() / self.shadow.depth.extent.width as f32;
+        u.params = Vec4::new(self.settings.exposure, 2.0 * texel, t, 0.0);
+        self.uniforms.write(0, std::slice::from_ref(&u))?;
+
+        self.timer.begin_frame(cmd);
+        self.timer.begin(cmd, ShadowMapPass::NAME);
+        self.shadow.cmd_draw(cmd, &self.geometry, &views);
+        self.timer.begin(cmd, GBufferPass::NAME);
+        self.gbuffer.cmd_draw(
+            cmd,
+            &self.geometry,
+            scene.material.albedo,
+            scene.ground.albedo,
+        );
+        self.timer.begin(cmd, CompositePass::NAME);
+        self.composite.cmd_dispatch(cmd);
+        self.timer.end(cmd);
+        Ok(())
+    }
+
+    /// Tone-mapped display image (RGBA8, sRGB-encoded values).
+    pub fn ldr(&self) -> &crate::gpu::Image {
+        &self.composite.ldr
+    }
+
+    /// Linear radiance (RGBA32F).
+    pub fn hdr(&self) -> &crate::gpu::Image {
+        &self.composite.hdr
+    }
+
+    /// World position + object id per pixel (RGBA32F).
+    pub fn gbuffer_position(&self) -> &crate::gpu::Image {
+        &self.gbuffer.targets.position
+    }
+
+    /// GPU time of each pass of the last completed frame.
+    pub fn pass_times(&self) -> Vec<PassTime> {
+        self.timer.results()
+    }
+
+    pub fn triangle_count(&self) -> u32 {
+        self.geometry.triangle_count()
+    }
+}
+
+use bytemuck::Zeroable;
+
+fn validate_extent(width: u32, height: u32) -> GpuResult<()> {
+    const MAX: u32 = 8192;
+    if width == 0 || height == 0 || width > MAX || height > MAX {
+        return Err(GpuError::Other(format!(
+            "image size {width}x{height} is out of range (1x1 to {MAX}x{MAX})"
+        )));
+    }
+    Ok(())
+}
+
+/// Near/far planes that enclose the scene bounds as seen from the camera.
+fn clip_range(camera: &Camera, bounds: (glam::Vec3, glam::Vec3)) -> (f32, f32) {
+    let center = (bounds.0 + bounds.1) * 0.5;
+    let radius = (bounds.1 - bounds.0).length() * 0.5;
+    let dist = camera.position.distance(center);
+    let far = (dist + radius) * 1.1 + 0.1;
+    let near = (far * 1e-4).max(1e-3);
+    (near, far)
+}
+

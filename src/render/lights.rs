@@ -1,0 +1,246 @@
+//! The scene light as the raster passes see it: a point light (six
+//! shadow-map faces) or, for an environment map, a few directional lights
+//! found by median-cut sampling of the map (each with one orthographic
+//! shadow map). docs/rendering.md describes the choice.
+
+use crate::scene::{Light, Scene};
+use glam::{Mat4, Vec3};
+
+use super::uniforms::MAX_SHADOW_LAYERS;
+
+/// Number of directional lights an environment map is reduced to.
+pub const ENV_DIRECTIONAL_LIGHTS: usize = 8;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RasterLight {
+    /// Radiant intensity (W/sr) at a point.
+    Point { position: Vec3, intensity: Vec3 },
+    /// `direction` points towards the light; `irradiance` on a surface facing it.
+    Directional { direction: Vec3, irradiance: Vec3 },
+}
+
+pub fn raster_lights(scene: &Scene) -> Vec<RasterLight> {
+    match &scene.light {
+        Light::Point {
+            position,
+            intensity,
+        } => vec![RasterLight::Point {
+            position: *position,
+            intensity: *intensity,
+        }],
+        light @ Light::EnvMap { .. } => median_cut(
+            |d| light.environment_radiance(d),
+            ENV_DIRECTIONAL_LIGHTS,
+        )
+        .into_iter()
+        .map(|(direction, irradiance)| RasterLight::Directional {
+            direction,
+            irradiance,
+        })
+        .collect(),
+    }
+}
+
+const CUT_ROWS: usize = 64;
+const CUT_COLS: usize = 128;
+
+/// Median-cut sampling (Debevec 2005) of the sphere of directions into
+/// `count` (a power of two) regions of equal luminous power. Each region
+/// becomes a directional light at its power-weighted centroid carrying the
+/// region's integral of radiance over solid angle (its irradiance at normal
+/// incidence), so a diffuse surface receives the same total irradiance.
+pub fn median_cut(radiance: impl Fn(Vec3) -> Vec3, count: usize) -> Vec<(Vec3, Vec3)> {
+    let d_theta = std::f32::consts::PI / CUT_ROWS as f32;
+    let d_phi = 2.0 * std::f32::consts::PI / CUT_COLS as f32;
+    let mut cells = Vec::with_capacity(CUT_ROWS * CUT_COLS);
+    for r in 0..CUT_ROWS {
+        let theta = (r as f32 + 0.5) * d_theta;
+        for c in 0..CUT_COLS {
+            let phi = (c as f32 + 0.5) * d_phi;
+            let dir = Vec3::new(theta.sin() * phi.sin(), theta.cos(), -theta.sin() * phi.cos());
+            let solid_angle = theta.sin() * d_theta * d_phi;
+            let l = radiance(dir).max(Vec3::ZERO);
+            let power = l * solid_angle;
+            cells.push((dir, power));
+        }
+    }
+    let luminance = |v: Vec3| 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
+    let cell = |r: usize, c: usize| &cells[r * CUT_COLS + c];
+
+    // Regions as [row0, row1) x [col0, col1).
+    let mut regions = vec![(0usize, CUT_ROWS, 0usize, CUT_COLS)];
+    while regions.len() < count.max(1) {
+        let mut next = Vec::new();
+        for (r0, r1, c0, c1) in regions {
+            let mid_theta = ((r0 + r1) as f32 * 0.5) * d_theta;
+            let height = (r1 - r0) as f32 * d_theta;
+            let width = (c1 - c0) as f32 * d_phi * mid_theta.sin();
+            let split_rows = height >= width && r1 - r0 > 1 || c1 - c0 <= 1;
+            let lines: Vec<f32> = if split_rows {
+                (r0..r1)
+                    .map(|r| (c0..c1).map(|c| luminance(cell(r, c).1)).sum())
+                    .collect()
+            } else {
+                (c0..c1)
+                    .map(|c| (r0..r1).map(|r| luminance(cell(r, c).1)).sum())
+                    .collect()
+            };
+            let total: f32 = lines.iter().sum();
+            let mut acc = 0.0;
+            let mut split = 1;
+            for (i, w) in lines.iter().enumerate() {
+                acc += w;
+                if acc >= total * 0.5 {
+                    split = (i + 1).clamp(1, lines.len() - 1);
+                    break;
+                }
+            }
+            if split_rows {
+                next.push((r0, r0 + split, c0, c1));
+                next.push((r0 + split, r1, c0, c1));
+            } else {
+                next.push((r0, r1, c0, c0 + split));
+                next.push((r0, r1, c0 + split, c1));
+            }
+        }
+        regions = next;
+    }
+    regions
+        .into_iter()
+        .map(|(r0, r1, c0, c1)| {
+            let mut power = Vec3::ZERO;
+            let mut centroid = Vec3::ZERO;
+            for r in r0..r1 {
+                for c in c0..c1 {
+                    let (dir, p) = *cell(r, c);
+                    power += p;
+                    centroid += dir * luminance(p);
+                }
+            }
+            let direction = if centroid.length_squared() > 0.0 {
+                centroid.normalize()
+            } else {
+                // A black region: its geometric centre (it carries no power).
+                cell((r0 + r1) / 2, (c0 + c1) / 2).0
+            };
+            (direction, power)
+        })
+        .collect()
+}
+
+/// World -> clip transforms of the shadow-map layers of `lights`, and the
+/// (first layer, layer count) of each light.
+pub fn shadow_views(
+    lights: &[RasterLight],
+    bounds: (Vec3, Vec3),
+) -> (Vec<Mat4>, Vec<(u32, u32)>) {
+    let (lo, hi) = bounds;
+    let center = (lo + hi) * 0.5;
+    let radius = ((hi - lo).length() * 0.5).max(1e-3);
+    let corners: Vec<Vec3> = (0..8)
+        .map(|i| {
+            Vec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            )
+        })
+        .collect();
+    let mut views = Vec::new();
+    let mut ranges = Vec::new();
+    for light in lights {
+        let first = views.len() as u32;
+        match *light {
+            RasterLight::Point { position, .. } => {
+                let far = corners
+                    .iter()
+                    .map(|c| c.distance(position))
+                    .fold(0.0f32, f32::max)
+                    * 1.05
+                    + 0.1;
+                // A little wider than 90 degrees so PCF taps at a face edge stay inside.
+                let proj = glam::camera::rh::proj::vulkan::perspective(2.0 * 1.05f32.atan(), 1.0, 0.01, far);
+                let faces = [
+                    (Vec3::X, Vec3::Y),
+                    (Vec3::NEG_X, Vec3::Y),
+                    (Vec3::Y, Vec3::Z),
+                    (Vec3::NEG_Y, Vec3::Z),
+                    (Vec3::Z, Vec3::Y),
+                    (Vec3::NEG_Z, Vec3::Y),
+                ];
+                for (axis, up) in faces {
+                    views.push(proj * glam::camera::rh::view::look_at_mat4(position, position + axis, up));
+                }
+            }
+            RasterLight::Directional { direction, .. } => {
+                let up = if direction.y.abs() > 0.99 { Vec3::Z } else { Vec3::Y };
+                let eye = center + direction * (2.0 * radius);
+                let view = glam::camera::rh::view::look_at_mat4(eye, center, up);
+                let proj =
+                    glam::camera::rh::proj::vulkan::orthographic(-radius, radius, -radius, radius, 0.0, 4.0 * radius);
+                views.push(proj * view);
+            }
+        }
+        ranges.push((first, views.len() as u32 - first));
+    }
+    debug_assert!(views.len() <= MAX_SHADOW_LAYERS);
+    (views, ranges)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn median_cut_of_a_constant_sky_conserves_irradiance() {
+        let lights = median_cut(|_| Vec3::splat(2.0), 8);
+        assert_eq!(lights.len(), 8);
+        let total: Vec3 = lights.iter().map(|l| l.1).sum();
+        // Integral of L over the sphere = 4 pi L.
+        let expected = 4.0 * std::f32::consts::PI * 2.0;
+        assert!((total.x - expected).abs() < 1e-2 * expected, "{total}");
+        // Irradiance on an up-facing unoccluded surface: pi L.
+        let up: f32 = lights.iter().map(|(d, e)| e.x * d.y.max(0.0)).sum();
+        let expected_up = std::f32::consts::PI * 2.0;
+        assert!((up - expected_up).abs() < 0.1 * expected_up, "{up} vs {expected_up}");
+    }
+
+    #[test]
+    fn median_cut_finds_a_sun() {
+        let sun = Vec3::new(0.3, 0.8, -0.5).normalize();
+        let lights = median_cut(
+            |d| {
+                if d.dot(sun) > 0.995 {
+                    Vec3::splat(1000.0)
+                } else {
+                    Vec3::splat(0.01)
+                }
+            },
+            8,
+        );
+        let brightest = lights
+            .iter()
+            .max_by(|a, b| a.1.x.total_cmp(&b.1.x))
+            .unwrap();
+        assert!(brightest.0.dot(sun) > 0.99, "{:?}", brightest.0);
+    }
+
+    #[test]
+    fn point_light_faces_cover_every_direction() {
+        let light = RasterLight::Point {
+            position: Vec3::new(0.5, 2.0, 0.5),
+            intensity: Vec3::ONE,
+        };
+        let (views, ranges) = shadow_views(&[light], (Vec3::splat(-2.0), Vec3::splat(2.0)));
+        assert_eq!(ranges, vec![(0, 6)]);
+        // A point seen along each face's axis lands inside that face's frustum.
+        let faces = [Vec3::X, Vec3::NEG_X, Vec3::Y, Vec3::NEG_Y, Vec3::Z, Vec3::NEG_Z];
+        for (i, axis) in faces.iter().enumerate() {
+            let p = Vec3::new(0.5, 2.0, 0.5) + *axis + axis.any_orthonormal_vector() * 0.99;
+            let clip = views[i] * p.extend(1.0);
+            let ndc = clip.truncate() / clip.w;
+            assert!(clip.w > 0.0 && ndc.x.abs() <= 1.0 && ndc.y.abs() <= 1.0, "face {i}: {ndc}");
+            assert!((0.0..=1.0).contains(&ndc.z));
+        }
+    }
+}

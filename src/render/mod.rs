@@ -1,0 +1,12 @@
+//! Render passes, one file each, and the frame that orders them.
+
+pub mod composite;
+pub mod frame;
+pub mod gbuffer;
+pub mod lights;
+pub mod scene_geometry;
+pub mod shadow_map;
+pub mod uniforms;
+
+pub use frame::{RenderSettings, Renderer, PASS_ORDER};
+pub use uniforms::ViewMode;

@@ -1,0 +1,157 @@
+//! Shadow maps: depth of the scene from each light, one array layer per
+//! view (six cube faces for a point light, one orthographic view per
+//! directional light).
+
+use super::scene_geometry::{SceneGeometry, Vertex, VERTEX_ATTRIBUTES};
+use crate::gpu::{
+    set_viewport, transition, Context, GpuResult, GraphicsPipeline, GraphicsPipelineDesc, Image,
+    ImageDesc, Sampler, Transition,
+};
+use crate::shaders;
+use ash::vk;
+use glam::Mat4;
+use std::sync::Arc;
+
+pub const SHADOW_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
+
+pub struct ShadowMapPass {
+    ctx: Arc<Context>,
+    pipeline: GraphicsPipeline,
+    pub depth: Image,
+    pub sampler: Sampler,
+}
+
+impl ShadowMapPass {
+    pub const NAME: &'static str = "shadow maps";
+
+    pub fn create(ctx: &Arc<Context>, resolution: u32, layers: u32) -> GpuResult<ShadowMapPass> {
+        let pipeline = GraphicsPipeline::new(
+            ctx,
+            &GraphicsPipelineDesc {
+                name: Self::NAME,
+                vertex_spirv: shaders::SHADOW_VERT,
+                fragment_spirv: None,
+                vertex_stride: std::mem::size_of::<Vertex>() as u32,
+                attributes: &VERTEX_ATTRIBUTES[..1],
+                color_formats: &[],
+                depth_format: SHADOW_FORMAT,
+                depth_bias: Some((1.0, 2.0)),
+                set_layouts: &[],
+                push_constant_bytes: 64,
+                push_constant_stages: vk::ShaderStageFlags::VERTEX,
+            },
+        )?;
+        // Two layers at least, so the sampled view is always a 2D array.
+        let depth = Image::new(
+            ctx,
+            ImageDesc {
+                name: "shadow map depth",
+                width: resolution,
+                height: resolution,
+                format: SHADOW_FORMAT,
+                usage: vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT
+                    | vk::ImageUsageFlags::SAMPLED,
+                layers: layers.max(2),
+            },
+        )?;
+        let sampler = Sampler::new(
+            ctx,
+            "shadow map compare sampler",
+            &vk::SamplerCreateInfo::default()
+                .mag_filter(vk::Filter::LINEAR)
+                .min_filter(vk::Filter::LINEAR)
+                .address_mode_u(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                .address_mode_v(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                .address_mode_w(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                .compare_enable(true)
+                .compare_op(vk::CompareOp::LESS_OR_EQUAL)
+                .max_lod(0.0),
+        )?;
+        Ok(ShadowMapPass {
+            ctx: ctx.clone(),
+            pipeline,
+            depth,
+            sampler,
+        })
+    }
+
+    pub fn layers(&self) -> u32 {
+        self.depth.layers
+    }
+
+    /// Renders `views` (world -> clip, one per layer); leaves the map ready
+    /// for sampling in compute shaders.
+    pub fn cmd_draw(&self, cmd: vk::CommandBuffer, geometry: &SceneGeometry, views: &[Mat4]) {
+        let d = &self.ctx.device;
+        transition(
+            d,
+            cmd,
+            &[Transition {
+                image: self.depth.image,
+                range: self.depth.full_range(),
+                old: vk::ImageLayout::UNDEFINED,
+                new: vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
+                src_stage: vk::PipelineStageFlags2::COMPUTE_SHADER,
+                src_access: vk::AccessFlags2::NONE,
+                dst_stage: vk::PipelineStageFlags2::EARLY_FRAGMENT_TESTS
+                    | vk::PipelineStageFlags2::LATE_FRAGMENT_TESTS,
+                dst_access: vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_WRITE
+                    | vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_READ,
+            }],
+        );
+        let extent = self.depth.extent;
+        for layer in 0..self.depth.layers as usize {
+            let depth_attachment = vk::RenderingAttachmentInfo::default()
+                .image_view(self.depth.layer_views[layer])
+                .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
+                .load_op(vk::AttachmentLoadOp::CLEAR)
+                .store_op(vk::AttachmentStoreOp::STORE)
+                .clear_value(vk::ClearValue {
+                    depth_stencil: vk::ClearDepthStencilValue {
+                        depth: 1.0,
+                        stencil: 0,
+                    },
+                });
+            let info = vk::RenderingInfo::default()
+                .render_area(vk::Rect2D {
+                    offset: vk::Offset2D::default(),
+                    extent,
+                })
+                .layer_count(1)
+                .depth_attachment(&depth_attachment);
+            unsafe {
+                d.cmd_begin_rendering(cmd, &info);
+                // Unused layers are only cleared.
+                if let Some(view) = views.get(layer) {
+                    set_viewport(d, cmd, extent);
+                    d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::GRAPHICS, self.pipeline.pipeline);
+                    d.cmd_push_constants(
+                        cmd,
+                        self.pipeline.layout,
+                        vk::ShaderStageFlags::VERTEX,
+                        0,
+                        bytemuck::bytes_of(view),
+                    );
+                    geometry.bind(cmd);
+                    geometry.draw_object(cmd);
+                    geometry.draw_ground(cmd);
+                }
+                d.cmd_end_rendering(cmd);
+            }
+        }
+        transition(
+            d,
+            cmd,
+            &[Transition {
+                image: self.depth.image,
+                range: self.depth.full_range(),
+                old: vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
+                new: vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
+                src_stage: vk::PipelineStageFlags2::LATE_FRAGMENT_TESTS,
+                src_access: vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_WRITE,
+                dst_stage: vk::PipelineStageFlags2::COMPUTE_SHADER,
+                dst_access: vk::AccessFlags2::SHADER_SAMPLED_READ,
+            }],
+        );
+    }
+}

@@ -1,0 +1,92 @@
+//! `FrameUniforms`: the per-frame uniform block, defined once here and
+//! mirrored by shaders-glsl/common/frame.glsl (tests/gpu_layouts.rs checks
+//! that they agree member by member).
+
+use bytemuck::{Pod, Zeroable};
+use glam::{Mat4, UVec4, Vec4};
+
+pub const MAX_LIGHTS: usize = 8;
+pub const MAX_SHADOW_LAYERS: usize = 8;
+
+pub const ID_NONE: u32 = 0;
+pub const ID_OBJECT: u32 = 1;
+pub const ID_GROUND: u32 = 2;
+
+/// What the composite pass shows (frame.glsl `VIEW_*`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[repr(u32)]
+pub enum ViewMode {
+    /// Direct diffuse lighting with shadows, tone-mapped.
+    #[default]
+    Lit = 0,
+    Albedo = 1,
+    Normal = 2,
+    /// Direct irradiance E_direct (W/m^2) alone.
+    DirectIrradiance = 3,
+    /// The shadow-map visibility (1 = lit).
+    Shadow = 4,
+}
+
+impl ViewMode {
+    pub const ALL: [ViewMode; 5] = [
+        ViewMode::Lit,
+        ViewMode::Albedo,
+        ViewMode::Normal,
+        ViewMode::DirectIrradiance,
+        ViewMode::Shadow,
+    ];
+
+    pub fn label(self) -> &'static str {
+        match self {
+            ViewMode::Lit => "lit (direct)",
+            ViewMode::Albedo => "albedo",
+            ViewMode::Normal => "normal",
+            ViewMode::DirectIrradiance => "direct irradiance",
+            ViewMode::Shadow => "shadow",
+        }
+    }
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+pub struct FrameUniforms {
+    pub view_proj: Mat4,
+    pub inv_view_proj: Mat4,
+    pub camera_position: Vec4,
+    pub light_position: [Vec4; MAX_LIGHTS],
+    pub light_intensity: [Vec4; MAX_LIGHTS],
+    pub light_shadow: [UVec4; MAX_LIGHTS],
+    pub shadow_view_proj: [Mat4; MAX_SHADOW_LAYERS],
+    pub object_albedo: Vec4,
+    pub ground_albedo: Vec4,
+    pub counts: UVec4,
+    pub params: Vec4,
+}
+
+/// (member name, byte offset, byte size) of every member, in order; the
+/// layout test compares this with the std140 layout of frame.glsl.
+pub fn frame_uniforms_layout() -> Vec<(&'static str, usize, usize)> {
+    use std::mem::{offset_of, size_of};
+    macro_rules! member {
+        ($name:ident, $ty:ty) => {
+            (
+                stringify!($name),
+                offset_of!(FrameUniforms, $name),
+                size_of::<$ty>(),
+            )
+        };
+    }
+    vec![
+        member!(view_proj, Mat4),
+        member!(inv_view_proj, Mat4),
+        member!(camera_position, Vec4),
+        member!(light_position, [Vec4; MAX_LIGHTS]),
+        member!(light_intensity, [Vec4; MAX_LIGHTS]),
+        member!(light_shadow, [UVec4; MAX_LIGHTS]),
+        member!(shadow_view_proj, [Mat4; MAX_SHADOW_LAYERS]),
+        member!(object_albedo, Vec4),
+        member!(ground_albedo, Vec4),
+        member!(counts, UVec4),
+        member!(params, Vec4),
+    ]
+}
