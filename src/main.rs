@@ -96,7 +96,10 @@ impl LookArgs {
             bail!("--exposure {}: must be a positive number", self.exposure);
         }
         if !(16..=8192).contains(&self.shadow_map_size) {
-            bail!("--shadow-map-size {}: must be in 16..=8192", self.shadow_map_size);
+            bail!(
+                "--shadow-map-size {}: must be in 16..=8192",
+                self.shadow_map_size
+            );
         }
         Ok(RenderSettings {
             view_mode: self.view_mode,

@@ -90,7 +90,10 @@ pub fn render_with(
     scene: &Scene,
     options: &HeadlessOptions,
 ) -> anyhow::Result<HeadlessFrame> {
-    let camera = options.camera.clone().unwrap_or_else(|| scene.camera.clone());
+    let camera = options
+        .camera
+        .clone()
+        .unwrap_or_else(|| scene.camera.clone());
     let extent = renderer.extent();
     let pixels = (extent.width * extent.height) as u64;
     let ldr_buf = readback_buffer(ctx, "readback ldr", pixels * 4)?;

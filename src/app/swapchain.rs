@@ -113,8 +113,8 @@ impl Swapchain {
             unsafe { self.loader.destroy_swapchain(old, None) };
         }
         self.swapchain = swapchain;
-        self.images = unsafe { self.loader.get_swapchain_images(swapchain) }
-            .vk("vkGetSwapchainImagesKHR")?;
+        self.images =
+            unsafe { self.loader.get_swapchain_images(swapchain) }.vk("vkGetSwapchainImagesKHR")?;
         for (i, &image) in self.images.iter().enumerate() {
             self.ctx.set_name(image, &format!("swapchain image {i}"));
             let view = unsafe {

@@ -152,8 +152,9 @@ impl FrameSync {
             )
         }
         .vk("vkCreateFence")?;
-        let image_available = unsafe { d.create_semaphore(&vk::SemaphoreCreateInfo::default(), None) }
-            .vk("vkCreateSemaphore")?;
+        let image_available =
+            unsafe { d.create_semaphore(&vk::SemaphoreCreateInfo::default(), None) }
+                .vk("vkCreateSemaphore")?;
         ctx.set_name(cmd, "frame commands");
         ctx.set_name(fence, "frame fence");
         ctx.set_name(image_available, "image available");
@@ -219,14 +220,18 @@ impl ApplicationHandler for ViewerApp {
                     }
                 }
             }
-            WindowEvent::MouseInput { state: s, button: MouseButton::Left, .. } => {
+            WindowEvent::MouseInput {
+                state: s,
+                button: MouseButton::Left,
+                ..
+            } => {
                 state.dragging = s == ElementState::Pressed && !response.consumed;
             }
             WindowEvent::CursorMoved { position, .. } => {
                 if let (true, Some((x, y))) = (state.dragging, state.last_cursor) {
                     state.orbit.yaw -= (position.x - x) as f32 * 0.008;
-                    state.orbit.pitch = (state.orbit.pitch + (position.y - y) as f32 * 0.008)
-                        .clamp(-1.4, 1.4);
+                    state.orbit.pitch =
+                        (state.orbit.pitch + (position.y - y) as f32 * 0.008).clamp(-1.4, 1.4);
                 }
                 state.last_cursor = Some((position.x, position.y));
             }
@@ -235,7 +240,8 @@ impl ApplicationHandler for ViewerApp {
                     MouseScrollDelta::LineDelta(_, y) => y,
                     MouseScrollDelta::PixelDelta(p) => p.y as f32 / 40.0,
                 };
-                state.orbit.distance = (state.orbit.distance * 0.9f32.powf(steps)).clamp(0.05, 50.0);
+                state.orbit.distance =
+                    (state.orbit.distance * 0.9f32.powf(steps)).clamp(0.05, 50.0);
             }
             _ => {}
         }
@@ -253,7 +259,11 @@ impl ViewerState {
         let attributes = Window::default_attributes()
             .with_title(format!("deeplight - {}", options.scene.object_name))
             .with_inner_size(winit::dpi::PhysicalSize::new(options.width, options.height));
-        let window = Arc::new(event_loop.create_window(attributes).context("creating the window")?);
+        let window = Arc::new(
+            event_loop
+                .create_window(attributes)
+                .context("creating the window")?,
+        );
         let display = window.display_handle().context("display handle")?.as_raw();
         let handle = window.window_handle().context("window handle")?.as_raw();
         let ctx = Arc::new(Context::new(Some((display, handle))).context("initialising Vulkan")?);
@@ -268,8 +278,14 @@ impl ViewerState {
                 height: options.height,
             }
         };
-        let renderer = Renderer::new(&ctx, &options.scene, extent.width, extent.height, options.settings)
-            .context("creating the renderer")?;
+        let renderer = Renderer::new(
+            &ctx,
+            &options.scene,
+            extent.width,
+            extent.height,
+            options.settings,
+        )
+        .context("creating the renderer")?;
         let egui_renderer = egui_ash_renderer::Renderer::with_gpu_allocator(
             (*ctx.allocator).clone(),
             ctx.device.clone(),
@@ -330,7 +346,8 @@ impl ViewerState {
         self.frame_ms = self.frame_ms * 0.9 + dt * 1000.0 * 0.1;
         let scene = &options.scene;
         if self.playback.playing {
-            self.playback.time = (self.playback.time + dt * self.playback.speed) % scene.duration().max(1e-6);
+            self.playback.time =
+                (self.playback.time + dt * self.playback.speed) % scene.duration().max(1e-6);
         }
         // Headless-style runs (tests) advance by whole keyframes so the result
         // does not depend on wall-clock speed.
@@ -391,7 +408,7 @@ impl ViewerState {
         let mut orbit = self.orbit;
         let home = Orbit::from_camera(&scene.camera);
         let playback = &mut self.playback;
-        let output = self.egui_ctx.run_ui(raw_input, |ui| {
+        let mut output = self.egui_ctx.run_ui(raw_input, |ui| {
             panel(ui, &ui_state, &mut settings, playback, &mut orbit, home);
         });
         self.orbit = orbit;
@@ -401,17 +418,25 @@ impl ViewerState {
         let primitives = self
             .egui_ctx
             .tessellate(output.shapes, output.pixels_per_point);
-        for (id, deltas) in &output.textures_delta.set {
-            for delta in deltas {
-                self.egui_renderer
-                    .set_texture(self.ctx.queue, self.ctx.command_pool, *id, delta)
-                    .map_err(|e| anyhow::anyhow!("egui texture upload: {e}"))?;
+        let mut textures = std::mem::take(&mut output.textures_delta);
+        let uploaded = (|| {
+            for (id, deltas) in textures.set.drain() {
+                for delta in &deltas {
+                    self.egui_renderer
+                        .set_texture(self.ctx.queue, self.ctx.command_pool, id, delta)
+                        .map_err(|e| anyhow::anyhow!("egui texture upload: {e}"))?;
+                }
             }
-        }
-        self.pending_free.extend(output.textures_delta.free.iter().copied());
+            anyhow::Ok(())
+        })();
+        self.pending_free.extend(textures.free.drain());
+        textures.clear();
+        uploaded?;
 
         let take_screenshot = options.screenshot.is_some()
-            && options.exit_after_frames.is_some_and(|n| frame_index + 1 == n);
+            && options
+                .exit_after_frames
+                .is_some_and(|n| frame_index + 1 == n);
         let extent = self.swapchain.extent;
         if take_screenshot {
             if !self.swapchain.supports_transfer_src {
@@ -436,7 +461,8 @@ impl ViewerState {
                 .vk("vkBeginCommandBuffer")?;
         }
         let camera = self.orbit.camera();
-        self.renderer.record(cmd, scene, self.playback.time, &camera)?;
+        self.renderer
+            .record(cmd, scene, self.playback.time, &camera)?;
 
         // Blit the display image into the swapchain image, then draw egui on top.
         transition(
@@ -569,7 +595,8 @@ impl ViewerState {
         unsafe { d.end_command_buffer(cmd) }.vk("vkEndCommandBuffer")?;
 
         let wait = [self.sync.image_available];
-        let wait_stages = [vk::PipelineStageFlags::TRANSFER | vk::PipelineStageFlags::COLOR_ATTACHMENT_OUTPUT];
+        let wait_stages =
+            [vk::PipelineStageFlags::TRANSFER | vk::PipelineStageFlags::COLOR_ATTACHMENT_OUTPUT];
         let signal = [self.swapchain.render_finished[image_index as usize]];
         let cmds = [cmd];
         let submit = vk::SubmitInfo::default()
@@ -577,25 +604,34 @@ impl ViewerState {
             .wait_dst_stage_mask(&wait_stages)
             .command_buffers(&cmds)
             .signal_semaphores(&signal);
-        unsafe { d.queue_submit(self.ctx.queue, &[submit], self.sync.fence) }.vk("vkQueueSubmit")?;
+        unsafe { d.queue_submit(self.ctx.queue, &[submit], self.sync.fence) }
+            .vk("vkQueueSubmit")?;
         let swapchains = [self.swapchain.swapchain];
         let indices = [image_index];
         let present = vk::PresentInfoKHR::default()
             .wait_semaphores(&signal)
             .swapchains(&swapchains)
             .image_indices(&indices);
-        match unsafe { self.swapchain.loader.queue_present(self.ctx.queue, &present) } {
+        match unsafe {
+            self.swapchain
+                .loader
+                .queue_present(self.ctx.queue, &present)
+        } {
             Ok(false) => {}
             Ok(true) | Err(vk::Result::ERROR_OUT_OF_DATE_KHR) => self.needs_resize = true,
             Err(e) => return Err(e).vk("vkQueuePresentKHR").map_err(Into::into),
         }
 
         if take_screenshot {
-            unsafe { d.wait_for_fences(&[self.sync.fence], true, u64::MAX) }.vk("vkWaitForFences")?;
+            unsafe { d.wait_for_fences(&[self.sync.fence], true, u64::MAX) }
+                .vk("vkWaitForFences")?;
             let path = options.screenshot.as_ref().unwrap();
             let buffer = self.screenshot_buffer.take().unwrap();
             let mut rgba = buffer.read_bytes()?.to_vec();
-            if matches!(self.swapchain.format, vk::Format::B8G8R8A8_UNORM | vk::Format::B8G8R8A8_SRGB) {
+            if matches!(
+                self.swapchain.format,
+                vk::Format::B8G8R8A8_UNORM | vk::Format::B8G8R8A8_SRGB
+            ) {
                 for p in rgba.chunks_exact_mut(4) {
                     p.swap(0, 2);
                 }
@@ -604,6 +640,13 @@ impl ViewerState {
                 .with_context(|| format!("saving the screenshot {}", path.display()))?;
         }
         Ok(true)
+    }
+}
+
+impl Drop for ViewerState {
+    fn drop(&mut self) {
+        // Nothing may be destroyed while the last frame is still executing.
+        self.ctx.wait_idle();
     }
 }
 
@@ -642,51 +685,62 @@ fn panel(
     orbit: &mut Orbit,
     home: Orbit,
 ) {
-    egui::Panel::left("controls").show(ui, |ui| {
-        ui.heading("deeplight");
-        ui.label(format!("{} - {}x{}", s.device, s.extent.width, s.extent.height));
-        ui.label(format!(
-            "frame {:.1} ms ({:.0} fps), {} triangles",
-            s.frame_ms,
-            1000.0 / s.frame_ms.max(1e-3),
-            s.triangles
-        ));
-        ui.separator();
-        ui.label("GPU time per pass");
-        let total: f64 = s.pass_times.iter().map(|p| p.ms).sum();
-        for p in s.pass_times {
-            ui.label(format!("{:<14} {:7.2} ms", p.name, p.ms));
-        }
-        ui.label(format!("{:<14} {:7.2} ms", "total", total));
-        ui.separator();
-        ui.label("Animation");
-        ui.horizontal(|ui| {
-            if ui
-                .button(if playback.playing { "pause" } else { "play" })
-                .clicked()
-            {
-                playback.playing = !playback.playing;
+    // A floating, collapsible window: the scene stays visible behind it.
+    egui::Window::new("deeplight")
+        .default_pos([8.0, 8.0])
+        .default_width(250.0)
+        .frame(egui::Frame::window(&ui.ctx().global_style()).multiply_with_opacity(0.85))
+        .show(ui.ctx(), |ui| {
+            ui.label(format!(
+                "{} - {}x{}",
+                s.device, s.extent.width, s.extent.height
+            ));
+            ui.label(format!(
+                "frame {:.1} ms ({:.0} fps), {} triangles",
+                s.frame_ms,
+                1000.0 / s.frame_ms.max(1e-3),
+                s.triangles
+            ));
+            ui.separator();
+            ui.label("GPU time per pass");
+            let total: f64 = s.pass_times.iter().map(|p| p.ms).sum();
+            for p in s.pass_times {
+                ui.label(format!("{:<14} {:7.2} ms", p.name, p.ms));
             }
-            ui.add(egui::Slider::new(&mut playback.speed, 0.0..=2.0).text("speed"));
-        });
-        let duration = s.duration.max(1e-3);
-        ui.add(
-            egui::Slider::new(&mut playback.time, 0.0..=duration)
-                .text(format!("time (s), {} keyframes", s.frame_count)),
-        );
-        ui.separator();
-        egui::ComboBox::from_label("view")
-            .selected_text(settings.view_mode.label())
-            .show_ui(ui, |ui| {
-                for m in ViewMode::ALL {
-                    ui.selectable_value(&mut settings.view_mode, m, m.label());
+            ui.label(format!("{:<14} {:7.2} ms", "total", total));
+            ui.separator();
+            ui.label("Animation");
+            ui.horizontal(|ui| {
+                if ui
+                    .button(if playback.playing { "pause" } else { "play" })
+                    .clicked()
+                {
+                    playback.playing = !playback.playing;
                 }
+                ui.add(egui::Slider::new(&mut playback.speed, 0.0..=2.0).text("speed"));
             });
-        ui.add(egui::Slider::new(&mut settings.exposure, 0.05..=16.0).logarithmic(true).text("exposure"));
-        ui.separator();
-        ui.label("Camera: drag to orbit, wheel to zoom");
-        if ui.button("reset camera").clicked() {
-            *orbit = home;
-        }
-    });
+            let duration = s.duration.max(1e-3);
+            ui.add(
+                egui::Slider::new(&mut playback.time, 0.0..=duration)
+                    .text(format!("time (s), {} keyframes", s.frame_count)),
+            );
+            ui.separator();
+            egui::ComboBox::from_label("view")
+                .selected_text(settings.view_mode.label())
+                .show_ui(ui, |ui| {
+                    for m in ViewMode::ALL {
+                        ui.selectable_value(&mut settings.view_mode, m, m.label());
+                    }
+                });
+            ui.add(
+                egui::Slider::new(&mut settings.exposure, 0.05..=16.0)
+                    .logarithmic(true)
+                    .text("exposure"),
+            );
+            ui.separator();
+            ui.label("Camera: drag to orbit, wheel to zoom");
+            if ui.button("reset camera").clicked() {
+                *orbit = home;
+            }
+        });
 }

@@ -120,15 +120,14 @@ impl Context {
             // Also catches errors in vkCreateInstance / vkDestroyInstance.
             instance_info = instance_info.push_next(&mut messenger_info);
         }
-        let instance = unsafe { entry.create_instance(&instance_info, None) }.map_err(|e| {
-            match e {
+        let instance =
+            unsafe { entry.create_instance(&instance_info, None) }.map_err(|e| match e {
                 vk::Result::ERROR_INCOMPATIBLE_DRIVER => GpuError::NoDriver(format!("{e}")),
                 other => GpuError::Vk {
                     call: "vkCreateInstance",
                     result: other,
                 },
-            }
-        })?;
+            })?;
 
         let debug_utils = if validation && debug_utils_available {
             let loader = ash::ext::debug_utils::Instance::new(&entry, &instance);
@@ -175,8 +174,9 @@ impl Context {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
 
-        let device_exts = unsafe { instance.enumerate_device_extension_properties(physical_device) }
-            .vk("vkEnumerateDeviceExtensionProperties")?;
+        let device_exts =
+            unsafe { instance.enumerate_device_extension_properties(physical_device) }
+                .vk("vkEnumerateDeviceExtensionProperties")?;
         let device_has = |name: &CStr| {
             device_exts
                 .iter()
@@ -247,8 +247,8 @@ impl Context {
         }
         .vk("vkCreateCommandPool")?;
 
-        let debug_device = debug_utils_available
-            .then(|| ash::ext::debug_utils::Device::new(&instance, &device));
+        let debug_device =
+            debug_utils_available.then(|| ash::ext::debug_utils::Device::new(&instance, &device));
 
         Ok(Context {
             entry,
@@ -321,9 +321,13 @@ fn choose_device(
     let devices = unsafe { instance.enumerate_physical_devices() }
         .map_err(|e| GpuError::NoDriver(format!("vkEnumeratePhysicalDevices: {e}")))?;
     if devices.is_empty() {
-        return Err(GpuError::NoDriver("the loader found no physical device".into()));
+        return Err(GpuError::NoDriver(
+            "the loader found no physical device".into(),
+        ));
     }
-    let wanted = std::env::var("DEEPLIGHT_DEVICE").ok().filter(|s| !s.is_empty());
+    let wanted = std::env::var("DEEPLIGHT_DEVICE")
+        .ok()
+        .filter(|s| !s.is_empty());
     let mut candidates = Vec::new();
     let mut rejected = Vec::new();
     for &pd in &devices {
@@ -336,7 +340,11 @@ fn choose_device(
             || (vk::api_version_major(props.api_version) == 1
                 && vk::api_version_minor(props.api_version) < 3)
         {
-            rejected.push(format!("{name}: Vulkan {}.{} < 1.3", vk::api_version_major(props.api_version), vk::api_version_minor(props.api_version)));
+            rejected.push(format!(
+                "{name}: Vulkan {}.{} < 1.3",
+                vk::api_version_major(props.api_version),
+                vk::api_version_minor(props.api_version)
+            ));
             continue;
         }
         let families = unsafe { instance.get_physical_device_queue_family_properties(pd) };
@@ -352,7 +360,9 @@ fn choose_device(
             flags_ok && present_ok
         });
         let Some(family) = family else {
-            rejected.push(format!("{name}: no graphics+compute queue that can present"));
+            rejected.push(format!(
+                "{name}: no graphics+compute queue that can present"
+            ));
             continue;
         };
         let rank = match props.device_type {
@@ -373,7 +383,11 @@ fn choose_device(
             .ok_or_else(|| {
                 GpuError::NoDevice(format!(
                     "DEEPLIGHT_DEVICE={wanted:?} matches none of the usable devices [{}]",
-                    candidates.iter().map(|c| c.1.as_str()).collect::<Vec<_>>().join(", ")
+                    candidates
+                        .iter()
+                        .map(|c| c.1.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 ))
             });
     }

@@ -28,7 +28,9 @@ pub(crate) unsafe extern "system" fn messenger_callback(
     let message = if data.is_null() || (*data).p_message.is_null() {
         "(no message)".to_string()
     } else {
-        CStr::from_ptr((*data).p_message).to_string_lossy().into_owned()
+        CStr::from_ptr((*data).p_message)
+            .to_string_lossy()
+            .into_owned()
     };
     if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) {
         ERRORS.fetch_add(1, Ordering::SeqCst);

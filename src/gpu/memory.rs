@@ -100,7 +100,13 @@ impl Buffer {
         data: &[T],
     ) -> GpuResult<Buffer> {
         let bytes: &[u8] = bytemuck::cast_slice(data);
-        let mut b = Buffer::new(ctx, name, bytes.len() as u64, usage, MemoryLocation::CpuToGpu)?;
+        let mut b = Buffer::new(
+            ctx,
+            name,
+            bytes.len() as u64,
+            usage,
+            MemoryLocation::CpuToGpu,
+        )?;
         b.write(0, data)?;
         Ok(b)
     }
@@ -207,14 +213,14 @@ impl Image {
             .initial_layout(vk::ImageLayout::UNDEFINED);
         let image = unsafe { device.create_image(&info, None) }.vk("vkCreateImage")?;
         let requirements = unsafe { device.get_image_memory_requirements(image) };
-        let allocation = match allocate(ctx, desc.name, requirements, MemoryLocation::GpuOnly, false)
-        {
-            Ok(a) => a,
-            Err(e) => {
-                unsafe { device.destroy_image(image, None) };
-                return Err(e);
-            }
-        };
+        let allocation =
+            match allocate(ctx, desc.name, requirements, MemoryLocation::GpuOnly, false) {
+                Ok(a) => a,
+                Err(e) => {
+                    unsafe { device.destroy_image(image, None) };
+                    return Err(e);
+                }
+            };
         unsafe { device.bind_image_memory(image, allocation.memory(), allocation.offset()) }
             .vk("vkBindImageMemory")?;
         ctx.set_name(image, desc.name);

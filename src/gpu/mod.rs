@@ -42,7 +42,10 @@ pub enum GpuError {
     )]
     NoValidationLayer,
     #[error("Vulkan call {call} failed: {result}")]
-    Vk { call: &'static str, result: vk::Result },
+    Vk {
+        call: &'static str,
+        result: vk::Result,
+    },
     #[error("GPU allocation '{name}' ({size} bytes) failed: {source}")]
     Alloc {
         name: String,

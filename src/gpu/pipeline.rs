@@ -358,12 +358,14 @@ impl GraphicsPipeline {
         let attributes: Vec<vk::VertexInputAttributeDescription> = desc
             .attributes
             .iter()
-            .map(|&(location, format, offset)| vk::VertexInputAttributeDescription {
-                location,
-                binding: 0,
-                format,
-                offset,
-            })
+            .map(
+                |&(location, format, offset)| vk::VertexInputAttributeDescription {
+                    location,
+                    binding: 0,
+                    format,
+                    offset,
+                },
+            )
             .collect();
         let vertex_input = vk::PipelineVertexInputStateCreateInfo::default()
             .vertex_binding_descriptions(&bindings)

@@ -80,7 +80,8 @@ impl CompositePass {
             .storage_image(5, hdr.view)
             .storage_image(6, ldr.view)
             .write(ctx, set);
-        let pipeline = ComputePipeline::new(ctx, Self::NAME, shaders::COMPOSITE_COMP, &[sets.layout], 0)?;
+        let pipeline =
+            ComputePipeline::new(ctx, Self::NAME, shaders::COMPOSITE_COMP, &[sets.layout], 0)?;
         Ok(CompositePass {
             ctx: ctx.clone(),
             pipeline,

@@ -228,4 +228,3 @@ fn clip_range(camera: &Camera, bounds: (glam::Vec3, glam::Vec3)) -> (f32, f32) {
     let near = (far * 1e-4).max(1e-3);
     (near, far)
 }
-

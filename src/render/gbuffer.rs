@@ -159,9 +159,7 @@ impl GBufferPass {
         transition(d, cmd, &to_attachment);
 
         let clear = vk::ClearValue {
-            color: vk::ClearColorValue {
-                float32: [0.0; 4],
-            },
+            color: vk::ClearColorValue { float32: [0.0; 4] },
         };
         let colors: Vec<vk::RenderingAttachmentInfo> = self
             .targets
@@ -211,7 +209,11 @@ impl GBufferPass {
             );
             geometry.bind(cmd);
             for (albedo, id, draw) in [
-                (object_albedo, ID_OBJECT, SceneGeometry::draw_object as fn(&SceneGeometry, _)),
+                (
+                    object_albedo,
+                    ID_OBJECT,
+                    SceneGeometry::draw_object as fn(&SceneGeometry, _),
+                ),
                 (ground_albedo, ID_GROUND, SceneGeometry::draw_ground),
             ] {
                 let constants = DrawConstants {
@@ -243,8 +245,7 @@ impl GBufferPass {
                 src_access: vk::AccessFlags2::COLOR_ATTACHMENT_WRITE,
                 dst_stage: vk::PipelineStageFlags2::COMPUTE_SHADER
                     | vk::PipelineStageFlags2::TRANSFER,
-                dst_access: vk::AccessFlags2::SHADER_STORAGE_READ
-                    | vk::AccessFlags2::TRANSFER_READ,
+                dst_access: vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::TRANSFER_READ,
             })
             .collect();
         transition(d, cmd, &to_general);

@@ -28,16 +28,15 @@ pub fn raster_lights(scene: &Scene) -> Vec<RasterLight> {
             position: *position,
             intensity: *intensity,
         }],
-        light @ Light::EnvMap { .. } => median_cut(
-            |d| light.environment_radiance(d),
-            ENV_DIRECTIONAL_LIGHTS,
-        )
-        .into_iter()
-        .map(|(direction, irradiance)| RasterLight::Directional {
-            direction,
-            irradiance,
-        })
-        .collect(),
+        light @ Light::EnvMap { .. } => {
+            median_cut(|d| light.environment_radiance(d), ENV_DIRECTIONAL_LIGHTS)
+                .into_iter()
+                .map(|(direction, irradiance)| RasterLight::Directional {
+                    direction,
+                    irradiance,
+                })
+                .collect()
+        }
     }
 }
 
@@ -57,7 +56,11 @@ pub fn median_cut(radiance: impl Fn(Vec3) -> Vec3, count: usize) -> Vec<(Vec3, V
         let theta = (r as f32 + 0.5) * d_theta;
         for c in 0..CUT_COLS {
             let phi = (c as f32 + 0.5) * d_phi;
-            let dir = Vec3::new(theta.sin() * phi.sin(), theta.cos(), -theta.sin() * phi.cos());
+            let dir = Vec3::new(
+                theta.sin() * phi.sin(),
+                theta.cos(),
+                -theta.sin() * phi.cos(),
+            );
             let solid_angle = theta.sin() * d_theta * d_phi;
             let l = radiance(dir).max(Vec3::ZERO);
             let power = l * solid_angle;
@@ -130,10 +133,7 @@ pub fn median_cut(radiance: impl Fn(Vec3) -> Vec3, count: usize) -> Vec<(Vec3, V
 
 /// World -> clip transforms of the shadow-map layers of `lights`, and the
 /// (first layer, layer count) of each light.
-pub fn shadow_views(
-    lights: &[RasterLight],
-    bounds: (Vec3, Vec3),
-) -> (Vec<Mat4>, Vec<(u32, u32)>) {
+pub fn shadow_views(lights: &[RasterLight], bounds: (Vec3, Vec3)) -> (Vec<Mat4>, Vec<(u32, u32)>) {
     let (lo, hi) = bounds;
     let center = (lo + hi) * 0.5;
     let radius = ((hi - lo).length() * 0.5).max(1e-3);
@@ -159,7 +159,12 @@ pub fn shadow_views(
                     * 1.05
                     + 0.1;
                 // A little wider than 90 degrees so PCF taps at a face edge stay inside.
-                let proj = glam::camera::rh::proj::vulkan::perspective(2.0 * 1.05f32.atan(), 1.0, 0.01, far);
+                let proj = glam::camera::rh::proj::vulkan::perspective(
+                    2.0 * 1.05f32.atan(),
+                    1.0,
+                    0.01,
+                    far,
+                );
                 let faces = [
                     (Vec3::X, Vec3::Y),
                     (Vec3::NEG_X, Vec3::Y),
@@ -169,15 +174,27 @@ pub fn shadow_views(
                     (Vec3::NEG_Z, Vec3::Y),
                 ];
                 for (axis, up) in faces {
-                    views.push(proj * glam::camera::rh::view::look_at_mat4(position, position + axis, up));
+                    views.push(
+                        proj * glam::camera::rh::view::look_at_mat4(position, position + axis, up),
+                    );
                 }
             }
             RasterLight::Directional { direction, .. } => {
-                let up = if direction.y.abs() > 0.99 { Vec3::Z } else { Vec3::Y };
+                let up = if direction.y.abs() > 0.99 {
+                    Vec3::Z
+                } else {
+                    Vec3::Y
+                };
                 let eye = center + direction * (2.0 * radius);
                 let view = glam::camera::rh::view::look_at_mat4(eye, center, up);
-                let proj =
-                    glam::camera::rh::proj::vulkan::orthographic(-radius, radius, -radius, radius, 0.0, 4.0 * radius);
+                let proj = glam::camera::rh::proj::vulkan::orthographic(
+                    -radius,
+                    radius,
+                    -radius,
+                    radius,
+                    0.0,
+                    4.0 * radius,
+                );
                 views.push(proj * view);
             }
         }
@@ -202,7 +219,10 @@ mod tests {
         // Irradiance on an up-facing unoccluded surface: pi L.
         let up: f32 = lights.iter().map(|(d, e)| e.x * d.y.max(0.0)).sum();
         let expected_up = std::f32::consts::PI * 2.0;
-        assert!((up - expected_up).abs() < 0.1 * expected_up, "{up} vs {expected_up}");
+        assert!(
+            (up - expected_up).abs() < 0.1 * expected_up,
+            "{up} vs {expected_up}"
+        );
     }
 
     #[test]
@@ -234,12 +254,22 @@ mod tests {
         let (views, ranges) = shadow_views(&[light], (Vec3::splat(-2.0), Vec3::splat(2.0)));
         assert_eq!(ranges, vec![(0, 6)]);
         // A point seen along each face's axis lands inside that face's frustum.
-        let faces = [Vec3::X, Vec3::NEG_X, Vec3::Y, Vec3::NEG_Y, Vec3::Z, Vec3::NEG_Z];
+        let faces = [
+            Vec3::X,
+            Vec3::NEG_X,
+            Vec3::Y,
+            Vec3::NEG_Y,
+            Vec3::Z,
+            Vec3::NEG_Z,
+        ];
         for (i, axis) in faces.iter().enumerate() {
             let p = Vec3::new(0.5, 2.0, 0.5) + *axis + axis.any_orthonormal_vector() * 0.99;
             let clip = views[i] * p.extend(1.0);
             let ndc = clip.truncate() / clip.w;
-            assert!(clip.w > 0.0 && ndc.x.abs() <= 1.0 && ndc.y.abs() <= 1.0, "face {i}: {ndc}");
+            assert!(
+                clip.w > 0.0 && ndc.x.abs() <= 1.0 && ndc.y.abs() <= 1.0,
+                "face {i}: {ndc}"
+            );
             assert!((0.0..=1.0).contains(&ndc.z));
         }
     }

@@ -49,8 +49,7 @@ impl ShadowMapPass {
                 width: resolution,
                 height: resolution,
                 format: SHADOW_FORMAT,
-                usage: vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT
-                    | vk::ImageUsageFlags::SAMPLED,
+                usage: vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT | vk::ImageUsageFlags::SAMPLED,
                 layers: layers.max(2),
             },
         )?;
@@ -124,7 +123,11 @@ impl ShadowMapPass {
                 // Unused layers are only cleared.
                 if let Some(view) = views.get(layer) {
                     set_viewport(d, cmd, extent);
-                    d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::GRAPHICS, self.pipeline.pipeline);
+                    d.cmd_bind_pipeline(
+                        cmd,
+                        vk::PipelineBindPoint::GRAPHICS,
+                        self.pipeline.pipeline,
+                    );
                     d.cmd_push_constants(
                         cmd,
                         self.pipeline.layout,

@@ -39,7 +39,9 @@ pub fn keyframe_files(folder: &Path) -> Result<Vec<PathBuf>, SceneError> {
         if num.is_empty() || !num.bytes().all(|b| b.is_ascii_digit()) {
             continue;
         }
-        let Ok(k) = num.parse::<usize>() else { continue };
+        let Ok(k) = num.parse::<usize>() else {
+            continue;
+        };
         found.push((k, name.to_string()));
     }
     if found.is_empty() {
@@ -53,7 +55,10 @@ pub fn keyframe_files(folder: &Path) -> Result<Vec<PathBuf>, SceneError> {
         if w[0].0 == w[1].0 {
             return Err(SceneError::animation(
                 folder,
-                format!("keyframe {} appears twice ({} and {})", w[0].0, w[0].1, w[1].1),
+                format!(
+                    "keyframe {} appears twice ({} and {})",
+                    w[0].0, w[0].1, w[1].1
+                ),
             ));
         }
     }
@@ -69,7 +74,10 @@ pub fn keyframe_files(folder: &Path) -> Result<Vec<PathBuf>, SceneError> {
             ));
         }
     }
-    Ok(found.into_iter().map(|(_, name)| folder.join(name)).collect())
+    Ok(found
+        .into_iter()
+        .map(|(_, name)| folder.join(name))
+        .collect())
 }
 
 /// Load every keyframe of an animation folder and check that they share one
@@ -77,7 +85,8 @@ pub fn keyframe_files(folder: &Path) -> Result<Vec<PathBuf>, SceneError> {
 pub fn load_keyframes(folder: &Path) -> Result<Keyframes, SceneError> {
     let files = keyframe_files(folder)?;
     let first = load_obj(&files[0])?;
-    let rest: Vec<Result<ObjMesh, SceneError>> = files[1..].par_iter().map(|f| load_obj(f)).collect();
+    let rest: Vec<Result<ObjMesh, SceneError>> =
+        files[1..].par_iter().map(|f| load_obj(f)).collect();
     let mut frames = Vec::with_capacity(files.len());
     let ObjMesh {
         positions,
@@ -182,7 +191,7 @@ pub fn vertex_normals(positions: &[Vec3], indices: &[u32]) -> Vec<Vec3> {
 /// Times within a relative 1e-6 of a keyframe snap onto it (frac = 0), so
 /// `t = k / fps` gives keyframe k exactly despite rounding.
 pub fn keyframe_at(t: f32, fps: f32, n: usize) -> (usize, usize, f32) {
-    if n <= 1 || !t.is_finite() || !(fps > 0.0) {
+    if n <= 1 || !t.is_finite() || !fps.is_finite() || fps <= 0.0 {
         return (0, 0, 0.0);
     }
     let s = f64::from(t) * f64::from(fps);
@@ -229,7 +238,9 @@ mod tests {
         assert!((n[0] - Vec3::Y).length() < 1e-6, "{:?}", n[0]);
         assert_eq!(n[3], Vec3::Y); // only a degenerate triangle: fallback
         assert_eq!(n[4], Vec3::Y);
-        assert!(n.iter().all(|v| v.is_finite() && (v.length() - 1.0).abs() < 1e-6));
+        assert!(n
+            .iter()
+            .all(|v| v.is_finite() && (v.length() - 1.0).abs() < 1e-6));
     }
 
     #[test]

@@ -208,15 +208,21 @@ fn load_exr(path: &Path) -> Result<EnvMap, SceneError> {
         Ok(Err(e)) => {
             let msg = match e {
                 exr::error::Error::NotSupported(m) => format!("unsupported EXR: {m}"),
-                exr::error::Error::Invalid(m) => {
-                    format!("corrupt or truncated EXR, or no R, G, B channels: {m}")
+                exr::error::Error::Invalid(m) if m.contains("no layer") => {
+                    "EXR has no layer with R, G and B channels (an env map needs RGB)".to_string()
                 }
+                exr::error::Error::Invalid(m) => format!("corrupt or truncated EXR: {m}"),
                 exr::error::Error::Io(io) => format!("cannot read EXR: {io}"),
                 other => format!("cannot read EXR: {other}"),
             };
             return Err(SceneError::envmap(path, msg));
         }
-        Err(_) => return Err(SceneError::envmap(path, "cannot read EXR: the decoder panicked")),
+        Err(_) => {
+            return Err(SceneError::envmap(
+                path,
+                "cannot read EXR: the decoder panicked",
+            ))
+        }
     };
     let size = image.layer_data.size;
     let (_, texels) = image.layer_data.channel_data.pixels;
@@ -260,7 +266,10 @@ mod tests {
         ];
         for (d, u, v) in cases {
             let (uu, vv) = EnvMap::uv_of_direction(d);
-            assert!((uu - u).abs() < 1e-6 && (vv - v).abs() < 1e-6, "{d}: {uu} {vv}");
+            assert!(
+                (uu - u).abs() < 1e-6 && (vv - v).abs() < 1e-6,
+                "{d}: {uu} {vv}"
+            );
         }
         assert!(EnvMap::uv_of_direction(Vec3::Y).1.abs() < 1e-6);
         assert!((EnvMap::uv_of_direction(Vec3::NEG_Y).1 - 1.0).abs() < 1e-6);
@@ -268,6 +277,29 @@ mod tests {
             let (uu, vv) = EnvMap::uv_of_direction(EnvMap::direction_of_uv(u, v));
             assert!((uu - u).abs() < 1e-5 && (vv - v).abs() < 1e-5);
         }
+    }
+
+    #[test]
+    fn exr_without_rgb_is_an_error() {
+        use exr::prelude::*;
+        let dir = std::env::temp_dir().join(format!("deeplight-envmap-y-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("luminance.exr");
+        let pixels = SpecificChannels::build()
+            .with_channel("Y")
+            .with_pixel_fn(|_| (0.5_f32,));
+        Image::from_channels((8, 4), pixels)
+            .write()
+            .to_file(&path)
+            .unwrap();
+        let e = EnvMap::load(&path).unwrap_err().to_string();
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(
+            e.ends_with(
+                "luminance.exr: EXR has no layer with R, G and B channels (an env map needs RGB)"
+            ),
+            "{e}"
+        );
     }
 
     #[test]

@@ -150,13 +150,17 @@ mod tests {
             message: one_line("first\nsecond"),
         };
         assert_eq!(e.to_string(), "scenes/x.toml:3:1: first; second");
-        let e = SceneError::obj(Path::new("a.obj"), Some(7), "bad").within(Path::new("s.toml"), "object.mesh");
+        let e = SceneError::obj(Path::new("a.obj"), Some(7), "bad")
+            .within(Path::new("s.toml"), "object.mesh");
         assert_eq!(e.to_string(), "s.toml: object.mesh: a.obj:7: bad");
         let e = SceneError::NotFound {
             scene: PathBuf::from("s.toml"),
             key: "object.mesh".into(),
             missing: PathBuf::from("/abs/b.obj"),
         };
-        assert_eq!(e.to_string(), "s.toml: object.mesh: file not found: /abs/b.obj");
+        assert_eq!(
+            e.to_string(),
+            "s.toml: object.mesh: file not found: /abs/b.obj"
+        );
     }
 }

@@ -44,7 +44,11 @@ fn check(mesh: &TriMesh, name: &str, path: &Path) -> Result<(), SceneError> {
             mesh.normals.len()
         )));
     }
-    if let Some(&i) = mesh.indices.iter().find(|&&i| i as usize >= mesh.positions.len()) {
+    if let Some(&i) = mesh
+        .indices
+        .iter()
+        .find(|&&i| i as usize >= mesh.positions.len())
+    {
         return Err(io(format!("cannot export: {name} index {i} out of range")));
     }
     Ok(())
@@ -86,7 +90,9 @@ pub fn write_obj(geometry: &FrameGeometry, path: &Path) -> Result<(), SceneError
     if let Err(e) = result {
         let _ = std::fs::remove_file(&tmp);
         let message = match e.kind() {
-            std::io::ErrorKind::NotFound => format!("cannot write: folder {} does not exist", dir.display()),
+            std::io::ErrorKind::NotFound => {
+                format!("cannot write: folder {} does not exist", dir.display())
+            }
             _ => format!("cannot write: {}", super::error::one_line(e.to_string())),
         };
         return Err(SceneError::Io {

@@ -233,7 +233,9 @@ impl Ctx<'_> {
 }
 
 fn line_start(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].rfind('\n').map_or(0, |i| i + 1)
+    text[..offset.min(text.len())]
+        .rfind('\n')
+        .map_or(0, |i| i + 1)
 }
 
 fn join_key(table: &str, key: &str) -> String {
@@ -305,7 +307,10 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<SceneDesc, SceneError> {
         if x.is_finite() && x > 0.0 {
             Ok(x)
         } else {
-            Err(cx.err(Some(v.span()), format!("{key} must be a finite number > 0 (got {x})")))
+            Err(cx.err(
+                Some(v.span()),
+                format!("{key} must be a finite number > 0 (got {x})"),
+            ))
         }
     };
     let unit_rgb = |v: &Spanned<[f32; 3]>, key: &str| -> Result<Vec3, SceneError> {
@@ -315,7 +320,10 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<SceneDesc, SceneError> {
         } else {
             Err(cx.err(
                 Some(v.span()),
-                format!("{key} must be 3 numbers in [0, 1] (linear RGB; got {})", fmt3(a)),
+                format!(
+                    "{key} must be 3 numbers in [0, 1] (linear RGB; got {})",
+                    fmt3(a)
+                ),
             ))
         }
     };
@@ -333,7 +341,10 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<SceneDesc, SceneError> {
         if a.iter().all(|x| x.is_finite()) {
             Ok(Vec3::from_array(a))
         } else {
-            Err(cx.err(Some(span), format!("{key} must be 3 finite numbers (got {})", fmt3(a))))
+            Err(cx.err(
+                Some(span),
+                format!("{key} must be 3 finite numbers (got {})", fmt3(a)),
+            ))
         }
     };
 
@@ -383,8 +394,16 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<SceneDesc, SceneError> {
         None => None,
         Some(m) => {
             let m = m.get_ref();
-            let sigma_a = nonneg_rgb(*m.sigma_a.get_ref(), m.sigma_a.span(), "object.medium.sigma_a")?;
-            let sigma_s = nonneg_rgb(*m.sigma_s.get_ref(), m.sigma_s.span(), "object.medium.sigma_s")?;
+            let sigma_a = nonneg_rgb(
+                *m.sigma_a.get_ref(),
+                m.sigma_a.span(),
+                "object.medium.sigma_a",
+            )?;
+            let sigma_s = nonneg_rgb(
+                *m.sigma_s.get_ref(),
+                m.sigma_s.span(),
+                "object.medium.sigma_s",
+            )?;
             let ior = *m.ior.get_ref();
             if !(ior.is_finite() && (1.0..=3.0).contains(&ior)) {
                 return Err(cx.err(
@@ -392,7 +411,11 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<SceneDesc, SceneError> {
                     format!("object.medium.ior must be in [1, 3] (got {ior})"),
                 ));
             }
-            Some(Medium { sigma_a, sigma_s, ior })
+            Some(Medium {
+                sigma_a,
+                sigma_s,
+                ior,
+            })
         }
     };
 
@@ -423,7 +446,10 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<SceneDesc, SceneError> {
             rotation_deg,
         } => {
             if p.trim().is_empty() {
-                return Err(cx.err(Some(light_span), "light.path is empty: give a .exr or .hdr file"));
+                return Err(cx.err(
+                    Some(light_span),
+                    "light.path is empty: give a .exr or .hdr file",
+                ));
             }
             let scale = scale.unwrap_or(1.0);
             if !(scale.is_finite() && scale >= 0.0) {
@@ -449,13 +475,19 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<SceneDesc, SceneError> {
 
     // [camera]
     let cam = file.camera.get_ref();
-    let position = finite3(*cam.position.get_ref(), cam.position.span(), "camera.position")?;
+    let position = finite3(
+        *cam.position.get_ref(),
+        cam.position.span(),
+        "camera.position",
+    )?;
     let target = finite3(*cam.target.get_ref(), cam.target.span(), "camera.target")?;
     let fov = *cam.fov_y_deg.get_ref();
     if !(fov.is_finite() && fov > 0.0 && fov < 180.0) {
         return Err(cx.err(
             Some(cam.fov_y_deg.span()),
-            format!("camera.fov_y_deg must be in (0, 180) degrees (vertical field of view; got {fov})"),
+            format!(
+                "camera.fov_y_deg must be in (0, 180) degrees (vertical field of view; got {fov})"
+            ),
         ));
     }
     let to_target = target - position;
@@ -514,7 +546,9 @@ fov_y_deg = 40.0
 "#;
 
     fn err(text: &str) -> String {
-        parse_scene(text, Path::new("s/x.toml")).unwrap_err().to_string()
+        parse_scene(text, Path::new("s/x.toml"))
+            .unwrap_err()
+            .to_string()
     }
 
     #[test]
@@ -533,19 +567,37 @@ fov_y_deg = 40.0
             "s/x.toml:4:1: unknown key 'albdo' in [object] (expected one of: mesh, animation, fps, albedo, medium)"
         );
         let e = err(&GOOD.replace("ao_radius", "ao_radiu"));
-        assert!(e.starts_with("s/x.toml:1:1: unknown key 'ao_radiu' at the top level"), "{e}");
+        assert!(
+            e.starts_with("s/x.toml:1:1: unknown key 'ao_radiu' at the top level"),
+            "{e}"
+        );
         let e = err(&GOOD.replace("[ground]", "[grund]"));
-        assert!(e.starts_with("s/x.toml:9:2: unknown key 'grund' at the top level"), "{e}");
+        assert!(
+            e.starts_with("s/x.toml:9:2: unknown key 'grund' at the top level"),
+            "{e}"
+        );
         let e = err(&GOOD.replace("kind = \"point\"", "kind = \"point\"\npath = \"a.exr\""));
-        assert!(e.contains("unknown key 'path' in [light] (expected one of: position, intensity)"), "{e}");
+        assert!(
+            e.contains("unknown key 'path' in [light] (expected one of: position, intensity)"),
+            "{e}"
+        );
         let e = err(&GOOD.replace("kind = \"point\"", "kind = \"spot\""));
-        assert!(e.contains("unknown value 'spot' for light.kind (expected one of: point, envmap)"), "{e}");
+        assert!(
+            e.contains("unknown value 'spot' for light.kind (expected one of: point, envmap)"),
+            "{e}"
+        );
         let e = err(&GOOD.replace("size = 4.0", "size = \"big\""));
-        assert!(e.starts_with("s/x.toml:10:8: ground.size: invalid type"), "{e}");
+        assert!(
+            e.starts_with("s/x.toml:10:8: ground.size: invalid type"),
+            "{e}"
+        );
         let e = err(&GOOD.replace("size = 4.0\n", ""));
         assert!(e.contains("missing key 'size' in [ground]"), "{e}");
         let e = err(&GOOD.replace("fov_y_deg = 40.0", "fov_y_deg = 180"));
-        assert!(e.starts_with("s/x.toml:19:13: camera.fov_y_deg must be in (0, 180)"), "{e}");
+        assert!(
+            e.starts_with("s/x.toml:19:13: camera.fov_y_deg must be in (0, 180)"),
+            "{e}"
+        );
         let e = err(&GOOD.replace("ior = 1.3", "ior = nan"));
         assert!(e.contains("object.medium.ior must be in [1, 3]"), "{e}");
         let e = err(&GOOD.replace("target = [0.0, 0.4, 0.0]", "target = [0.0, 3.0, 2.2]"));

@@ -196,7 +196,8 @@ impl Scene {
                 if !p.is_dir() {
                     return Err(not_found("object.animation", p));
                 }
-                let k = animation::load_keyframes(p).map_err(|e| e.within(path, "object.animation"))?;
+                let k =
+                    animation::load_keyframes(p).map_err(|e| e.within(path, "object.animation"))?;
                 let name = p
                     .file_name()
                     .map(|s| s.to_string_lossy().into_owned())
@@ -204,13 +205,12 @@ impl Scene {
                 ("object.animation", name, k.frames, k.indices)
             }
         };
-        let (scale, translation) = animation::normalisation(&frames[0]).ok_or_else(|| {
-            SceneError::Scene {
+        let (scale, translation) =
+            animation::normalisation(&frames[0]).ok_or_else(|| SceneError::Scene {
                 path: path.to_path_buf(),
                 pos: None,
                 message: format!("{key}: the mesh has zero size (all vertices coincide)"),
-            }
-        })?;
+            })?;
         let keyframes: Vec<Vec<Vec3>> = frames
             .into_iter()
             .map(|f| f.into_iter().map(|p| p * scale + translation).collect())
@@ -262,7 +262,10 @@ impl Scene {
     pub fn default_path() -> PathBuf {
         match std::env::var_os("DEEPLIGHT_ASSETS") {
             Some(dir) if !dir.is_empty() => PathBuf::from(dir).join("scenes").join("default.toml"),
-            _ => PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/default.toml")),
+            _ => PathBuf::from(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/assets/scenes/default.toml"
+            )),
         }
     }
 

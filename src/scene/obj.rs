@@ -48,13 +48,10 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<ObjMesh, SceneError> {
         triangulate: true,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
     let result = std::panic::catch_unwind(|| {
         let mut reader = Cursor::new(clean.text.as_bytes());
-        tobj::load_obj_buf(&mut reader, &opts, |_| {
-            Err(tobj::LoadError::OpenFileFailed)
-        })
+        tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
     });
     let models = match result {
         Ok(Ok((models, _materials))) => models,
@@ -74,7 +71,11 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<ObjMesh, SceneError> {
         let mesh = &model.mesh;
         let base = positions.len();
         if mesh.positions.len() % 3 != 0 || mesh.indices.len() % 3 != 0 {
-            return Err(SceneError::obj(path, None, "malformed OBJ: incomplete vertex or triangle"));
+            return Err(SceneError::obj(
+                path,
+                None,
+                "malformed OBJ: incomplete vertex or triangle",
+            ));
         }
         positions.extend(
             mesh.positions
@@ -84,7 +85,11 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<ObjMesh, SceneError> {
         let count = mesh.positions.len() / 3;
         for &i in &mesh.indices {
             if i as usize >= count {
-                return Err(SceneError::obj(path, None, "face vertex index out of range"));
+                return Err(SceneError::obj(
+                    path,
+                    None,
+                    "face vertex index out of range",
+                ));
             }
             let global = base + i as usize;
             let global = u32::try_from(global)
@@ -100,7 +105,11 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<ObjMesh, SceneError> {
         ));
     }
     if let Some(p) = positions.iter().find(|p| !p.is_finite()) {
-        return Err(SceneError::obj(path, None, format!("non-finite vertex position {p}")));
+        return Err(SceneError::obj(
+            path,
+            None,
+            format!("non-finite vertex position {p}"),
+        ));
     }
     Ok(ObjMesh {
         positions,
@@ -158,7 +167,9 @@ fn prepass(bytes: &[u8], path: &Path) -> Result<Clean, SceneError> {
                                 "non-finite vertex coordinate '{c}' (NaN/Inf or beyond f32 range)"
                             )))
                         }
-                        Err(_) => return Err(err(format!("vertex coordinate '{c}' is not a number"))),
+                        Err(_) => {
+                            return Err(err(format!("vertex coordinate '{c}' is not a number")))
+                        }
                     }
                 }
                 out.push_str("v ");
@@ -189,6 +200,11 @@ fn prepass(bytes: &[u8], path: &Path) -> Result<Clean, SceneError> {
                             continue;
                         }
                         let (count, what) = counts[slot];
+                        if slot > 0 && count == 0 {
+                            // Like tobj: texture/normal references are ignored
+                            // when the file defines none (we ignore them anyway).
+                            continue;
+                        }
                         let x: i64 = part
                             .parse()
                             .map_err(|_| err(format!("malformed face vertex '{r}'")))?;
@@ -235,18 +251,28 @@ mod tests {
 
     #[test]
     fn quad_is_triangulated_and_groups_share_vertices() {
-        let m = parse("o a\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\ng b\nf 1/1/1 3 -1\n").unwrap();
+        let m = parse("o a\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\ng b\nvt 0 0\nvn 0 0 1\nf 1/1/1 3 -1 2//1\n")
+            .unwrap();
         assert_eq!(m.positions.len(), 4);
-        assert_eq!(m.indices.len(), 9);
+        assert_eq!(m.indices.len(), 12);
         assert_eq!(m.file_vertex_count, 4);
+        // texture/normal references to nothing are ignored when the file has none
+        assert!(parse("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/1/1 2/2/2 3/3/3\n").is_ok());
     }
 
     #[test]
     fn zero_and_negative_out_of_range_indices_are_errors() {
-        for f in ["f 0 1 2", "f 1 2 4", "f -4 1 2", "f 1/0 2 3", "f 1//9 2 3", "f 1/2/3/4 2 3"] {
-            let text = format!("v 0 0 0\nv 1 0 0\nv 0 1 0\n{f}\n");
+        for f in [
+            "f 0 1 2",
+            "f 1 2 4",
+            "f -4 1 2",
+            "f 1/0 2 3",
+            "f 1//9 2 3",
+            "f 1/2/3/4 2 3",
+        ] {
+            let text = format!("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\n{f}\n");
             let e = parse(&text).unwrap_err().to_string();
-            assert!(e.starts_with("t.obj:4: "), "{f}: {e}");
+            assert!(e.starts_with("t.obj:6: "), "{f}: {e}");
         }
     }
 
@@ -269,7 +295,10 @@ mod tests {
     #[test]
     fn garbage_is_an_error() {
         let e = parse_obj(&[0xff, 0xfe, 0x00, 0x13, 0x37], Path::new("g.obj")).unwrap_err();
-        assert!(e.to_string().starts_with("g.obj:1: not a text OBJ file"), "{e}");
+        assert!(
+            e.to_string().starts_with("g.obj:1: not a text OBJ file"),
+            "{e}"
+        );
         let e = parse("v 1 2\n").unwrap_err();
         assert!(e.to_string().starts_with("t.obj:1: vertex needs 3"), "{e}");
         let e = parse("").unwrap_err();

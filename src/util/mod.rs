@@ -23,7 +23,10 @@ pub fn atomic_write(
     match result {
         Ok(()) => std::fs::rename(&tmp, path).map_err(|e| {
             let _ = std::fs::remove_file(&tmp);
-            anyhow::anyhow!("{}: cannot rename the finished file into place: {e}", path.display())
+            anyhow::anyhow!(
+                "{}: cannot rename the finished file into place: {e}",
+                path.display()
+            )
         }),
         Err(e) => {
             let _ = std::fs::remove_file(&tmp);

@@ -1,0 +1,239 @@
+//! The `deeplight` binary end to end: headless render, scene export, the
+//! window path under Xvfb, and bad input (clear one-line errors naming the
+//! file, non-zero exit, never a panic).
+
+mod common;
+
+use common::*;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn deeplight(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_deeplight"))
+        .args(args)
+        .env("DEEPLIGHT_VALIDATION", "1")
+        .output()
+        .expect("running deeplight")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn assert_ok(o: &Output) {
+    assert!(
+        o.status.success(),
+        "deeplight failed ({}):\n{}",
+        o.status,
+        stderr(o)
+    );
+    assert!(!stderr(o).contains("validation error"), "{}", stderr(o));
+}
+
+/// Non-zero exit, no panic, and a one-line `error: ...` that names `needle`.
+fn assert_clean_failure(o: &Output, needle: &str) {
+    let err = stderr(o);
+    assert!(!o.status.success(), "expected failure, got success; stderr:\n{err}");
+    assert!(!err.contains("panicked"), "panicked:\n{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "expected a one-line error, got:\n{err}");
+    assert!(lines[0].starts_with("error: "), "{err}");
+    assert!(err.contains(needle), "error does not name {needle:?}:\n{err}");
+}
+
+#[test]
+fn render_writes_png_and_exr() {
+    let dir = TempDir::new("cli-render");
+    let png = dir.path("a.png");
+    let exr = dir.path("a.exr");
+    let o = deeplight(&[
+        "render",
+        "--size",
+        "64x48",
+        "--frame",
+        "2",
+        "--out",
+        png.to_str().unwrap(),
+        "--exr",
+        exr.to_str().unwrap(),
+        "--timings",
+    ]);
+    assert_ok(&o);
+    let img = image::open(&png).unwrap();
+    assert_eq!((img.width(), img.height()), (64, 48));
+    let hdr = exr::prelude::read_first_rgba_layer_from_file(
+        &exr,
+        |res, _| (res.width(), vec![0f32; res.width() * res.height() * 3]),
+        |(w, px), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
+            let i = (pos.y() * *w + pos.x()) * 3;
+            px[i..i + 3].copy_from_slice(&[r, g, b]);
+        },
+    )
+    .unwrap();
+    let size = hdr.layer_data.size;
+    assert_eq!((size.width(), size.height()), (64, 48));
+    let px = &hdr.layer_data.channel_data.pixels.1;
+    assert!(px.iter().all(|c| c.is_finite() && *c >= 0.0));
+    assert!(px.iter().any(|c| *c > 0.0), "EXR is all black");
+    let out = String::from_utf8_lossy(&o.stdout);
+    for pass in deeplight::render::PASS_ORDER {
+        assert!(out.contains(pass), "timing output lacks pass {pass}:\n{out}");
+    }
+    // No temporary files are left behind.
+    let leftovers: Vec<_> = std::fs::read_dir(&dir.0)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(leftovers.is_empty());
+}
+
+#[test]
+fn scene_export_writes_object_and_ground() {
+    let dir = TempDir::new("cli-export");
+    let obj = dir.path("scene.obj");
+    assert_ok(&deeplight(&["scene", "export", "--frame", "1", "--out", obj.to_str().unwrap()]));
+    let text = std::fs::read_to_string(&obj).unwrap();
+    assert!(text.contains("o object") && text.contains("o ground"));
+    assert!(text.lines().any(|l| l.starts_with("vn ")));
+}
+
+fn which(cmd: &str) -> bool {
+    Command::new("sh")
+        .args(["-c", &format!("command -v {cmd}")])
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+/// The window path: 30 frames under Xvfb, a screenshot that shows the scene
+/// (it matches the headless render away from the panel) and the egui panel
+/// (top left differs from the headless render).
+#[test]
+fn viewer_under_xvfb_renders_scene_and_panel() {
+    assert!(
+        which("xvfb-run"),
+        "xvfb-run not found: install xvfb and xauth (see README)"
+    );
+    let dir = TempDir::new("cli-view");
+    let shot = dir.path("s.png");
+    let headless = dir.path("h.png");
+    let o = Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1024x768x24"])
+        .arg(env!("CARGO_BIN_EXE_deeplight"))
+        .args(["view", "--size", "800x600", "--exit-after-frames", "30", "--screenshot"])
+        .arg(&shot)
+        .env("DEEPLIGHT_VALIDATION", "1")
+        .output()
+        .unwrap();
+    assert_ok(&o);
+    // The viewer's 30th frame shows keyframe 29.
+    assert_ok(&deeplight(&[
+        "render",
+        "--size",
+        "800x600",
+        "--frame",
+        "29",
+        "--out",
+        headless.to_str().unwrap(),
+    ]));
+    let s = image::open(&shot).unwrap().to_rgb8();
+    let h = image::open(&headless).unwrap().to_rgb8();
+    assert_eq!(s.dimensions(), (800, 600));
+    let region_diff = |x0: u32, y0: u32, x1: u32, y1: u32| {
+        let mut n = 0;
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let (a, b) = (s.get_pixel(x, y).0, h.get_pixel(x, y).0);
+                if a.iter().zip(b.iter()).any(|(p, q)| p.abs_diff(*q) > 8) {
+                    n += 1;
+                }
+            }
+        }
+        n as f64 / ((x1 - x0) * (y1 - y0)) as f64
+    };
+    let panel = region_diff(0, 0, 100, 60);
+    // The panel is about 310x350 at the top left; the bottom right is scene only.
+    let scene_area = region_diff(500, 420, 800, 600);
+    assert!(panel > 0.5, "the egui panel is missing ({:.0}% of its area differs)", panel * 100.0);
+    assert!(scene_area < 0.02, "the scene differs from the headless render ({:.1}%)", scene_area * 100.0);
+    let distinct: std::collections::HashSet<[u8; 3]> = s.pixels().map(|p| p.0).collect();
+    assert!(distinct.len() > 50, "screenshot looks blank ({} colours)", distinct.len());
+}
+
+fn write(dir: &Path, rel: &str, content: &[u8]) -> String {
+    let p = dir.join(rel);
+    std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+    std::fs::write(&p, content).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+fn scene_toml(object: &str) -> String {
+    format!(
+        "{object}\nalbedo = [0.8, 0.8, 0.8]\n[ground]\nsize = 4.0\nalbedo = [0.5, 0.5, 0.5]\n\
+         [light]\nkind = \"point\"\nposition = [1.0, 2.0, 1.0]\nintensity = [10.0, 10.0, 10.0]\n\
+         [camera]\nposition = [0.0, 0.6, 2.2]\ntarget = [0.0, 0.4, 0.0]\nfov_y_deg = 40.0\n"
+    )
+}
+
+const TRIANGLE: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+
+#[test]
+fn bad_input_fails_cleanly() {
+    let dir = TempDir::new("cli-bad");
+    let d = &dir.0;
+    let render_scene = |scene: &str| {
+        let out = d.join("out.png");
+        deeplight(&["render", "--size", "16x16", "--scene", scene, "--out", out.to_str().unwrap()])
+    };
+    let with_mesh = |name: &str, obj: &[u8]| {
+        write(d, &format!("{name}.obj"), obj);
+        write(d, &format!("{name}.toml"), scene_toml(&format!("[object]\nmesh = \"{name}.obj\"")).as_bytes())
+    };
+
+    // Missing scene file.
+    let missing = d.join("nope.toml");
+    assert_clean_failure(&render_scene(missing.to_str().unwrap()), "nope.toml");
+    // Missing mesh.
+    let s = write(d, "nomesh.toml", scene_toml("[object]\nmesh = \"absent.obj\"").as_bytes());
+    assert_clean_failure(&render_scene(&s), "absent.obj");
+    // Malformed OBJ (binary garbage).
+    let s = with_mesh("garbage", &[0xff, 0x00, 0x13, 0x37, 0xfe, b'\n', b'f', b' ', 0x80]);
+    assert_clean_failure(&render_scene(&s), "garbage.obj");
+    // Empty mesh.
+    let s = with_mesh("empty", b"# nothing\n");
+    assert_clean_failure(&render_scene(&s), "empty.obj");
+    // NaN coordinates.
+    let s = with_mesh("nan", b"v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n");
+    assert_clean_failure(&render_scene(&s), "nan.obj");
+    // Face index out of range.
+    let s = with_mesh("range", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n");
+    assert_clean_failure(&render_scene(&s), "range.obj");
+    // Mismatched keyframes.
+    write(d, "anim/frame_000.obj", TRIANGLE.as_bytes());
+    write(d, "anim/frame_001.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n");
+    let s = write(d, "anim.toml", scene_toml("[object]\nanimation = \"anim\"").as_bytes());
+    assert_clean_failure(&render_scene(&s), "frame_001.obj");
+    // Unknown TOML key.
+    let s = write(d, "key.toml", scene_toml("[object]\nmesh = \"nan.obj\"\nalbdo = 1").as_bytes());
+    assert_clean_failure(&render_scene(&s), "key.toml");
+    // Wrong type.
+    write(d, "tri.obj", TRIANGLE.as_bytes());
+    let s = write(
+        d,
+        "type.toml",
+        scene_toml("[object]\nmesh = \"tri.obj\"").replace("size = 4.0", "size = \"big\"").as_bytes(),
+    );
+    assert_clean_failure(&render_scene(&s), "type.toml");
+    // CLI values.
+    let out = d.join("x.png");
+    let o = deeplight(&["render", "--size", "0x0", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success() && !stderr(&o).contains("panicked"));
+    assert!(stderr(&o).contains("0x0"), "{}", stderr(&o));
+    assert_clean_failure(&deeplight(&["render", "--out", d.join("x.jpg").to_str().unwrap()]), "x.jpg");
+    assert_clean_failure(
+        &deeplight(&["render", "--out", d.join("nodir/x.png").to_str().unwrap()]),
+        "nodir",
+    );
+    // Nothing was written by any failing command.
+    assert!(!d.join("out.png").exists());
+}

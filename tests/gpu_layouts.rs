@@ -1,0 +1,95 @@
+//! Each GPU data layout is defined once in Rust and mirrored by one GLSL
+//! include; this test parses the GLSL and checks that member names, order,
+//! std140 offsets and sizes, and the shared constants agree.
+
+use deeplight::render::uniforms::{
+    frame_uniforms_layout, FrameUniforms, ID_GROUND, ID_NONE, ID_OBJECT, MAX_LIGHTS,
+    MAX_SHADOW_LAYERS,
+};
+use deeplight::render::ViewMode;
+use std::collections::HashMap;
+
+fn glsl(name: &str) -> String {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/shaders-glsl/common/").to_string() + name;
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+fn defines(src: &str) -> HashMap<String, String> {
+    src.lines()
+        .filter_map(|l| l.trim().strip_prefix("#define "))
+        .filter_map(|l| {
+            let mut it = l.split_whitespace();
+            Some((it.next()?.to_string(), it.next()?.trim_end_matches('u').to_string()))
+        })
+        .collect()
+}
+
+/// (name, std140 offset, size) of the members of `struct name { ... };`.
+/// Only 16-byte-aligned member types are allowed (vec4, uvec4, ivec4, mat4
+/// and arrays of them), so std140 and repr(C) coincide by construction.
+fn std140_members(src: &str, name: &str, defines: &HashMap<String, String>) -> Vec<(String, usize, usize)> {
+    let start = src
+        .find(&format!("struct {name} {{"))
+        .unwrap_or_else(|| panic!("struct {name} not found"));
+    let body = &src[start..];
+    let body = &body[body.find('{').unwrap() + 1..body.find("};").unwrap()];
+    let mut offset = 0;
+    let mut out = Vec::new();
+    for line in body.lines() {
+        let code = line.split("//").next().unwrap().trim();
+        if code.is_empty() {
+            continue;
+        }
+        let decl = code.trim_end_matches(';');
+        let (ty, rest) = decl.split_once(' ').expect("type and name");
+        let size = match ty {
+            "vec4" | "uvec4" | "ivec4" => 16,
+            "mat4" => 64,
+            other => panic!("member type {other} in {name}: use 16-byte-aligned types only"),
+        };
+        let (member, count) = match rest.trim().split_once('[') {
+            Some((m, c)) => {
+                let c = c.trim_end_matches(']');
+                let n: usize = defines
+                    .get(c)
+                    .map(|v| v.parse().unwrap())
+                    .unwrap_or_else(|| c.parse().unwrap());
+                (m.trim().to_string(), n)
+            }
+            None => (rest.trim().to_string(), 1),
+        };
+        out.push((member, offset, size * count));
+        offset += size * count;
+    }
+    out
+}
+
+#[test]
+fn frame_uniforms_agree_with_frame_glsl() {
+    let src = glsl("frame.glsl");
+    let defs = defines(&src);
+    let glsl_members = std140_members(&src, "FrameUniforms", &defs);
+    let rust_members: Vec<(String, usize, usize)> = frame_uniforms_layout()
+        .into_iter()
+        .map(|(n, o, s)| (n.to_string(), o, s))
+        .collect();
+    assert_eq!(glsl_members, rust_members);
+    let glsl_size: usize = glsl_members.iter().map(|m| m.2).sum();
+    assert_eq!(glsl_size, std::mem::size_of::<FrameUniforms>());
+}
+
+#[test]
+fn shared_constants_agree() {
+    let defs = defines(&glsl("frame.glsl"));
+    let get = |k: &str| -> u32 { defs[k].parse().unwrap() };
+    assert_eq!(get("MAX_LIGHTS") as usize, MAX_LIGHTS);
+    assert_eq!(get("MAX_SHADOW_LAYERS") as usize, MAX_SHADOW_LAYERS);
+    assert_eq!(get("ID_NONE"), ID_NONE);
+    assert_eq!(get("ID_OBJECT"), ID_OBJECT);
+    assert_eq!(get("ID_GROUND"), ID_GROUND);
+    assert_eq!(get("VIEW_LIT"), ViewMode::Lit as u32);
+    assert_eq!(get("VIEW_ALBEDO"), ViewMode::Albedo as u32);
+    assert_eq!(get("VIEW_NORMAL"), ViewMode::Normal as u32);
+    assert_eq!(get("VIEW_DIRECT_IRRADIANCE"), ViewMode::DirectIrradiance as u32);
+    assert_eq!(get("VIEW_SHADOW"), ViewMode::Shadow as u32);
+}
