@@ -33,12 +33,18 @@ fn assert_ok(o: &Output) {
 /// Non-zero exit, no panic, and a one-line `error: ...` that names `needle`.
 fn assert_clean_failure(o: &Output, needle: &str) {
     let err = stderr(o);
-    assert!(!o.status.success(), "expected failure, got success; stderr:\n{err}");
+    assert!(
+        !o.status.success(),
+        "expected failure, got success; stderr:\n{err}"
+    );
     assert!(!err.contains("panicked"), "panicked:\n{err}");
     let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
     assert_eq!(lines.len(), 1, "expected a one-line error, got:\n{err}");
     assert!(lines[0].starts_with("error: "), "{err}");
-    assert!(err.contains(needle), "error does not name {needle:?}:\n{err}");
+    assert!(
+        err.contains(needle),
+        "error does not name {needle:?}:\n{err}"
+    );
 }
 
 #[test]
@@ -77,7 +83,10 @@ fn render_writes_png_and_exr() {
     assert!(px.iter().any(|c| *c > 0.0), "EXR is all black");
     let out = String::from_utf8_lossy(&o.stdout);
     for pass in deeplight::render::PASS_ORDER {
-        assert!(out.contains(pass), "timing output lacks pass {pass}:\n{out}");
+        assert!(
+            out.contains(pass),
+            "timing output lacks pass {pass}:\n{out}"
+        );
     }
     // No temporary files are left behind.
     let leftovers: Vec<_> = std::fs::read_dir(&dir.0)
@@ -92,7 +101,14 @@ fn render_writes_png_and_exr() {
 fn scene_export_writes_object_and_ground() {
     let dir = TempDir::new("cli-export");
     let obj = dir.path("scene.obj");
-    assert_ok(&deeplight(&["scene", "export", "--frame", "1", "--out", obj.to_str().unwrap()]));
+    assert_ok(&deeplight(&[
+        "scene",
+        "export",
+        "--frame",
+        "1",
+        "--out",
+        obj.to_str().unwrap(),
+    ]));
     let text = std::fs::read_to_string(&obj).unwrap();
     assert!(text.contains("o object") && text.contains("o ground"));
     assert!(text.lines().any(|l| l.starts_with("vn ")));
@@ -120,7 +136,14 @@ fn viewer_under_xvfb_renders_scene_and_panel() {
     let o = Command::new("xvfb-run")
         .args(["-a", "-s", "-screen 0 1024x768x24"])
         .arg(env!("CARGO_BIN_EXE_deeplight"))
-        .args(["view", "--size", "800x600", "--exit-after-frames", "30", "--screenshot"])
+        .args([
+            "view",
+            "--size",
+            "800x600",
+            "--exit-after-frames",
+            "30",
+            "--screenshot",
+        ])
         .arg(&shot)
         .env("DEEPLIGHT_VALIDATION", "1")
         .output()
@@ -154,10 +177,22 @@ fn viewer_under_xvfb_renders_scene_and_panel() {
     let panel = region_diff(0, 0, 100, 60);
     // The panel is about 310x350 at the top left; the bottom right is scene only.
     let scene_area = region_diff(500, 420, 800, 600);
-    assert!(panel > 0.5, "the egui panel is missing ({:.0}% of its area differs)", panel * 100.0);
-    assert!(scene_area < 0.02, "the scene differs from the headless render ({:.1}%)", scene_area * 100.0);
+    assert!(
+        panel > 0.5,
+        "the egui panel is missing ({:.0}% of its area differs)",
+        panel * 100.0
+    );
+    assert!(
+        scene_area < 0.02,
+        "the scene differs from the headless render ({:.1}%)",
+        scene_area * 100.0
+    );
     let distinct: std::collections::HashSet<[u8; 3]> = s.pixels().map(|p| p.0).collect();
-    assert!(distinct.len() > 50, "screenshot looks blank ({} colours)", distinct.len());
+    assert!(
+        distinct.len() > 50,
+        "screenshot looks blank ({} colours)",
+        distinct.len()
+    );
 }
 
 fn write(dir: &Path, rel: &str, content: &[u8]) -> String {
@@ -183,21 +218,40 @@ fn bad_input_fails_cleanly() {
     let d = &dir.0;
     let render_scene = |scene: &str| {
         let out = d.join("out.png");
-        deeplight(&["render", "--size", "16x16", "--scene", scene, "--out", out.to_str().unwrap()])
+        deeplight(&[
+            "render",
+            "--size",
+            "16x16",
+            "--scene",
+            scene,
+            "--out",
+            out.to_str().unwrap(),
+        ])
     };
     let with_mesh = |name: &str, obj: &[u8]| {
         write(d, &format!("{name}.obj"), obj);
-        write(d, &format!("{name}.toml"), scene_toml(&format!("[object]\nmesh = \"{name}.obj\"")).as_bytes())
+        write(
+            d,
+            &format!("{name}.toml"),
+            scene_toml(&format!("[object]\nmesh = \"{name}.obj\"")).as_bytes(),
+        )
     };
 
     // Missing scene file.
     let missing = d.join("nope.toml");
     assert_clean_failure(&render_scene(missing.to_str().unwrap()), "nope.toml");
     // Missing mesh.
-    let s = write(d, "nomesh.toml", scene_toml("[object]\nmesh = \"absent.obj\"").as_bytes());
+    let s = write(
+        d,
+        "nomesh.toml",
+        scene_toml("[object]\nmesh = \"absent.obj\"").as_bytes(),
+    );
     assert_clean_failure(&render_scene(&s), "absent.obj");
     // Malformed OBJ (binary garbage).
-    let s = with_mesh("garbage", &[0xff, 0x00, 0x13, 0x37, 0xfe, b'\n', b'f', b' ', 0x80]);
+    let s = with_mesh(
+        "garbage",
+        &[0xff, 0x00, 0x13, 0x37, 0xfe, b'\n', b'f', b' ', 0x80],
+    );
     assert_clean_failure(&render_scene(&s), "garbage.obj");
     // Empty mesh.
     let s = with_mesh("empty", b"# nothing\n");
@@ -210,18 +264,32 @@ fn bad_input_fails_cleanly() {
     assert_clean_failure(&render_scene(&s), "range.obj");
     // Mismatched keyframes.
     write(d, "anim/frame_000.obj", TRIANGLE.as_bytes());
-    write(d, "anim/frame_001.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n");
-    let s = write(d, "anim.toml", scene_toml("[object]\nanimation = \"anim\"").as_bytes());
+    write(
+        d,
+        "anim/frame_001.obj",
+        b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n",
+    );
+    let s = write(
+        d,
+        "anim.toml",
+        scene_toml("[object]\nanimation = \"anim\"").as_bytes(),
+    );
     assert_clean_failure(&render_scene(&s), "frame_001.obj");
     // Unknown TOML key.
-    let s = write(d, "key.toml", scene_toml("[object]\nmesh = \"nan.obj\"\nalbdo = 1").as_bytes());
+    let s = write(
+        d,
+        "key.toml",
+        scene_toml("[object]\nmesh = \"nan.obj\"\nalbdo = 1").as_bytes(),
+    );
     assert_clean_failure(&render_scene(&s), "key.toml");
     // Wrong type.
     write(d, "tri.obj", TRIANGLE.as_bytes());
     let s = write(
         d,
         "type.toml",
-        scene_toml("[object]\nmesh = \"tri.obj\"").replace("size = 4.0", "size = \"big\"").as_bytes(),
+        scene_toml("[object]\nmesh = \"tri.obj\"")
+            .replace("size = 4.0", "size = \"big\"")
+            .as_bytes(),
     );
     assert_clean_failure(&render_scene(&s), "type.toml");
     // CLI values.
@@ -229,7 +297,10 @@ fn bad_input_fails_cleanly() {
     let o = deeplight(&["render", "--size", "0x0", "--out", out.to_str().unwrap()]);
     assert!(!o.status.success() && !stderr(&o).contains("panicked"));
     assert!(stderr(&o).contains("0x0"), "{}", stderr(&o));
-    assert_clean_failure(&deeplight(&["render", "--out", d.join("x.jpg").to_str().unwrap()]), "x.jpg");
+    assert_clean_failure(
+        &deeplight(&["render", "--out", d.join("x.jpg").to_str().unwrap()]),
+        "x.jpg",
+    );
     assert_clean_failure(
         &deeplight(&["render", "--out", d.join("nodir/x.png").to_str().unwrap()]),
         "nodir",

@@ -19,7 +19,10 @@ fn defines(src: &str) -> HashMap<String, String> {
         .filter_map(|l| l.trim().strip_prefix("#define "))
         .filter_map(|l| {
             let mut it = l.split_whitespace();
-            Some((it.next()?.to_string(), it.next()?.trim_end_matches('u').to_string()))
+            Some((
+                it.next()?.to_string(),
+                it.next()?.trim_end_matches('u').to_string(),
+            ))
         })
         .collect()
 }
@@ -27,7 +30,11 @@ fn defines(src: &str) -> HashMap<String, String> {
 /// (name, std140 offset, size) of the members of `struct name { ... };`.
 /// Only 16-byte-aligned member types are allowed (vec4, uvec4, ivec4, mat4
 /// and arrays of them), so std140 and repr(C) coincide by construction.
-fn std140_members(src: &str, name: &str, defines: &HashMap<String, String>) -> Vec<(String, usize, usize)> {
+fn std140_members(
+    src: &str,
+    name: &str,
+    defines: &HashMap<String, String>,
+) -> Vec<(String, usize, usize)> {
     let start = src
         .find(&format!("struct {name} {{"))
         .unwrap_or_else(|| panic!("struct {name} not found"));
@@ -90,6 +97,9 @@ fn shared_constants_agree() {
     assert_eq!(get("VIEW_LIT"), ViewMode::Lit as u32);
     assert_eq!(get("VIEW_ALBEDO"), ViewMode::Albedo as u32);
     assert_eq!(get("VIEW_NORMAL"), ViewMode::Normal as u32);
-    assert_eq!(get("VIEW_DIRECT_IRRADIANCE"), ViewMode::DirectIrradiance as u32);
+    assert_eq!(
+        get("VIEW_DIRECT_IRRADIANCE"),
+        ViewMode::DirectIrradiance as u32
+    );
     assert_eq!(get("VIEW_SHADOW"), ViewMode::Shadow as u32);
 }

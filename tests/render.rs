@@ -63,8 +63,18 @@ fn object_mask(frame: &HeadlessFrame) -> Vec<bool> {
 #[test]
 fn different_frames_give_different_poses() {
     let scene = scene("default.toml");
-    let a = object_mask(&render(&scene, 96, scene.time_of_frame(0), ViewMode::Albedo));
-    let b = object_mask(&render(&scene, 96, scene.time_of_frame(5), ViewMode::Albedo));
+    let a = object_mask(&render(
+        &scene,
+        96,
+        scene.time_of_frame(0),
+        ViewMode::Albedo,
+    ));
+    let b = object_mask(&render(
+        &scene,
+        96,
+        scene.time_of_frame(5),
+        ViewMode::Albedo,
+    ));
     let object_px = a.iter().filter(|&&m| m).count();
     let changed = a.iter().zip(&b).filter(|(x, y)| x != y).count();
     assert!(object_px > 200, "the animal covers only {object_px} pixels");
@@ -108,8 +118,7 @@ fn ground_shadow_and_point_light_radiance() {
                 let cos = (d.y / d.length()).max(0.0);
                 // The g-buffer stores albedo as 8-bit UNORM.
                 let albedo = (scene.ground.albedo * 255.0).round() / 255.0;
-                let expected = albedo / std::f32::consts::PI * intensity * cos
-                    / d.length_squared();
+                let expected = albedo / std::f32::consts::PI * intensity * cos / d.length_squared();
                 let got = Vec3::from_slice(&lit.hdr[i..i + 3]);
                 assert!(
                     (got - expected).abs().max_element() <= 1e-3 * expected.max_element() + 1e-6,
@@ -124,7 +133,10 @@ fn ground_shadow_and_point_light_radiance() {
         shadowed as f64 > 0.01 * ground as f64,
         "no visible shadow: {shadowed} of {ground} ground pixels are shadowed"
     );
-    assert!(checked > 500, "only {checked} fully lit ground pixels checked");
+    assert!(
+        checked > 500,
+        "only {checked} fully lit ground pixels checked"
+    );
 }
 
 /// Möller-Trumbore; returns the distance along the ray.

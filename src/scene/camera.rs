@@ -10,7 +10,7 @@
 use glam::{Mat4, Vec3};
 
 /// A pinhole camera (world coordinates, +Y up).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Camera {
     pub position: Vec3,
     pub target: Vec3,

@@ -53,11 +53,11 @@ pub enum SceneError {
 
     /// An error in a file that a scene file refers to, prefixed with the scene
     /// file and the key that named it.
-    #[error("{}: {key}: {source}", scene.display())]
+    #[error("{}: {key}: {inner}", scene.display())]
     In {
         scene: PathBuf,
         key: String,
-        source: Box<SceneError>,
+        inner: Box<SceneError>,
     },
 }
 
@@ -133,7 +133,7 @@ impl SceneError {
         SceneError::In {
             scene: scene.to_path_buf(),
             key: key.to_string(),
-            source: Box::new(self),
+            inner: Box::new(self),
         }
     }
 }

@@ -74,20 +74,28 @@ pub fn differing_fraction(a: &[u8], b: &[u8], tolerance: u8) -> f64 {
     let differing = a
         .chunks_exact(3)
         .zip(b.chunks_exact(3))
-        .filter(|(p, q)| p.iter().zip(q.iter()).any(|(x, y)| x.abs_diff(*y) > tolerance))
+        .filter(|(p, q)| {
+            p.iter()
+                .zip(q.iter())
+                .any(|(x, y)| x.abs_diff(*y) > tolerance)
+        })
         .count();
     differing as f64 / px as f64
 }
 
 pub fn rgba_to_rgb(rgba: &[u8]) -> Vec<u8> {
-    rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect()
+    rgba.chunks_exact(4)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect()
 }
 
 /// Compares `rgba` with tests/golden/`name`; `DEEPLIGHT_UPDATE_GOLDEN=1`
 /// rewrites the golden instead. A failing comparison writes the actual
 /// image next to the golden as `name.actual.png` for inspection.
 pub fn check_golden(name: &str, width: u32, height: u32, rgba: &[u8]) {
-    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden").join(name);
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/golden")
+        .join(name);
     let rgb = rgba_to_rgb(rgba);
     if std::env::var("DEEPLIGHT_UPDATE_GOLDEN").is_ok_and(|v| v == "1") {
         image::RgbImage::from_raw(width, height, rgb)
