@@ -32,6 +32,31 @@ enum Command {
     /// Scene utilities.
     #[command(subcommand)]
     Scene(SceneCommand),
+    /// Benchmarks.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// GPU time per pass over many frames of the animation (median/min/max).
+    Frame(BenchFrameArgs),
+}
+
+#[derive(Args)]
+struct BenchFrameArgs {
+    #[command(flatten)]
+    scene: SceneArg,
+    #[arg(long, default_value = "1024x1024", value_parser = parse_size)]
+    size: (u32, u32),
+    /// Frames measured (after the warm-up).
+    #[arg(long, default_value_t = 30)]
+    frames: usize,
+    /// Frames rendered first and not measured.
+    #[arg(long, default_value_t = 5)]
+    warmup: usize,
+    #[command(flatten)]
+    look: LookArgs,
 }
 
 #[derive(Subcommand)]
@@ -186,6 +211,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::View(a)) => view(a),
         Some(Command::Render(a)) => render(a),
         Some(Command::Scene(SceneCommand::Export(a))) => export(a),
+        Some(Command::Bench(BenchCommand::Frame(a))) => bench_frame(a),
     }
 }
 
@@ -226,6 +252,22 @@ fn render(args: RenderArgs) -> anyhow::Result<()> {
             println!("{:<16} {:8.3} ms", p.name, p.ms);
         }
     }
+    Ok(())
+}
+
+fn bench_frame(args: BenchFrameArgs) -> anyhow::Result<()> {
+    let scene = args.scene.load()?;
+    let ctx = Arc::new(Context::headless().context("initialising Vulkan")?);
+    let result = deeplight::app::bench::bench_frames(
+        &ctx,
+        &scene,
+        args.size.0,
+        args.size.1,
+        args.look.settings()?,
+        args.warmup,
+        args.frames,
+    )?;
+    print!("{result}");
     Ok(())
 }
 

@@ -1,6 +1,7 @@
 //! The applications on top of the renderer: the windowed viewer (winit +
 //! egui) and the headless renderer.
 
+pub mod bench;
 pub mod headless;
 pub mod swapchain;
 pub mod viewer;
