@@ -3,6 +3,7 @@
 
 pub mod app;
 pub mod gpu;
+pub mod points;
 pub mod render;
 pub mod scene;
 pub mod util;

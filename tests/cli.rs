@@ -195,6 +195,21 @@ fn viewer_under_xvfb_renders_scene_and_panel() {
     );
 }
 
+/// No Vulkan driver: a clear error that says what to install.
+#[test]
+fn missing_vulkan_driver_is_a_clear_error() {
+    let dir = TempDir::new("cli-nodriver");
+    let out = dir.path("a.png");
+    let o = Command::new(env!("CARGO_BIN_EXE_deeplight"))
+        .args(["render", "--size", "16x16", "--out", out.to_str().unwrap()])
+        .env("VK_DRIVER_FILES", dir.path("no-such-icd.json"))
+        .env("VK_ICD_FILENAMES", dir.path("no-such-icd.json"))
+        .output()
+        .unwrap();
+    assert_clean_failure(&o, "mesa-vulkan-drivers");
+    assert!(!out.exists());
+}
+
 fn write(dir: &Path, rel: &str, content: &[u8]) -> String {
     let p = dir.join(rel);
     std::fs::create_dir_all(p.parent().unwrap()).unwrap();

@@ -12,9 +12,17 @@ use std::sync::{Arc, Mutex};
 
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
 
-/// Whether validation layers were asked for (`DEEPLIGHT_VALIDATION=1`).
+/// Whether validation layers were asked for (`DEEPLIGHT_VALIDATION=1`): then
+/// a missing layer is an error and any validation error fails the command.
 pub fn validation_requested() -> bool {
     std::env::var("DEEPLIGHT_VALIDATION").is_ok_and(|v| v == "1" || v == "true")
+}
+
+/// Debug builds validate by default when the layer is installed;
+/// `DEEPLIGHT_VALIDATION=0` turns it off.
+fn validation_by_default() -> bool {
+    cfg!(debug_assertions)
+        && !std::env::var("DEEPLIGHT_VALIDATION").is_ok_and(|v| v == "0" || v == "false")
 }
 
 /// What the chosen device can do beyond core Vulkan 1.3.
@@ -71,6 +79,7 @@ impl Context {
         if validation && !has_validation {
             return Err(GpuError::NoValidationLayer);
         }
+        let validation = validation || (has_validation && validation_by_default());
         let available_exts = unsafe { entry.enumerate_instance_extension_properties(None) }
             .vk("vkEnumerateInstanceExtensionProperties")?;
         let has_ext = |name: &CStr| {

@@ -32,16 +32,21 @@ pub(crate) unsafe extern "system" fn messenger_callback(
             .to_string_lossy()
             .into_owned()
     };
-    if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) {
-        ERRORS.fetch_add(1, Ordering::SeqCst);
-        if let Ok(mut m) = MESSAGES.lock() {
-            m.push(message.clone());
+    let is_error = severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR);
+    if kind.contains(vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION) {
+        if is_error {
+            ERRORS.fetch_add(1, Ordering::SeqCst);
+            if let Ok(mut m) = MESSAGES.lock() {
+                m.push(message.clone());
+            }
+            eprintln!("[vulkan validation error] {message}");
+        } else {
+            eprintln!("[vulkan validation warning] {message}");
         }
-        eprintln!("[vulkan validation error] {message}");
-    } else if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::WARNING)
-        && kind.contains(vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION)
-    {
-        eprintln!("[vulkan validation warning] {message}");
+    } else if is_error && super::validation_requested() {
+        // Loader messages ("found no drivers", ...): the error we return says
+        // the same in words; show the raw text only when asked for.
+        eprintln!("[vulkan loader] {message}");
     }
     vk::FALSE
 }

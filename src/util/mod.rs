@@ -1,5 +1,7 @@
 //! Small helpers shared across the crate.
 
+pub mod rng;
+
 use std::path::{Path, PathBuf};
 
 /// Writes a file atomically: `write` fills a temporary file next to `path`,
