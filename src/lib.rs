@@ -3,6 +3,7 @@
 
 pub mod app;
 pub mod gpu;
+pub mod net;
 pub mod points;
 pub mod render;
 pub mod scene;

@@ -1,0 +1,119 @@
+//! 1x1 layers (per-point linear maps) with batch norm, and LeakyReLU.
+
+use super::params::Params;
+use candle_core::{Result, Tensor};
+use std::cell::RefCell;
+
+pub const LEAKY_SLOPE: f64 = 0.2;
+pub const BN_EPS: f64 = 1e-5;
+const BN_MOMENTUM: f64 = 0.1;
+
+pub fn lrelu(x: &Tensor) -> Result<Tensor> {
+    candle_nn::ops::leaky_relu(x, LEAKY_SLOPE)
+}
+
+pub struct Linear {
+    pub w: Tensor, // [in, out]
+    pub b: Tensor, // [out]
+}
+
+impl Linear {
+    pub fn new(p: &mut Params, name: &str, c_in: usize, c_out: usize) -> Result<Linear> {
+        Ok(Linear {
+            w: p.uniform(&format!("{name}.w"), (c_in, c_out), c_in)?,
+            b: p.constant(&format!("{name}.b"), c_out, 0.0)?,
+        })
+    }
+
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        x.matmul(&self.w)?.broadcast_add(&self.b)
+    }
+}
+
+/// Batch norm over the points (rows). Running statistics are kept for
+/// inference, where the layer is a fixed per-channel affine map (folded into
+/// the preceding 1x1 layer on export where there is one).
+pub struct BatchNorm {
+    pub gamma: Tensor,
+    pub beta: Tensor,
+    pub running_mean: RefCell<Tensor>,
+    pub running_var: RefCell<Tensor>,
+}
+
+impl BatchNorm {
+    pub fn new(p: &mut Params, name: &str, c: usize) -> Result<BatchNorm> {
+        let gamma = p.constant(&format!("{name}.gamma"), c, 1.0)?;
+        let beta = p.constant(&format!("{name}.beta"), c, 0.0)?;
+        let zeros = Tensor::zeros(c, p.dtype, &p.device)?;
+        let ones = Tensor::ones(c, p.dtype, &p.device)?;
+        Ok(BatchNorm {
+            gamma,
+            beta,
+            running_mean: RefCell::new(zeros),
+            running_var: RefCell::new(ones),
+        })
+    }
+
+    pub fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        let (mean, var) = if train && x.dim(0)? > 1 {
+            let mean = x.mean(0)?;
+            let centred = x.broadcast_sub(&mean)?;
+            let var = centred.sqr()?.mean(0)?;
+            let m = BN_MOMENTUM;
+            let new_mean =
+                ((self.running_mean.borrow().clone() * (1.0 - m))? + (mean.detach() * m)?)?;
+            let new_var = ((self.running_var.borrow().clone() * (1.0 - m))? + (var.detach() * m)?)?;
+            *self.running_mean.borrow_mut() = new_mean;
+            *self.running_var.borrow_mut() = new_var;
+            (mean, var)
+        } else {
+            (
+                self.running_mean.borrow().clone(),
+                self.running_var.borrow().clone(),
+            )
+        };
+        let (scale, shift) = self.affine_from(&mean, &var)?;
+        x.broadcast_mul(&scale)?.broadcast_add(&shift)
+    }
+
+    fn affine_from(&self, mean: &Tensor, var: &Tensor) -> Result<(Tensor, Tensor)> {
+        let scale = self.gamma.broadcast_div(&(var + BN_EPS)?.sqrt()?)?;
+        let shift = (&self.beta - mean.broadcast_mul(&scale)?)?;
+        Ok((scale, shift))
+    }
+
+    /// The inference-time map y = x * scale + shift.
+    pub fn inference_affine(&self) -> Result<(Tensor, Tensor)> {
+        let mean = self.running_mean.borrow().clone();
+        let var = self.running_var.borrow().clone();
+        let (s, t) = self.affine_from(&mean, &var)?;
+        Ok((s.detach(), t.detach()))
+    }
+}
+
+/// 1x1 -> BN -> LeakyReLU.
+pub struct Dense {
+    pub linear: Linear,
+    pub bn: BatchNorm,
+}
+
+impl Dense {
+    pub fn new(p: &mut Params, name: &str, c_in: usize, c_out: usize) -> Result<Dense> {
+        Ok(Dense {
+            linear: Linear::new(p, name, c_in, c_out)?,
+            bn: BatchNorm::new(p, &format!("{name}.bn"), c_out)?,
+        })
+    }
+
+    pub fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        lrelu(&self.bn.forward(&self.linear.forward(x)?, train)?)
+    }
+
+    /// The 1x1 weights with the batch norm folded in: (W * scale, b * scale + shift).
+    pub fn folded(&self) -> Result<(Tensor, Tensor)> {
+        let (scale, shift) = self.bn.inference_affine()?;
+        let w = self.linear.w.detach().broadcast_mul(&scale)?;
+        let b = (self.linear.b.detach().broadcast_mul(&scale)? + shift)?;
+        Ok((w, b))
+    }
+}

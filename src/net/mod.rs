@@ -1,0 +1,12 @@
+//! The network of DESIGN.md section 4 in candle: Monte Carlo convolution,
+//! the f3D encoder-decoder, the f2D gather, the ablations, parameters and
+//! (later) training and the weights file.
+
+pub mod layers;
+pub mod mcconv;
+pub mod model;
+pub mod pairs;
+pub mod params;
+
+pub use model::{Effect, NetConfig, NetGeometry, Network, Variant};
+pub use params::Params;

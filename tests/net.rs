@@ -1,0 +1,295 @@
+//! The network's building blocks: MC convolution gradients (f64, central
+//! differences), empty neighbourhoods, density invariance, batch-norm
+//! folding, and the full networks' forward passes for every effect/variant.
+
+use candle_core::{DType, Device, Tensor, Var};
+use deeplight::net::layers::Dense;
+use deeplight::net::mcconv::McConv;
+use deeplight::net::pairs::{normalised_density, PairList, Pairs};
+use deeplight::net::{Effect, NetConfig, NetGeometry, Network, Params, Variant};
+use deeplight::util::rng::Pcg32;
+use glam::Vec3;
+
+fn plane_points(n: usize, seed: u64, size: f32) -> Vec<Vec3> {
+    let mut r = Pcg32::new(seed, 11);
+    (0..n)
+        .map(|_| Vec3::new(r.next_f32() * size, 0.0, r.next_f32() * size))
+        .collect()
+}
+
+fn random_tensor(rows: usize, cols: usize, seed: u64, dtype: DType) -> Tensor {
+    let mut r = Pcg32::new(seed, 12);
+    let v: Vec<f64> = (0..rows * cols).map(|_| r.next_f64() * 2.0 - 1.0).collect();
+    Tensor::from_vec(v, (rows, cols), &Device::Cpu)
+        .unwrap()
+        .to_dtype(dtype)
+        .unwrap()
+}
+
+fn scalar(t: &Tensor) -> f64 {
+    t.to_dtype(DType::F64).unwrap().to_scalar::<f64>().unwrap()
+}
+
+/// Central finite differences of loss = sum(conv(f) * R) against backprop,
+/// for every parameter tensor (a few elements each) and the input features.
+fn gradient_check(full: bool, channels: usize) {
+    let dt = DType::F64;
+    let pts = plane_points(120, 1, 0.2);
+    let outs = plane_points(30, 2, 0.2);
+    let r = 0.06;
+    let density = normalised_density(&pts, r, 0.25);
+    let list = PairList::build(&pts, &density, &outs, r);
+    let pairs = Pairs::new(&list, channels, dt, &Device::Cpu).unwrap();
+    let mut p = Params::new(dt, 3);
+    let (c_in, c_out) = (3, 4);
+    let conv = if full {
+        McConv::full(&mut p, "c", c_in, c_out, 4).unwrap()
+    } else {
+        McConv::depthwise(&mut p, "c", c_in, 4).unwrap()
+    };
+    let c_out = if full { c_out } else { c_in };
+    // Non-zero biases everywhere: with the zero initial biases a dead block
+    // sits exactly on a ReLU kink, where finite differences are one-sided.
+    for (i, (_, var)) in p.named().enumerate() {
+        let shape = var.as_tensor().shape().clone();
+        let (rows, cols) = (shape.elem_count(), 1);
+        let t = random_tensor(rows, cols, 100 + i as u64, dt)
+            .reshape(shape)
+            .unwrap();
+        var.set(&(t * 0.7).unwrap()).unwrap();
+    }
+    let features = Var::from_tensor(&random_tensor(channels * pts.len(), c_in, 4, dt)).unwrap();
+    let weights = random_tensor(channels * outs.len(), c_out, 5, dt);
+    let loss_of = |f: &Tensor| {
+        (conv.forward(f, &pairs).unwrap() * &weights)
+            .unwrap()
+            .sum_all()
+            .unwrap()
+    };
+    let loss = loss_of(features.as_tensor());
+    let grads = loss.backward().unwrap();
+    let eps = 1e-6;
+    let mut checked = 0;
+    let mut vars: Vec<(String, Var)> = p.named().map(|(n, v)| (n.to_string(), v.clone())).collect();
+    vars.push(("features".into(), features.clone()));
+    for (name, var) in &vars {
+        let g = grads
+            .get(var.as_tensor())
+            .unwrap_or_else(|| panic!("no gradient for {name}"));
+        let g: Vec<f64> = g.flatten_all().unwrap().to_vec1().unwrap();
+        let base: Vec<f64> = var.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+        let shape = var.as_tensor().shape().clone();
+        for k in (0..base.len()).step_by((base.len() / 5).max(1)) {
+            let mut plus = base.clone();
+            plus[k] += eps;
+            var.set(&Tensor::from_vec(plus, shape.clone(), &Device::Cpu).unwrap())
+                .unwrap();
+            let lp = scalar(&loss_of(features.as_tensor()));
+            let mut minus = base.clone();
+            minus[k] -= eps;
+            var.set(&Tensor::from_vec(minus, shape.clone(), &Device::Cpu).unwrap())
+                .unwrap();
+            let lm = scalar(&loss_of(features.as_tensor()));
+            var.set(&Tensor::from_vec(base.clone(), shape.clone(), &Device::Cpu).unwrap())
+                .unwrap();
+            let numeric = (lp - lm) / (2.0 * eps);
+            let tol = 1e-5 * (1.0 + numeric.abs().max(g[k].abs()));
+            assert!(
+                (numeric - g[k]).abs() <= tol,
+                "{name}[{k}]: backprop {} vs finite difference {numeric}",
+                g[k]
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 30, "only {checked} gradient entries checked");
+}
+
+#[test]
+fn mcconv_gradients_depthwise() {
+    gradient_check(false, 1);
+}
+
+#[test]
+fn mcconv_gradients_full() {
+    gradient_check(true, 1);
+}
+
+#[test]
+fn mcconv_gradients_three_channels_share_the_kernel() {
+    gradient_check(false, 3);
+}
+
+#[test]
+fn empty_neighbourhood_is_exactly_zero() {
+    let pts = plane_points(50, 1, 0.1);
+    let far = vec![Vec3::splat(10.0), Vec3::splat(-10.0)];
+    let density = normalised_density(&pts, 0.05, 0.25);
+    let list = PairList::build(&pts, &density, &far, 0.05);
+    assert!(list.is_empty());
+    let pairs = Pairs::new(&list, 1, DType::F32, &Device::Cpu).unwrap();
+    let mut p = Params::new(DType::F32, 1);
+    let conv = McConv::full(&mut p, "c", 3, 8, 8).unwrap();
+    let out = conv
+        .forward(&random_tensor(50, 3, 1, DType::F32), &pairs)
+        .unwrap();
+    let v: Vec<f32> = out.flatten_all().unwrap().to_vec1().unwrap();
+    assert_eq!(v, vec![0.0; 16]);
+}
+
+/// The same smooth signal on the same surface, sampled uniformly and with a
+/// 4:1 step in sampling density across the receptive fields: dividing by the
+/// density makes both estimate the same integral (checked against a dense
+/// uniform reference). Without the density weights the step biases the
+/// non-uniform result towards its dense side.
+#[test]
+fn mcconv_is_density_invariant() {
+    let r = 0.1;
+    let centres: Vec<Vec3> = (0..25)
+        .map(|i| Vec3::new(0.3 + (i % 5) as f32 * 0.1, 0.0, 0.3 + (i / 5) as f32 * 0.1))
+        .collect();
+    let mut p = Params::new(DType::F32, 7);
+    let conv = McConv::depthwise(&mut p, "c", 2, 8).unwrap();
+    let run_with = |pts: &[Vec3], weighted: bool| -> Vec<f32> {
+        let n = pts.len();
+        let f: Vec<f32> = pts
+            .iter()
+            .flat_map(|q| [(q.x * 3.0).sin() + 1.5, q.x + q.z * q.z])
+            .collect();
+        // Unweighted: every neighbour counts 1 / (its centre's mean count).
+        let density = if weighted {
+            normalised_density(pts, r, 0.25)
+        } else {
+            vec![(n as f32 / 1.44) * std::f32::consts::PI * r * r; n]
+        };
+        let list = PairList::build(pts, &density, &centres, r);
+        let pairs = Pairs::new(&list, 1, DType::F32, &Device::Cpu).unwrap();
+        let f = Tensor::from_vec(f, (n, 2), &Device::Cpu).unwrap();
+        conv.forward(&f, &pairs)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap()
+    };
+    let run = |pts: &[Vec3]| run_with(pts, true);
+    let stepped = |n: usize, seed: u64| -> Vec<Vec3> {
+        let mut rng = Pcg32::new(seed, 13);
+        (0..n)
+            .map(|_| {
+                // 80% of the points left of x = 0.6, 20% right of it.
+                let x = if rng.next_f32() < 0.8 {
+                    rng.next_f32() * 0.6
+                } else {
+                    0.6 + rng.next_f32() * 0.6
+                };
+                Vec3::new(x, 0.0, rng.next_f32() * 1.2)
+            })
+            .collect()
+    };
+    let reference = run(&plane_points(60_000, 9, 1.2));
+    let uniform = run(&plane_points(20_000, 1, 1.2));
+    let non_uniform = run(&stepped(20_000, 2));
+    let scale = reference.iter().map(|x| x.abs()).fold(0.0f32, f32::max);
+    let err = |x: &[f32]| {
+        let mean = x.iter().zip(&reference).map(|(a, b)| a - b).sum::<f32>() / x.len() as f32;
+        let rms = (x
+            .iter()
+            .zip(&reference)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f32>()
+            / x.len() as f32)
+            .sqrt();
+        (mean.abs() / scale, rms / scale)
+    };
+    let (bias_u, rms_u) = err(&uniform);
+    let (bias_n, rms_n) = err(&non_uniform);
+    // The same stepped cloud without dividing by the density.
+    let (bias_raw, _) = err(&run_with(&stepped(20_000, 2), false));
+    assert!(
+        bias_raw > 3.0 * bias_n,
+        "the density weights do not matter? {bias_raw} vs {bias_n}"
+    );
+    eprintln!("bias: uniform {bias_u:.4}, stepped {bias_n:.4}, stepped unweighted {bias_raw:.4}; rms {rms_u:.4} {rms_n:.4}");
+    assert!(scale > 1e-2, "the signal vanished");
+    assert!(
+        bias_u < 0.03 && bias_n < 0.03,
+        "bias: uniform {bias_u}, stepped {bias_n}"
+    );
+    assert!(
+        rms_u < 0.08 && rms_n < 0.08,
+        "rms: uniform {rms_u}, stepped {rms_n}"
+    );
+}
+
+#[test]
+fn batch_norm_folding_preserves_outputs() {
+    let mut p = Params::new(DType::F32, 2);
+    let dense = Dense::new(&mut p, "d", 5, 7).unwrap();
+    let x = random_tensor(300, 5, 9, DType::F32);
+    // Accumulate running statistics, then compare inference with the fold.
+    for _ in 0..50 {
+        dense.forward(&x, true).unwrap();
+    }
+    let inference = dense.forward(&x, false).unwrap();
+    let (w, b) = dense.folded().unwrap();
+    let folded =
+        deeplight::net::layers::lrelu(&x.matmul(&w).unwrap().broadcast_add(&b).unwrap()).unwrap();
+    let diff = (inference - folded)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
+    assert!(diff < 1e-5, "{diff}");
+}
+
+/// Every effect and variant runs forward on a small object, finite, with
+/// the right output shape, including at a tiny and a huge r0.
+#[test]
+fn networks_run_for_every_effect_and_variant() {
+    let mut r = Pcg32::new(3, 3);
+    // A unit sphere cap on a patch of ground.
+    let mut pos = Vec::new();
+    let mut nrm = Vec::new();
+    for _ in 0..1500 {
+        let d = Vec3::new(r.next_f32() - 0.5, r.next_f32() - 0.5, r.next_f32() - 0.5)
+            .normalize_or(Vec3::Y);
+        pos.push(d * 0.4 + Vec3::Y * 0.4);
+        nrm.push(d);
+    }
+    for _ in 0..500 {
+        pos.push(Vec3::new(r.next_f32() - 0.5, 0.0, r.next_f32() - 0.5) * 1.5);
+        nrm.push(Vec3::Y);
+    }
+    let ids: Vec<u32> = (0..pos.len() as u32).collect();
+    let queries = &pos[..300];
+    let qn = &nrm[..300];
+    for effect in [Effect::Ao, Effect::Gi, Effect::Sss] {
+        for variant in [Variant::Ours, Variant::TwoDOnly, Variant::ThreeDOnly] {
+            for r0 in [0.002, 0.03, 0.6] {
+                let config = NetConfig::new(effect, variant);
+                let mut p = Params::new(DType::F32, 1);
+                let net = Network::new(config.clone(), &mut p).unwrap();
+                let g = NetGeometry::build(&config, &pos, &nrm, &ids, r0, queries, qn, DType::F32)
+                    .unwrap();
+                let ch = effect.channels();
+                let x0 = random_tensor(ch * g.level_sizes[0], effect.point_inputs(), 1, DType::F32);
+                let q = random_tensor(ch * queries.len(), effect.query_inputs(), 2, DType::F32);
+                let out = net.forward(&x0, &q, &g, true).unwrap();
+                assert_eq!(
+                    out.dims(),
+                    &[ch * queries.len(), 1],
+                    "{effect:?} {variant:?}"
+                );
+                let v: Vec<f32> = out.flatten_all().unwrap().to_vec1().unwrap();
+                assert!(
+                    v.iter().all(|x| x.is_finite()),
+                    "{effect:?} {variant:?} r0 {r0}: non-finite output"
+                );
+            }
+        }
+    }
+}
