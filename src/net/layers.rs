@@ -2,7 +2,7 @@
 
 use super::params::Params;
 use candle_core::{Result, Tensor};
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 
 pub const LEAKY_SLOPE: f64 = 0.2;
 pub const BN_EPS: f64 = 1e-5;
@@ -34,6 +34,9 @@ impl Linear {
 /// inference, where the layer is a fixed per-channel affine map (folded into
 /// the preceding 1x1 layer on export where there is one).
 pub struct BatchNorm {
+    pub name: String,
+    /// Exported/loaded weights: the layer is the affine x * gamma + beta.
+    pub folded: Cell<bool>,
     pub gamma: Tensor,
     pub beta: Tensor,
     pub running_mean: RefCell<Tensor>,
@@ -47,6 +50,8 @@ impl BatchNorm {
         let zeros = Tensor::zeros(c, p.dtype, &p.device)?;
         let ones = Tensor::ones(c, p.dtype, &p.device)?;
         Ok(BatchNorm {
+            name: name.to_string(),
+            folded: Cell::new(false),
             gamma,
             beta,
             running_mean: RefCell::new(zeros),
@@ -55,6 +60,9 @@ impl BatchNorm {
     }
 
     pub fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        if self.folded.get() {
+            return x.broadcast_mul(&self.gamma)?.broadcast_add(&self.beta);
+        }
         let (mean, var) = if train && x.dim(0)? > 1 {
             let mean = x.mean(0)?;
             let centred = x.broadcast_sub(&mean)?;
@@ -93,20 +101,29 @@ impl BatchNorm {
 
 /// 1x1 -> BN -> LeakyReLU.
 pub struct Dense {
+    pub name: String,
     pub linear: Linear,
     pub bn: BatchNorm,
+    /// Exported/loaded weights: the batch norm is inside the 1x1 weights.
+    pub folded: Cell<bool>,
 }
 
 impl Dense {
     pub fn new(p: &mut Params, name: &str, c_in: usize, c_out: usize) -> Result<Dense> {
         Ok(Dense {
+            name: name.to_string(),
             linear: Linear::new(p, name, c_in, c_out)?,
             bn: BatchNorm::new(p, &format!("{name}.bn"), c_out)?,
+            folded: Cell::new(false),
         })
     }
 
     pub fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
-        lrelu(&self.bn.forward(&self.linear.forward(x)?, train)?)
+        let y = self.linear.forward(x)?;
+        if self.folded.get() {
+            return lrelu(&y);
+        }
+        lrelu(&self.bn.forward(&y, train)?)
     }
 
     /// The 1x1 weights with the batch norm folded in: (W * scale, b * scale + shift).

@@ -10,3 +10,10 @@ pub mod params;
 
 pub use model::{Effect, NetConfig, NetGeometry, Network, Variant};
 pub use params::Params;
+pub mod dataset;
+pub mod features;
+pub mod train;
+
+pub use dataset::ObjectRecord;
+pub use train::{TrainOptions, Trainer};
+pub mod weights;

@@ -327,7 +327,29 @@ impl Encoder {
     }
 }
 
+impl Encoder {
+    fn denses(&self) -> Vec<&Dense> {
+        vec![
+            &self.d0, &self.d1, &self.d2, &self.d3, &self.m2, &self.m1, &self.m0,
+        ]
+    }
+}
+
 impl Network {
+    /// Every 1x1 + batch-norm layer (their batch norms fold into the weights).
+    pub fn denses(&self) -> Vec<&Dense> {
+        let mut v = self.f3d.as_ref().map(|e| e.denses()).unwrap_or_default();
+        v.extend(self.lift.iter());
+        v.extend(self.point_head.iter().map(|(d, _)| d));
+        v.extend(self.head.iter().map(|(d, _)| d));
+        v
+    }
+
+    /// Batch norms that follow a convolution (exported as a per-channel affine).
+    pub fn standalone_batch_norms(&self) -> Vec<&BatchNorm> {
+        self.gather_bn.iter().collect()
+    }
+
     pub fn new(config: NetConfig, p: &mut Params) -> Result<Network> {
         let fin = config.effect.point_inputs();
         let fq = config.effect.query_inputs();

@@ -1,6 +1,7 @@
 //! Small helpers shared across the crate.
 
 pub mod rng;
+pub mod tensorfile;
 
 use std::path::{Path, PathBuf};
 

@@ -1,0 +1,131 @@
+//! From an object's points to network inputs: the L0 / query split, the
+//! per-channel attribute rows and the normalisation.
+//!
+//! Light transport is linear in the light, so GI and SSS inputs and labels
+//! are divided by one per-object scale — the mean direct irradiance
+//! (luminance) over the object's points — and predictions are multiplied
+//! back. The network then sees light levels of order 1 whatever the
+//! light's intensity. Medium coefficients enter as ln(1 + sigma) and ior - 1.
+
+use super::dataset::ObjectRecord;
+use super::model::{Effect, NetConfig, NetGeometry};
+use crate::points::poisson_disk;
+use candle_core::{DType, Device, Result, Tensor};
+use glam::{Quat, Vec3};
+
+pub fn light_scale(direct: &[Vec3]) -> f32 {
+    let lum = |v: &Vec3| 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
+    let mean = direct.iter().map(lum).sum::<f32>() / direct.len().max(1) as f32;
+    if mean.is_finite() && mean > 1e-12 {
+        mean
+    } else {
+        1.0
+    }
+}
+
+/// Attribute rows for point `i`, channel `c` (see the module docs).
+fn point_row(rec: &ObjectRecord, i: usize, c: usize, normal: Vec3, scale: f32, out: &mut Vec<f32>) {
+    out.extend_from_slice(&normal.to_array());
+    if rec.effect != Effect::Ao {
+        out.push(rec.direct[i][c] / scale);
+        out.push(rec.albedo[i][c]);
+    }
+    if rec.effect == Effect::Sss {
+        medium_row(rec, i, c, out);
+    }
+}
+
+fn medium_row(rec: &ObjectRecord, i: usize, c: usize, out: &mut Vec<f32>) {
+    let m = rec.medium[i];
+    out.push((1.0 + m[c].max(0.0)).ln());
+    out.push((1.0 + m[3 + c].max(0.0)).ln());
+    out.push(m[6] - 1.0);
+}
+
+fn query_row(rec: &ObjectRecord, i: usize, c: usize, normal: Vec3, out: &mut Vec<f32>) {
+    out.extend_from_slice(&normal.to_array());
+    if rec.effect == Effect::Sss {
+        medium_row(rec, i, c, out);
+    }
+}
+
+/// One prepared forward pass over an object.
+pub struct Prepared {
+    pub geometry: NetGeometry,
+    pub x0: Tensor,
+    pub q: Tensor,
+    /// Normalised labels [channels * Nq, 1] (channel-major).
+    pub target: Tensor,
+    pub l0: Vec<u32>,
+    pub queries: Vec<u32>,
+    pub scale: f32,
+}
+
+/// Splits `rec` into L0 (Poisson disk at r0 over all points) and queries
+/// (the others, at most `max_queries`, every k-th), rotated by `rotation`
+/// (radians about +Y, positions and normals together).
+pub fn prepare(
+    config: &NetConfig,
+    rec: &ObjectRecord,
+    r0: f32,
+    max_queries: usize,
+    rotation: f32,
+    dtype: DType,
+) -> Result<Prepared> {
+    let q_rot = Quat::from_rotation_y(rotation);
+    let positions: Vec<Vec3> = rec.positions.iter().map(|p| q_rot * *p).collect();
+    let normals: Vec<Vec3> = rec.normals.iter().map(|n| q_rot * *n).collect();
+    let ids: Vec<u32> = (0..rec.len() as u32).collect();
+    let l0 = poisson_disk(&positions, &ids, r0);
+    let mut in_l0 = vec![false; rec.len()];
+    for &i in &l0 {
+        in_l0[i as usize] = true;
+    }
+    let rest: Vec<u32> = (0..rec.len() as u32)
+        .filter(|&i| !in_l0[i as usize])
+        .collect();
+    let stride = rest.len().div_ceil(max_queries.max(1)).max(1);
+    let queries: Vec<u32> = rest.into_iter().step_by(stride).collect();
+    let scale = if rec.effect == Effect::Ao {
+        1.0
+    } else {
+        light_scale(&rec.direct)
+    };
+
+    let sub = |idx: &[u32], v: &[Vec3]| idx.iter().map(|&i| v[i as usize]).collect::<Vec<Vec3>>();
+    let l0_pos = sub(&l0, &positions);
+    let l0_nrm = sub(&l0, &normals);
+    let q_pos = sub(&queries, &positions);
+    let q_nrm = sub(&queries, &normals);
+    let l0_ids: Vec<u32> = l0.clone();
+    let geometry =
+        NetGeometry::build(config, &l0_pos, &l0_nrm, &l0_ids, r0, &q_pos, &q_nrm, dtype)?;
+
+    let channels = rec.effect.channels();
+    // The hierarchy's L0 is the whole prepared L0 (Poisson at r0 of a
+    // Poisson set at r0 is itself), in the same order.
+    let mut x0 = Vec::new();
+    let mut q = Vec::new();
+    let mut target = Vec::new();
+    for c in 0..channels {
+        for (k, &i) in l0.iter().enumerate() {
+            point_row(rec, i as usize, c, l0_nrm[k], scale, &mut x0);
+        }
+        for (k, &i) in queries.iter().enumerate() {
+            query_row(rec, i as usize, c, q_nrm[k], &mut q);
+            target.push(rec.label[i as usize][c] / scale);
+        }
+    }
+    let dev = Device::Cpu;
+    let fin = rec.effect.point_inputs();
+    let fq = rec.effect.query_inputs();
+    Ok(Prepared {
+        x0: Tensor::from_vec(x0, (channels * l0.len(), fin), &dev)?.to_dtype(dtype)?,
+        q: Tensor::from_vec(q, (channels * queries.len(), fq), &dev)?.to_dtype(dtype)?,
+        target: Tensor::from_vec(target, (channels * queries.len(), 1), &dev)?.to_dtype(dtype)?,
+        geometry,
+        l0,
+        queries,
+        scale,
+    })
+}

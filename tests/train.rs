@@ -1,0 +1,244 @@
+//! Training end to end on a synthetic object: the loss of a single object
+//! falls to near zero (the network can fit), for every effect.
+
+use candle_core::DType;
+use deeplight::net::{Effect, NetConfig, ObjectRecord, TrainOptions, Trainer, Variant};
+use deeplight::util::rng::Pcg32;
+use glam::Vec3;
+use std::collections::BTreeMap;
+
+/// A sphere resting on a ground patch, with a smooth synthetic label that
+/// depends on the normal and on the distance to the contact point.
+pub fn synthetic_object(effect: Effect, n: usize, seed: u64) -> ObjectRecord {
+    let mut r = Pcg32::new(seed, 1);
+    let mut rec = ObjectRecord {
+        effect,
+        positions: vec![],
+        normals: vec![],
+        albedo: vec![],
+        direct: vec![],
+        medium: vec![],
+        on_object: vec![],
+        label: vec![],
+        metadata: BTreeMap::new(),
+    };
+    for i in 0..n {
+        let (p, nrm, obj) = if i % 3 != 0 {
+            let d = loop {
+                let d = Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()) * 2.0 - 1.0;
+                if d.length_squared() <= 1.0 && d.length_squared() > 1e-4 {
+                    break d.normalize();
+                }
+            };
+            (d * 0.3 + Vec3::Y * 0.3, d, 1.0)
+        } else {
+            (
+                Vec3::new(r.next_f32() - 0.5, 0.0, r.next_f32() - 0.5) * 1.2,
+                Vec3::Y,
+                0.0,
+            )
+        };
+        let contact = (-(p.x * p.x + p.z * p.z) / 0.05).exp() * (1.0 - obj);
+        let ao = (0.55 + 0.4 * nrm.y - 0.4 * contact).clamp(0.0, 1.0);
+        let direct = Vec3::splat(2.0 * nrm.y.max(0.0) + 0.1);
+        rec.positions.push(p);
+        rec.normals.push(nrm);
+        rec.albedo.push(Vec3::new(0.8, 0.5, 0.2));
+        rec.direct.push(direct);
+        rec.medium.push([0.1, 0.2, 0.3, 1.0, 1.0, 1.0, 1.3]);
+        rec.on_object.push(obj);
+        rec.label.push(match effect {
+            Effect::Ao => [ao, 0.0, 0.0],
+            _ => [ao * 0.8, ao * 0.5, ao * 0.2],
+        });
+    }
+    rec
+}
+
+#[test]
+fn a_single_object_is_fitted() {
+    for (effect, variant) in [
+        (Effect::Ao, Variant::Ours),
+        (Effect::Gi, Variant::Ours),
+        (Effect::Ao, Variant::TwoDOnly),
+        (Effect::Ao, Variant::ThreeDOnly),
+    ] {
+        let rec = synthetic_object(effect, 1500, 1);
+        let options = TrainOptions {
+            r0_range: (0.04, 0.04),
+            max_queries: 400,
+            lr: 0.005,
+            ..Default::default()
+        };
+        let mut t = Trainer::new(NetConfig::new(effect, variant), options, DType::F32).unwrap();
+        let first = t.evaluate(std::slice::from_ref(&rec), 0.04).unwrap();
+        let mut losses = Vec::new();
+        for _ in 0..100 {
+            losses.push(t.step(&rec).unwrap());
+        }
+        let last = t.evaluate(std::slice::from_ref(&rec), 0.04).unwrap();
+        let tail: f32 = losses[80..].iter().sum::<f32>() / 20.0;
+        eprintln!(
+            "{effect:?} {variant:?}: train {} -> {tail}, eval {first} -> {last}",
+            losses[0]
+        );
+        assert!(
+            losses.iter().all(|l| l.is_finite()),
+            "{effect:?} {variant:?}: non-finite loss"
+        );
+        assert!(
+            tail < 0.1 * losses[0] && last < 0.2 * first,
+            "{effect:?} {variant:?}: training loss {} -> {tail}, eval {first} -> {last}",
+            losses[0]
+        );
+    }
+}
+
+mod weights_file {
+    use super::synthetic_object;
+    use candle_core::DType;
+    use deeplight::net::features::prepare;
+    use deeplight::net::weights::{export, load};
+    use deeplight::net::{Effect, NetConfig, TrainOptions, Trainer, Variant};
+    use deeplight::util::tensorfile::{read_tensors, write_tensors};
+    use std::collections::BTreeMap;
+
+    fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f32::max)
+    }
+
+    #[test]
+    fn export_load_round_trip_and_bad_files() {
+        let dir = std::env::temp_dir().join(format!("deeplight-weights-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let rec = synthetic_object(Effect::Gi, 1200, 2);
+        let options = TrainOptions {
+            r0_range: (0.05, 0.05),
+            max_queries: 300,
+            ..Default::default()
+        };
+        let mut t = Trainer::new(
+            NetConfig::new(Effect::Gi, Variant::Ours),
+            options,
+            DType::F32,
+        )
+        .unwrap();
+        for _ in 0..20 {
+            t.step(&rec).unwrap();
+        }
+        let cfg = t.net.config.clone();
+        let p = prepare(&cfg, &rec, 0.05, 300, 0.0, DType::F32).unwrap();
+        let before: Vec<f32> = t
+            .net
+            .forward(&p.x0, &p.q, &p.geometry, false)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        let path = dir.join("gi.safetensors");
+        let mut extra = BTreeMap::new();
+        extra.insert("training_command".to_string(), "test".to_string());
+        export(&t.net, &t.params, &path, &extra).unwrap();
+        // Folding preserves the outputs.
+        let folded: Vec<f32> = t
+            .net
+            .forward(&p.x0, &p.q, &p.geometry, false)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        assert!(
+            max_diff(&before, &folded) < 1e-4,
+            "fold changed outputs by {}",
+            max_diff(&before, &folded)
+        );
+        // The loaded network computes the same, and re-exports bit-identically.
+        let loaded = load(&path, Some((Effect::Gi, Variant::Ours))).unwrap();
+        assert_eq!(loaded.metadata["training_command"], "test");
+        let after: Vec<f32> = loaded
+            .net
+            .forward(&p.x0, &p.q, &p.geometry, false)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        assert_eq!(before.len(), after.len());
+        assert!(
+            max_diff(&folded, &after) == 0.0,
+            "loaded differs by {}",
+            max_diff(&folded, &after)
+        );
+        let again = dir.join("again.safetensors");
+        export(&loaded.net, &loaded.params, &again, &extra).unwrap();
+        let (a, _) = read_tensors(&path).unwrap();
+        let (b, _) = read_tensors(&again).unwrap();
+        assert_eq!(a.len(), b.len());
+        for (k, v) in &a {
+            assert!(
+                v.data
+                    .iter()
+                    .zip(&b[k].data)
+                    .all(|(x, y)| x.to_bits() == y.to_bits()),
+                "{k} differs"
+            );
+        }
+
+        // Bad files: wrong effect asked, truncated, wrong shape, NaN, missing tensor, wrong version.
+        let err = |p: &std::path::Path, e: Option<(Effect, Variant)>| {
+            load(p, e).err().map(|e| e.to_string()).unwrap_or_default()
+        };
+        assert!(err(&path, Some((Effect::Ao, Variant::Ours))).contains("ao"));
+        let bytes = std::fs::read(&path).unwrap();
+        let trunc = dir.join("trunc.safetensors");
+        std::fs::write(&trunc, &bytes[..bytes.len() / 2]).unwrap();
+        assert!(err(&trunc, None).contains("trunc.safetensors"));
+        let (tensors, meta) = read_tensors(&path).unwrap();
+        let variant = |edit: &dyn Fn(
+            &mut deeplight::util::tensorfile::TensorMap,
+            &mut BTreeMap<String, String>,
+        ),
+                       name: &str| {
+            let (mut t2, mut m2) = (tensors.clone(), meta.clone());
+            edit(&mut t2, &mut m2);
+            let f = dir.join(name);
+            write_tensors(&f, &t2, &m2).unwrap();
+            err(&f, None)
+        };
+        let e = variant(
+            &|t, _| {
+                let x = t.get_mut("f2d.out.w").unwrap();
+                x.shape = vec![4, 2];
+            },
+            "shape.safetensors",
+        );
+        assert!(e.contains("shape") && e.contains("f2d.out.w"), "{e}");
+        let e = variant(
+            &|t, _| {
+                t.get_mut("f2d.out.b").unwrap().data[0] = f32::NAN;
+            },
+            "nan.safetensors",
+        );
+        assert!(e.contains("non-finite"), "{e}");
+        let e = variant(
+            &|t, _| {
+                t.remove("f3d.conv0.bias");
+            },
+            "missing.safetensors",
+        );
+        assert!(e.contains("missing"), "{e}");
+        let e = variant(
+            &|_, m| {
+                m.insert("architecture_version".into(), "0".into());
+            },
+            "version.safetensors",
+        );
+        assert!(e.contains("architecture version"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
