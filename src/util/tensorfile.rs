@@ -3,8 +3,8 @@
 //! reads validate everything and name the file in every error.
 
 use anyhow::{anyhow, bail, Context as _};
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
-use std::collections::{BTreeMap, HashMap};
+use safetensors::tensor::{Dtype, SafeTensors};
+use std::collections::BTreeMap;
 use std::path::Path;
 
 /// A named f32 tensor.
@@ -23,37 +23,51 @@ impl NamedTensor {
 
 pub type TensorMap = BTreeMap<String, NamedTensor>;
 
+/// Serialises in the safetensors layout (8-byte little-endian header size,
+/// JSON header, raw little-endian data) with the header written by hand so
+/// that it is byte-for-byte deterministic: tensors and metadata in sorted
+/// order (the safetensors crate writes its metadata from a HashMap).
+pub fn to_bytes(tensors: &TensorMap, metadata: &BTreeMap<String, String>) -> Vec<u8> {
+    let mut header = serde_json::Map::new();
+    let meta: serde_json::Map<String, serde_json::Value> = metadata
+        .iter()
+        .map(|(k, v)| (k.clone(), serde_json::Value::String(v.clone())))
+        .collect();
+    header.insert("__metadata__".into(), serde_json::Value::Object(meta));
+    let mut offset = 0usize;
+    for (name, t) in tensors {
+        let end = offset + t.data.len() * 4;
+        header.insert(
+            name.clone(),
+            serde_json::json!({ "dtype": "F32", "shape": t.shape, "data_offsets": [offset, end] }),
+        );
+        offset = end;
+    }
+    // serde_json's Map is ordered (BTreeMap) without the preserve_order feature.
+    let mut json = serde_json::to_vec(&serde_json::Value::Object(header)).expect("header");
+    while json.len() % 8 != 0 {
+        json.push(b' ');
+    }
+    let mut out = Vec::with_capacity(8 + json.len() + offset);
+    out.extend_from_slice(&(json.len() as u64).to_le_bytes());
+    out.extend_from_slice(&json);
+    for t in tensors.values() {
+        for v in &t.data {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    out
+}
+
 pub fn write_tensors(
     path: &Path,
     tensors: &TensorMap,
     metadata: &BTreeMap<String, String>,
 ) -> anyhow::Result<()> {
-    let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = tensors
-        .iter()
-        .map(|(name, t)| {
-            (
-                name.clone(),
-                bytemuck::cast_slice::<f32, u8>(&t.data).to_vec(),
-                t.shape.clone(),
-            )
-        })
-        .collect();
-    let views: Vec<(String, TensorView<'_>)> = bytes
-        .iter()
-        .map(|(name, data, shape)| {
-            Ok((
-                name.clone(),
-                TensorView::new(Dtype::F32, shape.clone(), data)?,
-            ))
-        })
-        .collect::<Result<_, safetensors::SafeTensorError>>()
-        .map_err(|e| anyhow!("{}: {e}", path.display()))?;
-    let meta: HashMap<String, String> = metadata
-        .iter()
-        .map(|(k, v)| (k.clone(), v.clone()))
-        .collect();
-    let buffer = safetensors::serialize(views, Some(meta))
-        .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    let buffer = to_bytes(tensors, metadata);
+    // Validate with the reference parser before anything reaches the disk.
+    SafeTensors::deserialize(&buffer)
+        .map_err(|e| anyhow!("{}: serialising: {e}", path.display()))?;
     crate::util::atomic_write(path, |tmp| {
         std::fs::write(tmp, &buffer).with_context(|| format!("{}: writing", path.display()))
     })
@@ -117,6 +131,8 @@ mod tests {
         m.insert("effect".to_string(), "ao".to_string());
         write_tensors(&path, &t, &m).unwrap();
         let (t2, m2) = read_tensors(&path).unwrap();
+        // Deterministic bytes.
+        assert_eq!(std::fs::read(&path).unwrap(), to_bytes(&t, &m));
         assert_eq!(m2, m);
         for (k, v) in &t {
             let w = &t2[k];
