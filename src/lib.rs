@@ -2,6 +2,7 @@
 //! rendered in real time with raw Vulkan. See README.md and docs/.
 
 pub mod app;
+pub mod bake;
 pub mod gpu;
 pub mod net;
 pub mod points;

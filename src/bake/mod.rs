@@ -1,0 +1,3 @@
+//! The training-data baker (`baker`) and its procedural shape generator (`procedural`).
+
+pub mod procedural;
