@@ -28,9 +28,10 @@ fn defines(src: &str) -> HashMap<String, String> {
 }
 
 /// (name, std140 offset, size) of the members of `struct name { ... };`.
-/// Only 16-byte-aligned member types are allowed (vec4, uvec4, ivec4, mat4
-/// and arrays of them), so std140 and repr(C) coincide by construction.
-fn std140_members(
+/// Member types: vec4, uvec4, ivec4, mat4 (16-aligned) and 4-byte scalars
+/// (uint, int, float), and arrays of the vector types, for which std140,
+/// std430 and repr(C) coincide.
+fn members(
     src: &str,
     name: &str,
     defines: &HashMap<String, String>,
@@ -40,7 +41,7 @@ fn std140_members(
         .unwrap_or_else(|| panic!("struct {name} not found"));
     let body = &src[start..];
     let body = &body[body.find('{').unwrap() + 1..body.find("};").unwrap()];
-    let mut offset = 0;
+    let mut offset: usize = 0;
     let mut out = Vec::new();
     for line in body.lines() {
         let code = line.split("//").next().unwrap().trim();
@@ -49,11 +50,15 @@ fn std140_members(
         }
         let decl = code.trim_end_matches(';');
         let (ty, rest) = decl.split_once(' ').expect("type and name");
-        let size = match ty {
-            "vec4" | "uvec4" | "ivec4" => 16,
-            "mat4" => 64,
-            other => panic!("member type {other} in {name}: use 16-byte-aligned types only"),
+        let (size, align) = match ty {
+            "vec4" | "uvec4" | "ivec4" => (16, 16),
+            "mat4" => (64, 16),
+            "uint" | "int" | "float" => (4, 4),
+            other => {
+                panic!("member type {other} in {name}: use vec4/uvec4/ivec4/mat4 or 4-byte scalars")
+            }
         };
+        offset = offset.div_ceil(align) * align;
         let (member, count) = match rest.trim().split_once('[') {
             Some((m, c)) => {
                 let c = c.trim_end_matches(']');
@@ -75,7 +80,7 @@ fn std140_members(
 fn frame_uniforms_agree_with_frame_glsl() {
     let src = glsl("frame.glsl");
     let defs = defines(&src);
-    let glsl_members = std140_members(&src, "FrameUniforms", &defs);
+    let glsl_members = members(&src, "FrameUniforms", &defs);
     let rust_members: Vec<(String, usize, usize)> = frame_uniforms_layout()
         .into_iter()
         .map(|(n, o, s)| (n.to_string(), o, s))
@@ -83,6 +88,28 @@ fn frame_uniforms_agree_with_frame_glsl() {
     assert_eq!(glsl_members, rust_members);
     let glsl_size: usize = glsl_members.iter().map(|m| m.2).sum();
     assert_eq!(glsl_size, std::mem::size_of::<FrameUniforms>());
+}
+
+#[test]
+fn point_layouts_agree_with_points_glsl() {
+    let src = glsl("points.glsl");
+    let defs = defines(&src);
+    for (name, rust) in deeplight::render::point_layouts::point_layouts() {
+        let glsl: Vec<(String, usize, usize)> = members(&src, name, &defs);
+        let rust: Vec<(String, usize, usize)> = rust
+            .into_iter()
+            .map(|(n, o, s)| (n.to_string(), o, s))
+            .collect();
+        assert_eq!(glsl, rust, "struct {name}");
+    }
+    assert_eq!(
+        defs["PART_OBJECT"].parse::<u32>().unwrap(),
+        deeplight::render::point_layouts::PART_OBJECT
+    );
+    assert_eq!(
+        defs["PART_GROUND"].parse::<u32>().unwrap(),
+        deeplight::render::point_layouts::PART_GROUND
+    );
 }
 
 #[test]

@@ -4,6 +4,8 @@ pub mod composite;
 pub mod frame;
 pub mod gbuffer;
 pub mod lights;
+pub mod point_cloud;
+pub mod point_layouts;
 pub mod scene_geometry;
 pub mod shadow_map;
 pub mod uniforms;

@@ -116,6 +116,17 @@ impl SceneGeometry {
         };
     }
 
+    /// Object vertices then ground vertices (position, normal: 6 floats each).
+    pub fn vertex_buffer(&self) -> &Buffer {
+        &self.vertices
+    }
+
+    /// Object triangles then ground triangles (ground indices are relative
+    /// to the first ground vertex).
+    pub fn index_buffer(&self) -> &Buffer {
+        &self.indices
+    }
+
     pub fn triangle_count(&self) -> u32 {
         (self.object_indices + self.ground_indices) / 3
     }

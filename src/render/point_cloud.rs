@@ -1,0 +1,151 @@
+//! Point cloud: the scene's fixed surface samples (drawn once, area-uniform
+//! on the rest pose; ground samples on the square the network was trained
+//! with) evaluated on this frame's animated triangles, on the GPU.
+
+use super::point_layouts::{CloudPoint, SurfaceSample, PART_GROUND, PART_OBJECT};
+use super::scene_geometry::SceneGeometry;
+use crate::gpu::{
+    memory_barrier, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuResult,
+};
+use crate::points::sample_surface;
+use crate::scene::Scene;
+use crate::shaders;
+use crate::util::rng::Pcg32;
+use ash::vk;
+use gpu_allocator::MemoryLocation;
+use std::sync::Arc;
+
+/// Side of the ground square that gets points (the bake's ground patch).
+pub const GROUND_PATCH: f32 = 2.0;
+
+/// `count` samples split between the object (rest pose) and the ground
+/// patch in proportion to their areas; deterministic in `seed`.
+pub fn scene_samples(scene: &Scene, count: usize, seed: u64) -> Vec<SurfaceSample> {
+    let rest = scene.geometry_at(0.0).object;
+    let object_area: f64 = rest
+        .indices
+        .chunks_exact(3)
+        .map(|t| {
+            let [a, b, c] = [t[0], t[1], t[2]].map(|i| rest.positions[i as usize].as_dvec3());
+            0.5 * (b - a).cross(c - a).length()
+        })
+        .sum();
+    let patch = GROUND_PATCH.min(scene.ground.size) as f64;
+    let ground_area = patch * patch;
+    let n_object = ((count as f64) * object_area / (object_area + ground_area)).round() as usize;
+    let mut out: Vec<SurfaceSample> = sample_surface(&rest, n_object, seed)
+        .into_iter()
+        .map(|s| SurfaceSample {
+            triangle: s.triangle,
+            u: s.u,
+            v: s.v,
+            part: PART_OBJECT,
+        })
+        .collect();
+    let mut r = Pcg32::new(seed, 0x6a0d);
+    let half = (patch * 0.5) as f32;
+    while out.len() < count {
+        out.push(SurfaceSample {
+            triangle: 0,
+            u: (r.next_f32() * 2.0 - 1.0) * half,
+            v: (r.next_f32() * 2.0 - 1.0) * half,
+            part: PART_GROUND,
+        });
+    }
+    out
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Constants {
+    sample_count: u32,
+    pad: [u32; 3],
+}
+
+pub struct PointCloudPass {
+    pipeline: ComputePipeline,
+    _sets: DescriptorSets,
+    set: vk::DescriptorSet,
+    _samples: Buffer,
+    pub points: Buffer,
+    pub count: u32,
+    ctx: Arc<Context>,
+}
+
+impl PointCloudPass {
+    pub const NAME: &'static str = "point cloud";
+
+    pub fn create(
+        ctx: &Arc<Context>,
+        geometry: &SceneGeometry,
+        samples: &[SurfaceSample],
+    ) -> GpuResult<PointCloudPass> {
+        let s = vk::DescriptorType::STORAGE_BUFFER;
+        let c = vk::ShaderStageFlags::COMPUTE;
+        let sets = DescriptorSets::new(
+            ctx,
+            Self::NAME,
+            &[(0, s, c), (1, s, c), (2, s, c), (3, s, c)],
+            1,
+        )?;
+        let samples_buf = Buffer::with_data(
+            ctx,
+            "point cloud samples",
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            samples,
+        )?;
+        let points = Buffer::new(
+            ctx,
+            "point cloud points",
+            (samples.len().max(1) * std::mem::size_of::<CloudPoint>()) as u64,
+            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
+            MemoryLocation::GpuOnly,
+        )?;
+        let set = sets.allocate()?;
+        DescriptorWriter::default()
+            .buffer(0, s, geometry.vertex_buffer())
+            .buffer(1, s, geometry.index_buffer())
+            .buffer(2, s, &samples_buf)
+            .buffer(3, s, &points)
+            .write(ctx, set);
+        let pipeline = ComputePipeline::new(
+            ctx,
+            Self::NAME,
+            shaders::POINT_CLOUD_COMP,
+            &[sets.layout],
+            std::mem::size_of::<Constants>() as u32,
+        )?;
+        Ok(PointCloudPass {
+            pipeline,
+            _sets: sets,
+            set,
+            _samples: samples_buf,
+            points,
+            count: samples.len() as u32,
+            ctx: ctx.clone(),
+        })
+    }
+
+    /// Evaluates the samples; the points are then visible to compute shaders
+    /// and transfers.
+    pub fn cmd_dispatch(&self, cmd: vk::CommandBuffer) {
+        let constants = Constants {
+            sample_count: self.count,
+            pad: [0; 3],
+        };
+        self.pipeline.dispatch(
+            cmd,
+            self.set,
+            &constants,
+            [self.count.div_ceil(64).max(1), 1, 1],
+        );
+        memory_barrier(
+            &self.ctx.device,
+            cmd,
+            vk::PipelineStageFlags2::COMPUTE_SHADER,
+            vk::AccessFlags2::SHADER_STORAGE_WRITE,
+            vk::PipelineStageFlags2::COMPUTE_SHADER | vk::PipelineStageFlags2::TRANSFER,
+            vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::TRANSFER_READ,
+        );
+    }
+}

@@ -1,0 +1,103 @@
+//! GPU point-cloud passes against their CPU references (lavapipe, validation on).
+
+mod common;
+
+use ash::vk;
+use common::*;
+use deeplight::gpu::{one_shot, Buffer};
+use deeplight::points::SurfaceSample as CpuSample;
+use deeplight::render::point_cloud::{scene_samples, PointCloudPass, GROUND_PATCH};
+use deeplight::render::point_layouts::{CloudPoint, PART_GROUND, PART_OBJECT};
+use deeplight::render::scene_geometry::SceneGeometry;
+use gpu_allocator::MemoryLocation;
+
+/// The evaluated samples equal SurfaceSample::evaluate on the CPU at every
+/// animation time, and the ground samples cover the trained patch.
+#[test]
+fn point_cloud_matches_cpu_evaluation() {
+    let scene = scene("default.toml");
+    let ctx = context();
+    let samples = scene_samples(&scene, 5000, 3);
+    assert_eq!(samples.len(), 5000);
+    let n_ground = samples.iter().filter(|s| s.part == PART_GROUND).count();
+    assert!(
+        n_ground > 500 && n_ground < 4500,
+        "{n_ground} ground samples"
+    );
+    let mut geometry = SceneGeometry::new(&ctx, &scene).unwrap();
+    let pass = PointCloudPass::create(&ctx, &geometry, &samples).unwrap();
+    let readback = Buffer::new(
+        &ctx,
+        "test readback",
+        pass.points.size,
+        vk::BufferUsageFlags::TRANSFER_DST,
+        MemoryLocation::GpuToCpu,
+    )
+    .unwrap();
+    for frame in [0usize, 4, 9] {
+        let t = scene.time_of_frame(frame);
+        let g = scene.geometry_at(t);
+        geometry.update(&g).unwrap();
+        one_shot(&ctx, |cmd| {
+            pass.cmd_dispatch(cmd);
+            unsafe {
+                ctx.device.cmd_copy_buffer(
+                    cmd,
+                    pass.points.buffer,
+                    readback.buffer,
+                    &[vk::BufferCopy {
+                        src_offset: 0,
+                        dst_offset: 0,
+                        size: pass.points.size,
+                    }],
+                )
+            };
+            deeplight::gpu::memory_barrier(
+                &ctx.device,
+                cmd,
+                vk::PipelineStageFlags2::TRANSFER,
+                vk::AccessFlags2::TRANSFER_WRITE,
+                vk::PipelineStageFlags2::HOST,
+                vk::AccessFlags2::HOST_READ,
+            );
+            Ok(())
+        })
+        .unwrap();
+        let gpu: &[CloudPoint] =
+            bytemuck::cast_slice(&readback.read_bytes().unwrap()[..samples.len() * 32]);
+        let mut worst_p = 0.0f32;
+        let mut worst_n = 0.0f32;
+        for (s, p) in samples.iter().zip(gpu) {
+            let (cp, cn) = if s.part == PART_OBJECT {
+                CpuSample {
+                    triangle: s.triangle,
+                    u: s.u,
+                    v: s.v,
+                }
+                .evaluate(&g.object)
+            } else {
+                assert!(s.u.abs() <= GROUND_PATCH * 0.5 && s.v.abs() <= GROUND_PATCH * 0.5);
+                (glam::Vec3::new(s.u, 0.0, s.v), glam::Vec3::Y)
+            };
+            worst_p = worst_p.max(
+                (glam::Vec3::from_slice(&p.position[..3]) - cp)
+                    .abs()
+                    .max_element(),
+            );
+            worst_n = worst_n.max(
+                (glam::Vec3::from_slice(&p.normal[..3]) - cn)
+                    .abs()
+                    .max_element(),
+            );
+            assert_eq!(p.position[3], s.part as f32);
+        }
+        assert!(
+            worst_p < 1e-6 && worst_n < 1e-5,
+            "frame {frame}: position error {worst_p}, normal error {worst_n}"
+        );
+    }
+    drop(pass);
+    drop(geometry);
+    drop(ctx);
+    assert_no_validation_errors();
+}
