@@ -6,6 +6,7 @@ pub mod bake;
 pub mod gpu;
 pub mod net;
 pub mod points;
+pub mod reference;
 pub mod render;
 pub mod scene;
 pub mod util;

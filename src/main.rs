@@ -32,15 +32,87 @@ enum Command {
     /// Scene utilities.
     #[command(subcommand)]
     Scene(SceneCommand),
+    /// Path-traced ground truth per pixel (CPU): AO, GI, SSS or the full radiance image.
+    Reference(ReferenceArgs),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Bake a training dataset: per-point labels from the path tracer.
+    Bake(deeplight::app::learn::BakeArgs),
+    /// Dataset utilities.
+    #[command(subcommand)]
+    Dataset(DatasetCommand),
+    /// Train a network (CPU) on a baked dataset.
+    Train(deeplight::app::learn::TrainArgs),
+    /// Run trained networks on a dataset split and report the 3D MSE (CPU).
+    Infer(deeplight::app::learn::InferArgs),
+}
+
+#[derive(Subcommand)]
+enum DatasetCommand {
+    /// Counts, label histogram and validity of every file of a dataset.
+    Stats(deeplight::app::learn::DatasetStatsArgs),
 }
 
 #[derive(Subcommand)]
 enum BenchCommand {
     /// GPU time per pass over many frames of the animation (median/min/max).
     Frame(BenchFrameArgs),
+    /// CPU path tracer: incoherent AO and GI rays per second, variance per spp.
+    Trace(BenchTraceArgs),
+}
+
+#[derive(Args)]
+struct BenchTraceArgs {
+    #[command(flatten)]
+    scene: SceneArg,
+    #[command(flatten)]
+    frame: FrameArg,
+    /// Query points per scene.
+    #[arg(long, default_value_t = 8192)]
+    points: usize,
+    /// AO rays per point.
+    #[arg(long, default_value_t = 256)]
+    ao_spp: u32,
+    /// GI paths per point.
+    #[arg(long, default_value_t = 64)]
+    gi_spp: u32,
+    /// Points of the variance table (0: skip it).
+    #[arg(long, default_value_t = 32)]
+    variance_points: usize,
+    /// Seeds per point of the variance table.
+    #[arg(long, default_value_t = 64)]
+    variance_reps: u32,
+}
+
+#[derive(Args)]
+struct ReferenceArgs {
+    #[command(flatten)]
+    scene: SceneArg,
+    #[command(flatten)]
+    frame: FrameArg,
+    /// What to compute: ao (all three channels), gi (E_indirect, W/m^2),
+    /// sss (SSS radiance), radiance (the full image, W/(m^2 sr)).
+    #[arg(long, value_enum)]
+    effect: deeplight::reference::Effect,
+    /// Samples per pixel (AO rays, GI/SSS/radiance paths).
+    #[arg(long)]
+    spp: u32,
+    /// Image size.
+    #[arg(long, default_value = "256x256", value_parser = parse_size)]
+    size: (u32, u32),
+    /// Output: linear RGB EXR (0 where nothing is visible).
+    #[arg(long)]
+    out: PathBuf,
+    /// Also write a tone-mapped sRGB PNG (AO as is, others 1 - exp(-x)).
+    #[arg(long)]
+    png: Option<PathBuf>,
+    /// Random seed (the same seed gives bit-identical images).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Sampling of the first two dimensions.
+    #[arg(long, value_enum, default_value_t = deeplight::reference::SamplerKind::Sobol)]
+    sampler: deeplight::reference::SamplerKind,
 }
 
 #[derive(Args)]
@@ -190,6 +262,10 @@ fn main() -> ExitCode {
     let result = run(cli);
     let validation_errors = validation_error_count();
     match result {
+        Err(e) if is_interrupted(&e) => {
+            eprintln!("error: interrupted (Ctrl-C); no output written");
+            ExitCode::from(130)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
@@ -212,6 +288,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Render(a)) => render(a),
         Some(Command::Scene(SceneCommand::Export(a))) => export(a),
         Some(Command::Bench(BenchCommand::Frame(a))) => bench_frame(a),
+        Some(Command::Bench(BenchCommand::Trace(a))) => bench_trace(a),
+        Some(Command::Reference(a)) => reference(a),
+        Some(Command::Bake(a)) => deeplight::app::learn::run_bake(a),
+        Some(Command::Dataset(DatasetCommand::Stats(a))) => {
+            deeplight::app::learn::run_dataset_stats(a)
+        }
+        Some(Command::Train(a)) => deeplight::app::learn::run_train(a),
+        Some(Command::Infer(a)) => deeplight::app::learn::run_infer(a),
     }
 }
 
@@ -267,6 +351,110 @@ fn bench_frame(args: BenchFrameArgs) -> anyhow::Result<()> {
         args.warmup,
         args.frames,
     )?;
+    print!("{result}");
+    Ok(())
+}
+
+fn is_interrupted(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        matches!(
+            c.downcast_ref::<deeplight::reference::ReferenceError>(),
+            Some(deeplight::reference::ReferenceError::Cancelled)
+        )
+    })
+}
+
+fn reference(args: ReferenceArgs) -> anyhow::Result<()> {
+    use deeplight::reference::{render_image, RenderSettings, TraceScene};
+    use std::sync::atomic::{AtomicBool, Ordering};
+    check_extension(&args.out, "exr", "--out")?;
+    if let Some(png) = &args.png {
+        check_extension(png, "png", "--png")?;
+    }
+    if args.spp == 0 {
+        bail!("--spp 0: must be at least 1");
+    }
+    let scene = args.scene.load()?;
+    let t = args.frame.time(&scene)?;
+    let trace = TraceScene::from_scene(&scene, t).context("building the trace scene")?;
+    trace
+        .check_effect(args.effect)
+        .with_context(|| format!("--effect {}", args.effect))?;
+    let cancel: &'static AtomicBool = Box::leak(Box::new(AtomicBool::new(false)));
+    // First Ctrl-C: stop cleanly (nothing is written). A second one exits at once.
+    ctrlc::set_handler(move || {
+        if cancel.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+    })
+    .context("installing the Ctrl-C handler")?;
+    let (w, h) = args.size;
+    let settings = RenderSettings {
+        effect: args.effect,
+        spp: args.spp,
+        width: w,
+        height: h,
+        seed: args.seed,
+        sampler: args.sampler,
+        ao_radius: scene.ao_radius,
+    };
+    let bar = indicatif::ProgressBar::new(w as u64 * h as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:40}] {pos}/{len} px, {elapsed_precise} elapsed, ETA {eta}",
+        )
+        .expect("valid progress template")
+        .progress_chars("=> "),
+    );
+    bar.set_message(format!(
+        "reference {} {w}x{h} {} spp",
+        args.effect, args.spp
+    ));
+    eprintln!(
+        "deeplight reference: {} at t = {t} s, {w}x{h}, {} spp, {} triangles, {} threads",
+        args.effect,
+        args.spp,
+        trace.triangle_count(),
+        rayon::current_num_threads()
+    );
+    let start = std::time::Instant::now();
+    let image = render_image(&trace, &scene.camera, &settings, Some(cancel), Some(&bar));
+    bar.finish_and_clear();
+    let image = image?;
+    image.write_exr(&args.out)?;
+    if let Some(png) = &args.png {
+        image.write_png(png, args.effect)?;
+    }
+    println!(
+        "wrote {} ({} {w}x{h}, {} spp, {:.2} s): {}",
+        args.out.display(),
+        args.effect,
+        args.spp,
+        start.elapsed().as_secs_f64(),
+        trace.stats()
+    );
+    Ok(())
+}
+
+fn bench_trace(args: BenchTraceArgs) -> anyhow::Result<()> {
+    use deeplight::reference::bench::{bench_trace, TraceBenchOptions};
+    if args.ao_spp == 0 || args.gi_spp == 0 {
+        bail!("--ao-spp and --gi-spp must be at least 1");
+    }
+    if args.points == 0 {
+        bail!("--points must be at least 1");
+    }
+    let scene = args.scene.load()?;
+    let t = args.frame.time(&scene)?;
+    let opts = TraceBenchOptions {
+        points: args.points,
+        ao_spp: args.ao_spp,
+        gi_spp: args.gi_spp,
+        variance_points: args.variance_points,
+        variance_reps: args.variance_reps.max(2),
+        seed: 1,
+    };
+    let result = bench_trace(&scene, t, &opts)?;
     print!("{result}");
     Ok(())
 }

@@ -3,5 +3,6 @@
 
 pub mod bench;
 pub mod headless;
+pub mod learn;
 pub mod swapchain;
 pub mod viewer;

@@ -1,3 +1,4 @@
 //! The training-data baker (`baker`) and its procedural shape generator (`procedural`).
 
+pub mod baker;
 pub mod procedural;

@@ -239,3 +239,89 @@ pub fn load(path: &Path, expect: Option<(Effect, Variant)>) -> anyhow::Result<Lo
         metadata,
     })
 }
+
+/// A training checkpoint: every parameter unfolded, plus the batch-norm
+/// running statistics, plus the metadata (epoch, options). Adam's moments
+/// are not saved: a resumed run restarts them (a short warm-up).
+pub fn save_checkpoint(
+    net: &Network,
+    params: &Params,
+    path: &Path,
+    extra: &BTreeMap<String, String>,
+) -> anyhow::Result<()> {
+    let mut tensors = TensorMap::new();
+    for (name, var) in params.named() {
+        tensors.insert(name.to_string(), tensor_data(var.as_tensor())?);
+    }
+    let bns = net
+        .denses()
+        .into_iter()
+        .map(|d| &d.bn)
+        .chain(net.standalone_batch_norms());
+    for bn in bns {
+        tensors.insert(
+            format!("{}.running_mean", bn.name),
+            tensor_data(&bn.running_mean.borrow())?,
+        );
+        tensors.insert(
+            format!("{}.running_var", bn.name),
+            tensor_data(&bn.running_var.borrow())?,
+        );
+    }
+    let mut meta = config_metadata(&net.config);
+    meta.insert("format".into(), "deeplight-checkpoint".into());
+    meta.extend(extra.iter().map(|(k, v)| (k.clone(), v.clone())));
+    write_tensors(path, &tensors, &meta)
+}
+
+/// Restores a checkpoint into a freshly built network of the same config;
+/// returns its metadata.
+pub fn load_checkpoint(
+    net: &Network,
+    params: &Params,
+    path: &Path,
+) -> anyhow::Result<BTreeMap<String, String>> {
+    let p = path.display();
+    let (tensors, meta) = read_tensors(path)?;
+    if meta.get("format").map(String::as_str) != Some("deeplight-checkpoint") {
+        bail!("{p}: not a deeplight checkpoint");
+    }
+    for key in ["architecture_version", "effect", "variant"] {
+        let want = config_metadata(&net.config)[key].clone();
+        if meta.get(key) != Some(&want) {
+            bail!(
+                "{p}: checkpoint {key} is {:?}, this run needs {want}",
+                meta.get(key)
+            );
+        }
+    }
+    let set = |name: &str, dims: &[usize]| -> anyhow::Result<Tensor> {
+        let t = tensors
+            .get(name)
+            .ok_or_else(|| anyhow!("{p}: tensor '{name}' missing"))?;
+        if t.shape != dims {
+            bail!(
+                "{p}: tensor '{name}' has shape {:?}, expected {dims:?}",
+                t.shape
+            );
+        }
+        Ok(
+            Tensor::from_vec(t.data.clone(), dims.to_vec(), &Device::Cpu)?
+                .to_dtype(params.dtype)?,
+        )
+    };
+    for (name, var) in params.named() {
+        var.set(&set(name, var.as_tensor().dims())?)?;
+    }
+    let bns = net
+        .denses()
+        .into_iter()
+        .map(|d| &d.bn)
+        .chain(net.standalone_batch_norms());
+    for bn in bns {
+        let dims = bn.running_mean.borrow().dims().to_vec();
+        *bn.running_mean.borrow_mut() = set(&format!("{}.running_mean", bn.name), &dims)?;
+        *bn.running_var.borrow_mut() = set(&format!("{}.running_var", bn.name), &dims)?;
+    }
+    Ok(meta)
+}

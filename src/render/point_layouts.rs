@@ -28,8 +28,11 @@ macro_rules! layout {
     };
 }
 
-/// (member, offset, size) of each mirrored struct, by GLSL struct name.
-pub fn point_layouts() -> Vec<(&'static str, Vec<(&'static str, usize, usize)>)> {
+/// (member, byte offset, byte size) of each member, in order.
+pub type Layout = Vec<(&'static str, usize, usize)>;
+
+/// The layout of each mirrored struct, by GLSL struct name.
+pub fn point_layouts() -> Vec<(&'static str, Layout)> {
     vec![
         (
             "SurfaceSample",

@@ -11,7 +11,14 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
 }
 
-pub const PALETTE: [[u8; 3]; 6] = [[31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189], [140, 86, 75]];
+pub const PALETTE: [[u8; 3]; 6] = [
+    [31, 119, 180],
+    [255, 127, 14],
+    [44, 160, 44],
+    [214, 39, 40],
+    [148, 103, 189],
+    [140, 86, 75],
+];
 
 /// 3x5 glyphs for `0-9 . - e`, rows top to bottom, 3 bits each.
 fn glyph(c: char) -> Option<[u8; 5]> {
@@ -42,7 +49,12 @@ fn text(img: &mut RgbImage, x: i32, y: i32, s: &str, scale: i32) {
                     if bits & (4 >> col) != 0 {
                         for dy in 0..scale {
                             for dx in 0..scale {
-                                put(img, cx + col * scale + dx, y + row as i32 * scale + dy, [40, 40, 40]);
+                                put(
+                                    img,
+                                    cx + col * scale + dx,
+                                    y + row as i32 * scale + dy,
+                                    [40, 40, 40],
+                                );
                             }
                         }
                     }
@@ -87,7 +99,11 @@ pub fn write_line_plot(path: &Path, series: &[Series], log_y: bool) -> anyhow::R
     let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
     let ty = |y: f64| if log_y { y.log10() } else { y };
     let valid = |p: &(f64, f64)| p.0.is_finite() && p.1.is_finite() && (!log_y || p.1 > 0.0);
-    let pts: Vec<(f64, f64)> = series.iter().flat_map(|s| s.points.iter().copied()).filter(valid).collect();
+    let pts: Vec<(f64, f64)> = series
+        .iter()
+        .flat_map(|s| s.points.iter().copied())
+        .filter(valid)
+        .collect();
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     for (x, y) in &pts {
         x0 = x0.min(*x);
@@ -114,7 +130,13 @@ pub fn write_line_plot(path: &Path, series: &[Series], log_y: bool) -> anyhow::R
         let gy = top + f * ph;
         line(&mut img, (gx, top), (gx, top + ph), [230, 230, 230]);
         line(&mut img, (left, gy), (left + pw, gy), [230, 230, 230]);
-        text(&mut img, gx as i32 - 10, (top + ph) as i32 + 8, &label(x0 + f * (x1 - x0)), 2);
+        text(
+            &mut img,
+            gx as i32 - 10,
+            (top + ph) as i32 + 8,
+            &label(x0 + f * (x1 - x0)),
+            2,
+        );
         let yv = y1 - f * (y1 - y0);
         let yv = if log_y { 10f64.powf(yv) } else { yv };
         text(&mut img, 4, gy as i32 - 5, &label(yv), 2);
@@ -124,7 +146,12 @@ pub fn write_line_plot(path: &Path, series: &[Series], log_y: bool) -> anyhow::R
     for s in series {
         let p: Vec<(f64, f64)> = s.points.iter().copied().filter(valid).collect();
         for pair in p.windows(2) {
-            line(&mut img, (sx(pair[0].0), sy(pair[0].1)), (sx(pair[1].0), sy(pair[1].1)), s.color);
+            line(
+                &mut img,
+                (sx(pair[0].0), sy(pair[0].1)),
+                (sx(pair[1].0), sy(pair[1].1)),
+                s.color,
+            );
         }
         for q in &p {
             for dy in -2..=2 {
@@ -134,5 +161,7 @@ pub fn write_line_plot(path: &Path, series: &[Series], log_y: bool) -> anyhow::R
             }
         }
     }
-    crate::util::atomic_write(path, |tmp| Ok(img.save_with_format(tmp, image::ImageFormat::Png)?))
+    crate::util::atomic_write(path, |tmp| {
+        Ok(img.save_with_format(tmp, image::ImageFormat::Png)?)
+    })
 }

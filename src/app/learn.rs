@@ -1,0 +1,440 @@
+//! The learning pipeline's commands: `bake`, `dataset stats`, `train`,
+//! `infer`. main.rs parses; these run.
+
+use crate::bake::baker::{bake, BakeOptions, Manifest};
+use crate::net::features::prepare;
+use crate::net::train::mse;
+use crate::net::weights::{export, load, load_checkpoint, save_checkpoint};
+use crate::net::{Effect, NetConfig, ObjectRecord, TrainOptions, Trainer, Variant};
+use crate::util::plot::{write_line_plot, Series, PALETTE};
+use crate::util::rng::Pcg32;
+use anyhow::{bail, Context as _};
+use candle_core::DType;
+use clap::Args;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+fn parse_split(s: &str) -> Result<[f32; 3], String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| {
+            x.trim()
+                .parse::<f32>()
+                .map_err(|_| format!("'{s}': expected three numbers, e.g. 0.8,0.1,0.1"))
+        })
+        .collect::<Result<_, _>>()?;
+    v.try_into()
+        .map_err(|_| format!("'{s}': expected three numbers, e.g. 0.8,0.1,0.1"))
+}
+
+#[derive(Args, Debug)]
+pub struct BakeArgs {
+    #[arg(long, value_enum)]
+    pub effect: Effect,
+    /// Folders of .obj meshes (repeatable).
+    #[arg(long = "meshes")]
+    pub meshes: Vec<PathBuf>,
+    /// Number of procedural shapes to add.
+    #[arg(long, default_value_t = 0)]
+    pub procedural: usize,
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 20_000)]
+    pub points: usize,
+    /// Samples per point (AO rays; GI/SSS paths and light samples).
+    #[arg(long, default_value_t = 128)]
+    pub spp: u32,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long, default_value = "0.8,0.1,0.1", value_parser = parse_split)]
+    pub split: [f32; 3],
+    /// Environment maps for GI/SSS lights (.exr/.hdr, repeatable); default: the shipped studio map.
+    #[arg(long = "envmap")]
+    pub envmaps: Vec<PathBuf>,
+    /// Probability of a point light instead of an environment map.
+    #[arg(long, default_value_t = 0.5)]
+    pub point_light_probability: f32,
+    /// Use at most this many meshes of the pool (0: all).
+    #[arg(long, default_value_t = 0)]
+    pub max_meshes: usize,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+/// Ctrl-C sets the flag; long jobs poll it and stop cleanly.
+pub fn cancel_flag() -> &'static AtomicBool {
+    static CANCEL: AtomicBool = AtomicBool::new(false);
+    static INSTALLED: std::sync::Once = std::sync::Once::new();
+    INSTALLED.call_once(|| {
+        let _ = ctrlc::set_handler(|| CANCEL.store(true, Ordering::SeqCst));
+    });
+    &CANCEL
+}
+
+fn with_jobs<T>(jobs: Option<usize>, f: impl FnOnce() -> T + Send) -> anyhow::Result<T>
+where
+    T: Send,
+{
+    match jobs {
+        Some(0) => bail!("--jobs must be at least 1"),
+        Some(n) => Ok(rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()?
+            .install(f)),
+        None => Ok(f()),
+    }
+}
+
+pub fn run_bake(a: BakeArgs) -> anyhow::Result<()> {
+    let envmaps = if a.envmaps.is_empty() {
+        vec![Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/envmaps/studio.exr")]
+    } else {
+        a.envmaps.clone()
+    };
+    let opts = BakeOptions {
+        effect: a.effect,
+        mesh_dirs: a.meshes,
+        procedural: a.procedural,
+        out: a.out,
+        points: a.points,
+        spp: a.spp,
+        seed: a.seed,
+        split: a.split,
+        envmaps,
+        point_light_probability: a.point_light_probability,
+        ground_size: 2.0,
+        ao_radius: 0.1,
+        max_meshes: a.max_meshes,
+    };
+    let cancel = cancel_flag();
+    let s = with_jobs(a.jobs, || bake(&opts, cancel))??;
+    println!(
+        "baked {} objects ({} reused, {} skipped), {} points in {:.1} s, {:.2} Mrays/s; label mean {:.4}, max {:.4}",
+        s.baked,
+        s.reused,
+        s.skipped.len(),
+        s.points,
+        s.seconds,
+        s.rays as f64 / s.seconds.max(1e-9) / 1e6,
+        s.label_mean,
+        s.label_max
+    );
+    for (what, why) in &s.skipped {
+        println!("skipped {what}: {why}");
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct DatasetStatsArgs {
+    pub data: PathBuf,
+}
+
+/// Counts, label histogram, NaN/Inf and normal checks; an error on any corrupt file.
+pub fn run_dataset_stats(a: DatasetStatsArgs) -> anyhow::Result<()> {
+    let m = Manifest::read(&a.data)?;
+    let mut hist = [0usize; 10];
+    let mut counts: BTreeMap<String, (usize, usize)> = BTreeMap::new();
+    let mut max_label = 0.0f32;
+    let mut labels = Vec::new();
+    for o in &m.objects {
+        let r = ObjectRecord::read(&a.data.join(&o.file))?;
+        let e = counts.entry(o.split.clone()).or_default();
+        e.0 += 1;
+        e.1 += r.len();
+        for l in &r.label {
+            let v = l.iter().copied().fold(0.0, f32::max);
+            labels.push(v);
+            max_label = max_label.max(v);
+        }
+    }
+    for v in &labels {
+        let b = ((v / max_label.max(1e-12)) * 10.0).floor().clamp(0.0, 9.0) as usize;
+        hist[b] += 1;
+    }
+    println!(
+        "{}: {} dataset, {} objects, spp {}, {} skipped at bake time",
+        a.data.display(),
+        m.effect,
+        m.objects.len(),
+        m.spp,
+        m.skipped.len()
+    );
+    for (split, (objects, points)) in &counts {
+        println!("  {split:<5} {objects:>5} objects {points:>9} points");
+    }
+    println!("  label max {max_label:.4}; histogram (10 bins of max/10): {hist:?}");
+    println!("  all files valid: finite values, unit normals, labels in range");
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    #[arg(long, value_enum)]
+    pub effect: Effect,
+    #[arg(long, value_enum, default_value_t = Variant::Ours)]
+    pub variant: Variant,
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Output weights (.safetensors); the loss curve goes next to it (.csv, .png).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 20)]
+    pub epochs: usize,
+    #[arg(long, default_value_t = 0.005)]
+    pub lr: f64,
+    #[arg(long, default_value_t = 0.7)]
+    pub lr_decay: f64,
+    #[arg(long, default_value_t = 10)]
+    pub decay_every: usize,
+    /// Range of the Poisson radius r0 drawn at every step.
+    #[arg(long, default_value_t = 0.01)]
+    pub r0_min: f32,
+    #[arg(long, default_value_t = 0.02)]
+    pub r0_max: f32,
+    #[arg(long, default_value_t = 4000)]
+    pub max_queries: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Continue from a checkpoint written by an earlier run (`<out>.ckpt`).
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+}
+
+fn load_split(data: &Path, m: &Manifest, split: &str) -> anyhow::Result<Vec<ObjectRecord>> {
+    m.files(data, split)
+        .iter()
+        .map(|f| ObjectRecord::read(f))
+        .collect()
+}
+
+fn effect_of(m: &Manifest, data: &Path) -> anyhow::Result<Effect> {
+    Ok(match m.effect.as_str() {
+        "ao" => Effect::Ao,
+        "gi" => Effect::Gi,
+        "sss" => Effect::Sss,
+        other => bail!(
+            "{}: unknown effect {other:?} in the manifest",
+            data.display()
+        ),
+    })
+}
+
+pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
+    let m = Manifest::read(&a.data)?;
+    if effect_of(&m, &a.data)? != a.effect {
+        bail!(
+            "{}: a {} dataset, but --effect {} was given",
+            a.data.display(),
+            m.effect,
+            a.effect.name()
+        );
+    }
+    if !(a.r0_min > 0.0 && a.r0_max >= a.r0_min) {
+        bail!("--r0-min/--r0-max: need 0 < min <= max");
+    }
+    let train = load_split(&a.data, &m, "train")?;
+    let val = load_split(&a.data, &m, "val")?;
+    if train.is_empty() {
+        bail!("{}: the dataset has no training objects", a.data.display());
+    }
+    let options = TrainOptions {
+        epochs: a.epochs,
+        lr: a.lr,
+        lr_decay: a.lr_decay,
+        decay_every: a.decay_every,
+        r0_range: (a.r0_min, a.r0_max),
+        max_queries: a.max_queries,
+        seed: a.seed,
+    };
+    let mut t = Trainer::new(NetConfig::new(a.effect, a.variant), options, DType::F32)?;
+    let ckpt = a.out.with_extension("ckpt");
+    let mut first_epoch = 0;
+    let mut curve: Vec<(usize, f32, f32, f64)> = Vec::new();
+    if let Some(resume) = &a.resume {
+        let meta = load_checkpoint(&t.net, &t.params, resume)?;
+        first_epoch = meta
+            .get("epoch")
+            .and_then(|e| e.parse::<usize>().ok())
+            .map_or(0, |e| e + 1);
+        if let Some(c) = meta.get("curve") {
+            curve = serde_json::from_str(c).unwrap_or_default();
+        }
+    }
+    let cancel = cancel_flag();
+    let r0_eval = 0.5 * (a.r0_min + a.r0_max);
+    let start = Instant::now();
+    let steps = (a.epochs.saturating_sub(first_epoch) * train.len()) as u64;
+    let bar = indicatif::ProgressBar::new(steps).with_style(
+        indicatif::ProgressStyle::with_template(
+            "train {bar:40} {pos}/{len} steps, eta {eta} {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut order: Vec<usize> = (0..train.len()).collect();
+    let mut rng = Pcg32::new(a.seed, 5);
+    for epoch in first_epoch..a.epochs {
+        t.set_epoch(epoch);
+        for i in (1..order.len()).rev() {
+            order.swap(i, rng.next_u32() as usize % (i + 1));
+        }
+        let mut sum = 0.0;
+        for &k in &order {
+            if cancel.load(Ordering::Relaxed) {
+                bail!(
+                    "interrupted: the last checkpoint is {}; resume with --resume",
+                    ckpt.display()
+                );
+            }
+            let loss = t.step(&train[k])?;
+            if !loss.is_finite() {
+                bail!("training diverged (loss {loss}) at epoch {epoch}: lower --lr");
+            }
+            sum += loss;
+            bar.inc(1);
+            bar.set_message(format!("epoch {epoch} loss {loss:.5}"));
+        }
+        let train_loss = sum / train.len() as f32;
+        let val_loss = if val.is_empty() {
+            f32::NAN
+        } else {
+            t.evaluate(&val, r0_eval)?
+        };
+        curve.push((epoch, train_loss, val_loss, start.elapsed().as_secs_f64()));
+        let mut meta = BTreeMap::new();
+        meta.insert("epoch".to_string(), epoch.to_string());
+        meta.insert("curve".to_string(), serde_json::to_string(&curve)?);
+        save_checkpoint(&t.net, &t.params, &ckpt, &meta)?;
+        bar.println(format!(
+            "epoch {epoch:>3}: train {train_loss:.5}  val {val_loss:.5}  ({:.0} s)",
+            start.elapsed().as_secs_f64()
+        ));
+    }
+    bar.finish_and_clear();
+    // Loss curve: CSV and plot next to the weights.
+    let mut csv = String::from("epoch,train_loss,val_loss,seconds\n");
+    for (e, tr, va, s) in &curve {
+        csv.push_str(&format!("{e},{tr},{va},{s:.1}\n"));
+    }
+    let csv_path = a.out.with_extension("csv");
+    crate::util::atomic_write(&csv_path, |tmp| Ok(std::fs::write(tmp, &csv)?))?;
+    write_line_plot(
+        &a.out.with_extension("png"),
+        &[
+            Series {
+                name: "train".into(),
+                color: PALETTE[0],
+                points: curve.iter().map(|c| (c.0 as f64, c.1 as f64)).collect(),
+            },
+            Series {
+                name: "val".into(),
+                color: PALETTE[1],
+                points: curve.iter().map(|c| (c.0 as f64, c.2 as f64)).collect(),
+            },
+        ],
+        true,
+    )?;
+    let mut meta = BTreeMap::new();
+    meta.insert("training_data".into(), a.data.display().to_string());
+    meta.insert(
+        "training_command".into(),
+        std::env::args().collect::<Vec<_>>().join(" "),
+    );
+    meta.insert("epochs".into(), a.epochs.to_string());
+    meta.insert("r0_range".into(), format!("{},{}", a.r0_min, a.r0_max));
+    if let Some(last) = curve.last() {
+        meta.insert("train_loss".into(), last.1.to_string());
+        meta.insert("val_loss".into(), last.2.to_string());
+    }
+    meta.insert(
+        "training_seconds".into(),
+        format!("{:.0}", start.elapsed().as_secs_f64()),
+    );
+    export(&t.net, &t.params, &a.out, &meta)?;
+    println!(
+        "wrote {} (loss curve: {}, {})",
+        a.out.display(),
+        csv_path.display(),
+        a.out.with_extension("png").display()
+    );
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct InferArgs {
+    /// Weights files (any effects/variants matching the dataset's effect).
+    #[arg(long = "weights", required = true)]
+    pub weights: Vec<PathBuf>,
+    #[arg(long)]
+    pub data: PathBuf,
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Poisson radius of L0.
+    #[arg(long, default_value_t = 0.015)]
+    pub r0: f32,
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+/// 3D MSE per object and overall, in label units, for each weights file.
+pub fn run_infer(a: InferArgs) -> anyhow::Result<()> {
+    let m = Manifest::read(&a.data)?;
+    let effect = effect_of(&m, &a.data)?;
+    let files = m.files(&a.data, &a.split);
+    if files.is_empty() {
+        bail!("{}: split '{}' has no objects", a.data.display(), a.split);
+    }
+    let records: Vec<ObjectRecord> = files
+        .iter()
+        .map(|f| ObjectRecord::read(f))
+        .collect::<anyhow::Result<_>>()?;
+    let mut report = serde_json::Map::new();
+    for w in &a.weights {
+        let loaded = load(w, None)?;
+        if loaded.net.config.effect != effect {
+            bail!(
+                "{}: {} weights, but {} is a {} dataset",
+                w.display(),
+                loaded.net.config.effect.name(),
+                a.data.display(),
+                m.effect
+            );
+        }
+        let mut per_object = Vec::new();
+        for (rec, f) in records.iter().zip(&files) {
+            let p = prepare(&loaded.net.config, rec, a.r0, usize::MAX, 0.0, DType::F32)?;
+            let pred = loaded.net.forward(&p.x0, &p.q, &p.geometry, false)?;
+            // Back to label units.
+            let e = mse(&pred, &p.target)?.to_scalar::<f32>()? * p.scale * p.scale;
+            per_object.push((
+                f.file_name()
+                    .unwrap_or_default()
+                    .to_string_lossy()
+                    .into_owned(),
+                e,
+            ));
+        }
+        let mean = per_object.iter().map(|x| x.1).sum::<f32>() / per_object.len() as f32;
+        println!(
+            "{} ({} {}): 3D MSE {mean:.6} over {} objects at r0 {}",
+            w.display(),
+            effect.name(),
+            loaded.net.config.variant.name(),
+            per_object.len(),
+            a.r0
+        );
+        report.insert(
+            w.display().to_string(),
+            serde_json::json!({ "variant": loaded.net.config.variant.name(), "mse": mean, "objects": per_object }),
+        );
+    }
+    if let Some(j) = &a.json {
+        let text = serde_json::to_string_pretty(&report)?;
+        crate::util::atomic_write(j, |tmp| Ok(std::fs::write(tmp, &text)?))
+            .with_context(|| format!("writing {}", j.display()))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,294 @@
+//! `deeplight reference` and `deeplight bench trace` end to end: outputs,
+//! bad input (one-line errors, non-zero exit, nothing written) and Ctrl-C
+//! (exit 130, no output file). No GPU is needed.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(tag: &str) -> TempDir {
+        let p = std::env::temp_dir().join(format!("deeplight-refcli-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&p);
+        std::fs::create_dir_all(&p).unwrap();
+        TempDir(p)
+    }
+    fn path(&self, rel: &str) -> PathBuf {
+        self.0.join(rel)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn deeplight(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_deeplight"))
+        .args(args)
+        .output()
+        .expect("running deeplight")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Non-zero exit, no panic, one line `error: ...` naming `needle`.
+fn assert_clean_failure(o: &Output, needle: &str) {
+    let err = stderr(o);
+    assert!(!o.status.success(), "expected failure; stderr:\n{err}");
+    assert!(!err.contains("panicked"), "panicked:\n{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "expected a one-line error, got:\n{err}");
+    assert!(lines[0].starts_with("error: "), "{err}");
+    assert!(
+        err.contains(needle),
+        "error does not name {needle:?}:\n{err}"
+    );
+}
+
+fn assets() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets")
+}
+
+fn scene_path(name: &str) -> String {
+    assets()
+        .join("scenes")
+        .join(name)
+        .to_string_lossy()
+        .into_owned()
+}
+
+/// A scene file in `dir` with the shipped T-rex and the given `[light]` body.
+fn write_scene(dir: &TempDir, name: &str, light: &str) -> String {
+    let mesh = assets().join("meshes").join("trex.obj");
+    let text = format!(
+        "[object]\nmesh = {mesh:?}\nalbedo = [0.5, 0.5, 0.5]\n\n[ground]\nsize = 4.0\nalbedo = [0.5, 0.5, 0.5]\n\n\
+         [light]\n{light}\n\n[camera]\nposition = [1.8, 0.9, 1.6]\ntarget = [0.0, 0.35, 0.0]\nfov_y_deg = 40.0\n"
+    );
+    let p = dir.path(name);
+    std::fs::write(&p, text).unwrap();
+    p.to_string_lossy().into_owned()
+}
+
+fn read_exr(path: &Path) -> (usize, usize, Vec<[f32; 3]>) {
+    use exr::prelude::*;
+    let img = read_first_rgba_layer_from_file(
+        path,
+        |res, _| (res.width(), vec![[0.0f32; 3]; res.width() * res.height()]),
+        |(w, px): &mut (usize, Vec<[f32; 3]>),
+         pos: Vec2<usize>,
+         (r, g, b, _a): (f32, f32, f32, f32)| {
+            px[pos.y() * *w + pos.x()] = [r, g, b];
+        },
+    )
+    .unwrap();
+    let size = img.layer_data.size;
+    (
+        size.width(),
+        size.height(),
+        img.layer_data.channel_data.pixels.1,
+    )
+}
+
+#[test]
+fn reference_writes_exr_and_png_for_every_effect() {
+    let dir = TempDir::new("ok");
+    for (scene, effect) in [
+        ("default.toml", "ao"),
+        ("default.toml", "gi"),
+        ("default.toml", "radiance"),
+        ("envmap.toml", "sss"),
+    ] {
+        let exr = dir.path(&format!("{effect}.exr"));
+        let png = dir.path(&format!("{effect}.png"));
+        let o = deeplight(&[
+            "reference",
+            "--scene",
+            &scene_path(scene),
+            "--frame",
+            "2",
+            "--effect",
+            effect,
+            "--spp",
+            "2",
+            "--size",
+            "24x16",
+            "--out",
+            exr.to_str().unwrap(),
+            "--png",
+            png.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{effect}: {}", stderr(&o));
+        assert!(png.is_file());
+        let (w, h, px) = read_exr(&exr);
+        assert_eq!((w, h), (24, 16));
+        assert!(px.iter().flatten().all(|v| v.is_finite() && *v >= 0.0));
+        assert!(px.iter().any(|p| p[0] > 0.0), "{effect}: all black");
+        // Some pixels see nothing (the sky) and are exactly 0.
+        assert!(px.contains(&[0.0; 3]), "{effect}: no empty pixel");
+        if effect == "ao" {
+            assert!(px
+                .iter()
+                .all(|p| p[0] == p[1] && p[1] == p[2] && p[0] <= 1.0));
+        }
+    }
+    assert!(std::fs::read_dir(&dir.0).unwrap().all(|e| !e
+        .unwrap()
+        .file_name()
+        .to_string_lossy()
+        .contains(".tmp-")));
+}
+
+#[test]
+fn reference_bad_input_is_a_one_line_error() {
+    let dir = TempDir::new("bad");
+    let out = dir.path("o.exr");
+    let o = out.to_str().unwrap();
+    let base = |extra: &[&str]| {
+        let mut a = vec!["reference", "--out", o, "--size", "8x8"];
+        a.extend_from_slice(extra);
+        a.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    };
+    let run = |args: Vec<String>| deeplight(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    // clap errors are several lines (usage); check the essentials.
+    let e = run(base(&["--effect", "foo", "--spp", "4"]));
+    assert!(
+        !e.status.success() && stderr(&e).contains("invalid value 'foo'"),
+        "{}",
+        stderr(&e)
+    );
+    assert!(!stderr(&e).contains("panicked"));
+    let e = run(vec![
+        "reference".into(),
+        "--effect".into(),
+        "ao".into(),
+        "--spp".into(),
+        "4".into(),
+        "--size".into(),
+        "0x0".into(),
+        "--out".into(),
+        o.into(),
+    ]);
+    assert!(
+        !e.status.success() && stderr(&e).contains("at least 1"),
+        "{}",
+        stderr(&e)
+    );
+    assert_clean_failure(&run(base(&["--effect", "ao", "--spp", "0"])), "--spp 0");
+    let e = deeplight(&[
+        "reference",
+        "--effect",
+        "ao",
+        "--spp",
+        "4",
+        "--out",
+        "x.png",
+    ]);
+    assert_clean_failure(&e, "expected a .exr file");
+    assert_clean_failure(
+        &run(base(&["--effect", "ao", "--spp", "4", "--png", "x.jpg"])),
+        "expected a .png file",
+    );
+    // sss on a scene without a medium.
+    assert_clean_failure(
+        &run(base(&["--effect", "sss", "--spp", "4"])),
+        "needs an object with a medium",
+    );
+    // gi / sss / radiance without light.
+    let dark = write_scene(
+        &dir,
+        "dark.toml",
+        "kind = \"point\"\nposition = [1.0, 2.0, 1.0]\nintensity = [0.0, 0.0, 0.0]",
+    );
+    for effect in ["gi", "radiance"] {
+        assert_clean_failure(
+            &run(base(&["--scene", &dark, "--effect", effect, "--spp", "4"])),
+            "gives none",
+        );
+    }
+    let envmap = assets().join("envmaps").join("studio.exr");
+    let black = write_scene(
+        &dir,
+        "black.toml",
+        &format!(
+            "kind = \"envmap\"\npath = {:?}\nscale = 0.0",
+            envmap.to_string_lossy()
+        ),
+    );
+    assert_clean_failure(
+        &run(base(&["--scene", &black, "--effect", "gi", "--spp", "4"])),
+        "gives none",
+    );
+    // AO needs no light.
+    let ok = run(base(&["--scene", &dark, "--effect", "ao", "--spp", "1"]));
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    std::fs::remove_file(&out).unwrap();
+    // A missing scene names the file.
+    assert_clean_failure(
+        &run(base(&[
+            "--scene",
+            "/no/such.toml",
+            "--effect",
+            "ao",
+            "--spp",
+            "1",
+        ])),
+        "/no/such.toml",
+    );
+    assert!(!out.exists(), "nothing may be written on error");
+    // bench trace rejects zero samples.
+    assert_clean_failure(
+        &deeplight(&["bench", "trace", "--ao-spp", "0"]),
+        "at least 1",
+    );
+}
+
+#[test]
+fn ctrl_c_stops_cleanly_without_writing() {
+    let dir = TempDir::new("sigint");
+    let out = dir.path("long.exr");
+    // An old output must survive the interrupted run.
+    std::fs::write(&out, b"old").unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_deeplight"))
+        .args([
+            "reference",
+            "--effect",
+            "radiance",
+            "--spp",
+            "256",
+            "--size",
+            "1024x1024",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    // The first stderr line is printed once the handler is installed.
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut line = String::new();
+    err.read_line(&mut line).unwrap();
+    assert!(line.starts_with("deeplight reference:"), "{line}");
+    let k = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(k.success());
+    let status = child.wait().unwrap();
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut err, &mut rest).unwrap();
+    assert_eq!(status.code(), Some(130), "{rest}");
+    assert!(rest.contains("error: interrupted"), "{rest}");
+    assert_eq!(std::fs::read(&out).unwrap(), b"old");
+    let leftovers: Vec<_> = std::fs::read_dir(&dir.0)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(leftovers.len(), 1, "{leftovers:?}");
+}
