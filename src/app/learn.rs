@@ -308,10 +308,16 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
         meta.insert("epoch".to_string(), epoch.to_string());
         meta.insert("curve".to_string(), serde_json::to_string(&curve)?);
         save_checkpoint(&t.net, &t.params, &ckpt, &meta)?;
-        bar.println(format!(
+        let line = format!(
             "epoch {epoch:>3}: train {train_loss:.5}  val {val_loss:.5}  ({:.0} s)",
             start.elapsed().as_secs_f64()
-        ));
+        );
+        // Without a terminal (logs, CI) the bar draws nothing: print plainly.
+        if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+            bar.println(line);
+        } else {
+            eprintln!("{line}");
+        }
     }
     bar.finish_and_clear();
     // Loss curve: CSV and plot next to the weights.

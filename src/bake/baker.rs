@@ -511,6 +511,16 @@ pub fn bake(opts: &BakeOptions, cancel: &AtomicBool) -> anyhow::Result<BakeSumma
             )
         });
         progress.inc(1);
+        // Without a terminal (logs, CI) the bar draws nothing: report every 10%.
+        let done = progress.position();
+        let step = (sources.len() as u64 / 10).max(1);
+        if !std::io::IsTerminal::is_terminal(&std::io::stderr()) && done % step == 0 {
+            eprintln!(
+                "bake: {done}/{} objects, {:.0} s",
+                sources.len(),
+                start.elapsed().as_secs_f64()
+            );
+        }
         results.lock().unwrap().push((i, entry));
     });
     progress.finish_and_clear();
