@@ -242,3 +242,37 @@ mod weights_file {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
+
+/// The shipped weights load, validate and run (finite outputs).
+#[test]
+fn shipped_weights_load_and_run() {
+    use deeplight::net::features::prepare;
+    use deeplight::net::weights::load;
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/weights");
+    for (file, variant) in [
+        ("ao.safetensors", Variant::Ours),
+        ("ao-2d-only.safetensors", Variant::TwoDOnly),
+        ("ao-3d-only.safetensors", Variant::ThreeDOnly),
+    ] {
+        let w =
+            load(&dir.join(file), Some((Effect::Ao, variant))).unwrap_or_else(|e| panic!("{e}"));
+        assert!(
+            w.metadata.contains_key("training_command"),
+            "{file}: no provenance"
+        );
+        let rec = synthetic_object(Effect::Ao, 1500, 3);
+        let p = prepare(&w.net.config, &rec, 0.04, 500, 0.0, DType::F32).unwrap();
+        let out: Vec<f32> = w
+            .net
+            .forward(&p.x0, &p.q, &p.geometry, false)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        assert!(
+            out.iter().all(|v| v.is_finite()),
+            "{file}: non-finite output"
+        );
+    }
+}
