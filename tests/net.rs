@@ -37,7 +37,7 @@ fn gradient_check(full: bool, channels: usize) {
     let pts = plane_points(120, 1, 0.2);
     let outs = plane_points(30, 2, 0.2);
     let r = 0.06;
-    let density = normalised_density(&pts, r, 0.25);
+    let density = normalised_density(&pts, r, 0.25 * r);
     let list = PairList::build(&pts, &density, &outs, r);
     let pairs = Pairs::new(&list, channels, dt, &Device::Cpu).unwrap();
     let mut p = Params::new(dt, 3);
@@ -124,7 +124,7 @@ fn mcconv_gradients_three_channels_share_the_kernel() {
 fn empty_neighbourhood_is_exactly_zero() {
     let pts = plane_points(50, 1, 0.1);
     let far = vec![Vec3::splat(10.0), Vec3::splat(-10.0)];
-    let density = normalised_density(&pts, 0.05, 0.25);
+    let density = normalised_density(&pts, 0.05, 0.25 * 0.05);
     let list = PairList::build(&pts, &density, &far, 0.05);
     assert!(list.is_empty());
     let pairs = Pairs::new(&list, 1, DType::F32, &Device::Cpu).unwrap();
@@ -158,7 +158,7 @@ fn mcconv_is_density_invariant() {
             .collect();
         // Unweighted: every neighbour counts 1 / (its centre's mean count).
         let density = if weighted {
-            normalised_density(pts, r, 0.25)
+            normalised_density(pts, r, 0.25 * r)
         } else {
             vec![(n as f32 / 1.44) * std::f32::consts::PI * r * r; n]
         };
@@ -292,4 +292,46 @@ fn networks_run_for_every_effect_and_variant() {
             }
         }
     }
+}
+
+/// The gather's Monte Carlo weights sum to ~1 per query (it averages over its
+/// disc) at both ends of the r0 range. With a kernel narrower than the L0
+/// spacing (the first version: 0.2 x 0.05 = 0.01 < r0) the density fell to
+/// its floor and the sums drifted with r0.
+#[test]
+fn gather_weights_are_independent_of_r0() {
+    use deeplight::net::pairs::kernel_width;
+    use deeplight::points::poisson_disk;
+    let pts = plane_points(40_000, 21, 1.0);
+    let ids: Vec<u32> = (0..pts.len() as u32).collect();
+    let queries: Vec<Vec3> = plane_points(400, 22, 0.6)
+        .into_iter()
+        .map(|q| q + Vec3::new(0.2, 0.0, 0.2))
+        .collect();
+    let r = 0.05;
+    let mut sums = Vec::new();
+    for r0 in [0.02f32, 0.04] {
+        let l0: Vec<Vec3> = poisson_disk(&pts, &ids, r0)
+            .into_iter()
+            .map(|i| pts[i as usize])
+            .collect();
+        let density = normalised_density(&l0, r, kernel_width(r, 0.2, r0));
+        let list = PairList::build(&l0, &density, &queries, r);
+        let mut per_query = vec![0.0f32; queries.len()];
+        for (c, w) in list.centre.iter().zip(&list.weight) {
+            per_query[*c as usize] += w;
+        }
+        let mean = per_query.iter().sum::<f32>() / per_query.len() as f32;
+        sums.push(mean);
+    }
+    // A Poisson-disk set has an empty disc of radius r0 around each point,
+    // which the kernel sum misses: rho is ~25% low, the same at every r0.
+    assert!(
+        sums.iter().all(|s| *s > 0.8 && *s < 1.5),
+        "weight sums per query at r0 0.02 / 0.04: {sums:?}"
+    );
+    assert!(
+        (sums[0] / sums[1] - 1.0).abs() < 0.15,
+        "sums drift with r0: {sums:?}"
+    );
 }

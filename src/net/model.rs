@@ -5,7 +5,7 @@
 
 use super::layers::{lrelu, BatchNorm, Dense, Linear};
 use super::mcconv::McConv;
-use super::pairs::{normalised_density, PairList, Pairs};
+use super::pairs::{kernel_width, normalised_density, PairList, Pairs};
 use super::params::Params;
 use crate::points::PointHierarchy;
 use candle_core::{DType, Device, Result, Tensor};
@@ -182,7 +182,8 @@ impl NetGeometry {
         let mut convs = Vec::new();
         let mut pair_lists = Vec::new();
         for (i, o, r) in specs {
-            let density = normalised_density(&levels[i], r, config.h3d);
+            let sigma = kernel_width(r, config.h3d, radii[i]);
+            let density = normalised_density(&levels[i], r, sigma);
             let list = PairList::build(&levels[i], &density, &levels[o], r);
             convs.push(Pairs::new(&list, channels, dtype, &device)?);
             pair_lists.push(list);
@@ -196,7 +197,8 @@ impl NetGeometry {
                 config.gather_radius,
             ),
             _ => {
-                let density = normalised_density(&levels[0], config.gather_radius, config.h2d);
+                let sigma = kernel_width(config.gather_radius, config.h2d, r0);
+                let density = normalised_density(&levels[0], config.gather_radius, sigma);
                 PairList::build(&levels[0], &density, query_positions, config.gather_radius)
             }
         };

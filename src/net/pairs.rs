@@ -5,21 +5,28 @@
 //! through positions or densities.
 
 use crate::points::{kde_density, HashGrid};
+
 use candle_core::{DType, Device, Result, Tensor};
 use glam::Vec3;
 
-/// The level's surface density at radius `r` times the disc area pi r²:
-/// the neighbour count a point would have on a flat, uniformly sampled
-/// surface at the local sampling rate. A pair's Monte Carlo weight is its
+/// The level's surface density (kernel width `sigma`) times the disc area
+/// pi r²: the neighbour count a point would have within `r` on a flat
+/// surface at its local sampling rate. A pair's Monte Carlo weight is its
 /// inverse, so sum_j f_j g_j / n(y_j) estimates the mean of f g over the
 /// disc, whatever the sampling (docs/point-cloud.md).
-pub fn normalised_density(positions: &[Vec3], r: f32, h: f32) -> Vec<f32> {
-    let grid = HashGrid::build(positions, r);
+pub fn normalised_density(positions: &[Vec3], r: f32, sigma: f32) -> Vec<f32> {
     let area = std::f32::consts::PI * r * r;
-    kde_density(positions, &grid, r, h)
+    kde_density(positions, sigma)
         .into_iter()
         .map(|rho| rho * area)
         .collect()
+}
+
+/// The kernel width of a convolution of radius `r` with relative bandwidth
+/// `h` over a level of Poisson radius `level_radius`: h r, but never below
+/// the level's point spacing (else the estimate sees no neighbours).
+pub fn kernel_width(r: f32, h: f32, level_radius: f32) -> f32 {
+    (h * r).max(level_radius)
 }
 
 /// CPU-side pairs (also what the GPU port is checked against).
@@ -119,7 +126,7 @@ mod tests {
         let inputs: Vec<Vec3> = (0..2000)
             .map(|_| Vec3::new(rng.next_f32() * 0.2, 0.0, rng.next_f32() * 0.2))
             .collect();
-        let density = normalised_density(&inputs, 0.035, 0.25);
+        let density = normalised_density(&inputs, 0.035, 0.25 * 0.035);
         let outputs = vec![Vec3::new(0.1, 0.0, 0.1), Vec3::new(5.0, 0.0, 5.0)];
         let list = PairList::build(&inputs, &density, &outputs, 0.035);
         // Every pair is within r; the far output has no pair (its conv is 0).

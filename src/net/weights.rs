@@ -14,7 +14,7 @@ use std::path::Path;
 
 pub const FORMAT: &str = "deeplight-weights";
 /// Bump whenever the architecture or the input normalisation changes.
-pub const ARCHITECTURE_VERSION: &str = "1";
+pub const ARCHITECTURE_VERSION: &str = "2";
 
 fn tensor_data(t: &Tensor) -> anyhow::Result<NamedTensor> {
     Ok(NamedTensor::new(

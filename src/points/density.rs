@@ -4,11 +4,15 @@
 //! every neighbour's contribution is divided by the sampling density at that
 //! neighbour, so the result does not depend on how (or how unevenly) the
 //! surface was sampled. We estimate the surface density (points per unit
-//! area) once per point and level with a Gaussian kernel of bandwidth
-//! sigma = h * r:
+//! area) once per point and level with a Gaussian kernel of width sigma:
 //!
-//!   rho(y) = sqrt(2 pi) sigma * max( sum_{k in N_r(y), k != y} K_sigma(y - y_k), K_sigma(0) ),
+//!   rho(y) = sqrt(2 pi) sigma * max( sum_{k != y, |y_k - y| < 3 sigma} K_sigma(y - y_k), K_sigma(0) ),
 //!   K_sigma(d) = exp(-|d|² / (2 sigma²)) / ((2 pi)^{3/2} sigma³).
+//!
+//! The sum runs over the kernel's support (3 sigma). sigma must be at least
+//! the point spacing (for a Poisson-disk level: its radius), otherwise the
+//! sum misses the neighbours and rho falls to the floor below, whatever the
+//! real density (the MC convolution picks sigma = max(h r, level radius)).
 //!
 //! The factor sqrt(2 pi) sigma is the inverse of the integral of the 3D
 //! kernel over a plane through its centre, so on a flat, uniformly sampled
@@ -31,10 +35,12 @@ fn gaussian(d2: f32, sigma: f32) -> f32 {
     norm * (-d2 / (2.0 * sigma * sigma)).exp()
 }
 
-/// Surface sampling density rho(y) (points per unit area) of every point of
-/// a level (see the module docs); `grid` must be built over `positions`.
-pub fn kde_density(positions: &[Vec3], grid: &HashGrid, r: f32, h: f32) -> Vec<f32> {
-    let sigma = h * r;
+/// Surface sampling density rho(y) (points per unit area) of every point,
+/// with kernel width `sigma` (see the module docs). The sum runs over the
+/// kernel's support (3 sigma), independent of any convolution radius.
+pub fn kde_density(positions: &[Vec3], sigma: f32) -> Vec<f32> {
+    let support = 3.0 * sigma;
+    let grid = HashGrid::build(positions, support);
     let plane = (2.0 * std::f32::consts::PI).sqrt() * sigma;
     let floor = gaussian(0.0, sigma);
     (0..positions.len())
@@ -42,7 +48,7 @@ pub fn kde_density(positions: &[Vec3], grid: &HashGrid, r: f32, h: f32) -> Vec<f
         .map(|j| {
             let y = positions[j];
             let mut sum = 0.0f32;
-            grid.for_each_within(positions, y, r, |k, d2| {
+            grid.for_each_within(positions, y, support, |k, d2| {
                 if k as usize != j {
                     sum += gaussian(d2, sigma);
                 }
@@ -93,8 +99,7 @@ mod tests {
         let r = 0.05;
         for n in [5_000usize, 20_000] {
             let pts = plane(n, n as u64);
-            let grid = HashGrid::build(&pts, r);
-            let mean = interior_mean(&pts, &kde_density(&pts, &grid, r, 0.25));
+            let mean = interior_mean(&pts, &kde_density(&pts, 0.25 * r));
             assert!(
                 (mean / n as f32 - 1.0).abs() < 0.05,
                 "n = {n}: rho = {mean}"
@@ -116,8 +121,7 @@ mod tests {
                 Vec3::new(x, 0.0, r.next_f32())
             })
             .collect();
-        let grid = HashGrid::build(&pts, 0.05);
-        let d = kde_density(&pts, &grid, 0.05, 0.25);
+        let d = kde_density(&pts, 0.25 * 0.05);
         let side = |lo: f32, hi: f32| {
             let v: Vec<f32> = pts
                 .iter()
@@ -140,7 +144,7 @@ mod tests {
         let sigma = h * r;
         let pts = plane(20_000, 3);
         let grid = HashGrid::build(&pts, r);
-        let d = kde_density(&pts, &grid, r, h);
+        let d = kde_density(&pts, h * r);
         let centre = Vec3::new(0.5, 0.0, 0.5);
         let neighbours = grid.within(&pts, centre, r);
         assert!(neighbours.len() > 50);
@@ -160,8 +164,7 @@ mod tests {
     #[test]
     fn isolated_and_duplicate_points_stay_finite() {
         let pts = vec![Vec3::ZERO, Vec3::ZERO, Vec3::new(10.0, 0.0, 0.0), Vec3::NAN];
-        let grid = HashGrid::build(&pts, 0.1);
-        let d = kde_density(&pts, &grid, 0.1, 0.25);
+        let d = kde_density(&pts, 0.025);
         assert!(d.iter().all(|x| x.is_finite() && *x > 0.0), "{d:?}");
         // The isolated point sits on the floor (its own kernel only).
         let sigma = 0.025;
@@ -170,7 +173,7 @@ mod tests {
         // Two coincident points: each sees the other's full kernel, K(0).
         assert_eq!(d[0], floor);
         let three = vec![Vec3::ZERO; 3];
-        let d3 = kde_density(&three, &HashGrid::build(&three, 0.1), 0.1, 0.25);
+        let d3 = kde_density(&three, 0.025);
         assert!((d3[0] / floor - 2.0).abs() < 1e-5);
     }
 }
