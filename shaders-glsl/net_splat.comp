@@ -4,7 +4,8 @@
 // f2D of the 3D-only ablation (src/net/model.rs, splat_pairs): the per-L0-point
 // predictions splatted to each pixel with the normal-aware weights
 //   w_j = max(0, n_q . n_j)² (1 - |y_j - x| / r)²   (|y_j - x| < r),
-// normalised per pixel (no usable neighbour: 0); times the light scale.
+// normalised per pixel, times the light scale; a pixel with no usable
+// neighbour gets EMPTY_VALUE (Effect::empty_splat_value: AO 1, else 0).
 // Images as in net_gather.comp. One thread per pixel.
 #include "points.glsl"
 #include "hash_grid.glsl"
@@ -13,6 +14,7 @@
 layout(local_size_x = 8, local_size_y = 8) in;
 
 layout(constant_id = 0) const uint COL = 1;
+layout(constant_id = 1) const float EMPTY_VALUE = 0.0;
 
 layout(set = 0, binding = 0, std430) readonly buffer L0Points { CloudPoint l0_points[]; };
 layout(set = 0, binding = 1, std430) readonly buffer L0Starts { uint l0_starts[]; };
@@ -52,7 +54,7 @@ void main() {
             [[unroll]] for (uint k = 0u; k < COL; ++k) sum[k] += w * values[j * COL + k];
         }
     })
-    vec3 rgb = total > 0.0 ? sum / total * light_scale : vec3(0.0);
+    vec3 rgb = total > 0.0 ? sum / total * light_scale : vec3(EMPTY_VALUE);
     if (COL == 1u) rgb = vec3(rgb.x);
     imageStore(result, p, vec4(rgb, 1.0));
 }

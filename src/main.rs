@@ -50,6 +50,10 @@ enum Command {
     Train(deeplight::app::learn::TrainArgs),
     /// Run trained networks on a dataset split and report the 3D MSE (CPU).
     Infer(deeplight::app::learn::InferArgs),
+    /// Every method against the path-traced ground truth: accuracy, GPU
+    /// time and memory, points per r0, the speed/accuracy curve, temporal
+    /// stability; writes a report (markdown, JSON, plots, image grids).
+    Eval(deeplight::app::eval::EvalArgs),
 }
 
 #[derive(Subcommand)]
@@ -415,6 +419,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Some(Command::Train(a)) => deeplight::app::learn::run_train(a),
         Some(Command::Infer(a)) => deeplight::app::learn::run_infer(a),
+        Some(Command::Eval(a)) => deeplight::app::eval::run_eval(a),
     }
 }
 

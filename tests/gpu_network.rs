@@ -990,7 +990,7 @@ fn extreme_radii_and_empty_receptive_fields() {
     let far = compare(&ctx, &three, c, &ao, 0.03, Queries::AllFar, false, false);
     assert_eq!(
         far.output_error, 0.0,
-        "3D-only without neighbours is exactly 0"
+        "3D-only without neighbours is exactly the empty value (AO: 1)"
     );
     let sss = record(Effect::Sss, c, false);
     let w = random_network(Effect::Sss, Variant::Ours, 4, &sss);

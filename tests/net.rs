@@ -294,6 +294,58 @@ fn networks_run_for_every_effect_and_variant() {
     }
 }
 
+/// 3D-only queries with no L0 point in reach get the effect's value with no
+/// geometry nearby (AO 1, GI and SSS 0), while queries next to the points
+/// get the splat.
+#[test]
+fn three_d_only_queries_out_of_reach_get_the_empty_value() {
+    let mut r = Pcg32::new(11, 0);
+    let mut pos = Vec::new();
+    let mut nrm = Vec::new();
+    for _ in 0..800 {
+        pos.push(Vec3::new(r.next_f32() - 0.5, 0.0, r.next_f32() - 0.5));
+        nrm.push(Vec3::Y);
+    }
+    let ids: Vec<u32> = (0..pos.len() as u32).collect();
+    // Two queries on the patch, two 10 units away.
+    let queries = [
+        Vec3::ZERO,
+        Vec3::new(0.1, 0.0, 0.1),
+        Vec3::X * 10.0,
+        Vec3::Z * 10.0,
+    ];
+    let qn = [Vec3::Y; 4];
+    for (effect, empty) in [(Effect::Ao, 1.0f32), (Effect::Gi, 0.0), (Effect::Sss, 0.0)] {
+        assert_eq!(effect.empty_splat_value(), empty);
+        let config = NetConfig::new(effect, Variant::ThreeDOnly);
+        let mut p = Params::new(DType::F32, 3);
+        let net = Network::new(config.clone(), &mut p).unwrap();
+        let g =
+            NetGeometry::build(&config, &pos, &nrm, &ids, 0.03, &queries, &qn, DType::F32).unwrap();
+        let ch = effect.channels();
+        let x0 = random_tensor(ch * g.level_sizes[0], effect.point_inputs(), 1, DType::F32);
+        let q = random_tensor(ch * queries.len(), effect.query_inputs(), 2, DType::F32);
+        let v: Vec<f32> = net
+            .forward(&x0, &q, &g, false)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        // Rows are channel-major: row c * 4 + query.
+        for c in 0..ch {
+            assert_eq!(v[c * 4 + 2], empty, "{effect:?} channel {c}");
+            assert_eq!(v[c * 4 + 3], empty, "{effect:?} channel {c}");
+            assert!(v[c * 4].is_finite() && v[c * 4 + 1].is_finite());
+        }
+        // A random network's splat is not the empty value by accident.
+        assert!(
+            (0..ch).any(|c| v[c * 4] != empty),
+            "{effect:?}: near queries look empty: {v:?}"
+        );
+    }
+}
+
 /// The gather's Monte Carlo weights sum to ~1 per query (it averages over its
 /// disc) at both ends of the r0 range. With a kernel narrower than the L0
 /// spacing (the first version: 0.2 x 0.05 = 0.01 < r0) the density fell to

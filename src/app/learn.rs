@@ -497,56 +497,79 @@ pub struct InferArgs {
     pub json: Option<PathBuf>,
 }
 
+/// The 3D MSE of one weights file on a split of a baked dataset, in label
+/// units: the mean over objects and each object's value (file name, MSE).
+pub struct SplitMse {
+    pub variant: Variant,
+    pub mean: f32,
+    pub objects: Vec<(String, f32)>,
+}
+
+/// Runs the network of `weights` on every object of `split` of the dataset
+/// `data` at Poisson radius `r0` (the CPU oracle, `deeplight infer`).
+pub fn split_mse(weights: &Path, data: &Path, split: &str, r0: f32) -> anyhow::Result<SplitMse> {
+    let m = Manifest::read(data)?;
+    let effect = effect_of(&m, data)?;
+    let files = m.files(data, split);
+    if files.is_empty() {
+        bail!("{}: split '{split}' has no objects", data.display());
+    }
+    let loaded = load(weights, None)?;
+    if loaded.net.config.effect != effect {
+        bail!(
+            "{}: {} weights, but {} is a {} dataset",
+            weights.display(),
+            loaded.net.config.effect.name(),
+            data.display(),
+            m.effect
+        );
+    }
+    let mut objects = Vec::new();
+    for f in &files {
+        let rec = ObjectRecord::read(f)?;
+        let p = prepare(&loaded.net.config, &rec, r0, usize::MAX, 0.0, DType::F32)?;
+        let pred = loaded.net.forward(&p.x0, &p.q, &p.geometry, false)?;
+        // Back to label units.
+        let e = mse(&pred, &p.target)?.to_scalar::<f32>()? * p.scale * p.scale;
+        objects.push((
+            f.file_name()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .into_owned(),
+            e,
+        ));
+    }
+    let mean = objects.iter().map(|x| x.1).sum::<f32>() / objects.len() as f32;
+    Ok(SplitMse {
+        variant: loaded.net.config.variant,
+        mean,
+        objects,
+    })
+}
+
+/// The effect a baked dataset holds (from its manifest).
+pub fn dataset_effect(data: &Path) -> anyhow::Result<Effect> {
+    effect_of(&Manifest::read(data)?, data)
+}
+
 /// 3D MSE per object and overall, in label units, for each weights file.
 pub fn run_infer(a: InferArgs) -> anyhow::Result<()> {
-    let m = Manifest::read(&a.data)?;
-    let effect = effect_of(&m, &a.data)?;
-    let files = m.files(&a.data, &a.split);
-    if files.is_empty() {
-        bail!("{}: split '{}' has no objects", a.data.display(), a.split);
-    }
-    let records: Vec<ObjectRecord> = files
-        .iter()
-        .map(|f| ObjectRecord::read(f))
-        .collect::<anyhow::Result<_>>()?;
+    let effect = dataset_effect(&a.data)?;
     let mut report = serde_json::Map::new();
     for w in &a.weights {
-        let loaded = load(w, None)?;
-        if loaded.net.config.effect != effect {
-            bail!(
-                "{}: {} weights, but {} is a {} dataset",
-                w.display(),
-                loaded.net.config.effect.name(),
-                a.data.display(),
-                m.effect
-            );
-        }
-        let mut per_object = Vec::new();
-        for (rec, f) in records.iter().zip(&files) {
-            let p = prepare(&loaded.net.config, rec, a.r0, usize::MAX, 0.0, DType::F32)?;
-            let pred = loaded.net.forward(&p.x0, &p.q, &p.geometry, false)?;
-            // Back to label units.
-            let e = mse(&pred, &p.target)?.to_scalar::<f32>()? * p.scale * p.scale;
-            per_object.push((
-                f.file_name()
-                    .unwrap_or_default()
-                    .to_string_lossy()
-                    .into_owned(),
-                e,
-            ));
-        }
-        let mean = per_object.iter().map(|x| x.1).sum::<f32>() / per_object.len() as f32;
+        let r = split_mse(w, &a.data, &a.split, a.r0)?;
         println!(
-            "{} ({} {}): 3D MSE {mean:.6} over {} objects at r0 {}",
+            "{} ({} {}): 3D MSE {:.6} over {} objects at r0 {}",
             w.display(),
             effect.name(),
-            loaded.net.config.variant.name(),
-            per_object.len(),
+            r.variant.name(),
+            r.mean,
+            r.objects.len(),
             a.r0
         );
         report.insert(
             w.display().to_string(),
-            serde_json::json!({ "variant": loaded.net.config.variant.name(), "mse": mean, "objects": per_object }),
+            serde_json::json!({ "variant": r.variant.name(), "mse": r.mean, "objects": r.objects }),
         );
     }
     if let Some(j) = &a.json {

@@ -44,6 +44,9 @@ pub struct TimingRow {
     pub gpu_ms_max: f64,
     /// GPU memory of the method's resources, MB (10^6 bytes).
     pub gpu_memory_mb: Option<f64>,
+    /// Median GPU time of the whole frame (raster passes included), ms.
+    #[serde(default)]
+    pub frame_ms_median: Option<f64>,
 }
 
 impl TimingRow {
@@ -75,6 +78,7 @@ impl TimingRow {
             gpu_ms_min: s[0],
             gpu_ms_max: s[n - 1],
             gpu_memory_mb,
+            frame_ms_median: None,
         })
     }
 }
@@ -97,6 +101,10 @@ pub struct LevelRow {
 pub struct AccuracyRow {
     pub effect: String,
     pub method: String,
+    /// The scene of a per-scene row; `None` for the mean over all scenes
+    /// of the effect (Table 3).
+    #[serde(default)]
+    pub scene: Option<String>,
     /// MSE at the points (methods with a 3D stage only).
     pub mse_3d: Option<f64>,
     /// MSE of the linear images over the mask.
@@ -116,6 +124,10 @@ pub struct TemporalRow {
     pub flicker: f64,
     /// Flicker of the reference sequence (what the method should match).
     pub reference_flicker: Option<f64>,
+    /// Flicker between two renders of the same frame (static camera, scene
+    /// and light), where the reference has none.
+    #[serde(default)]
+    pub static_flicker: Option<f64>,
 }
 
 /// One point of the speed/accuracy curve (one series per effect and
@@ -170,6 +182,9 @@ impl Report {
             if let Some(m) = r.gpu_memory_mb {
                 chk(format!("{k} memory"), m);
             }
+            if let Some(m) = r.frame_ms_median {
+                chk(format!("{k} frame"), m);
+            }
         }
         for r in &self.levels {
             let k = format!("Table 2 {} r0 {}", r.effect, r.r0);
@@ -178,7 +193,10 @@ impl Report {
             chk(format!("{k} f2D"), r.f2d_ms);
         }
         for r in &self.accuracy {
-            let k = format!("Table 3 {}/{}", r.effect, r.method);
+            let k = match &r.scene {
+                Some(sc) => format!("Table 3 {}/{} ({sc})", r.effect, r.method),
+                None => format!("Table 3 {}/{}", r.effect, r.method),
+            };
             if let Some(v) = r.mse_3d {
                 chk(format!("{k} 3D MSE"), v);
             }
@@ -195,6 +213,9 @@ impl Report {
             chk(format!("{k} flicker"), r.flicker);
             if let Some(v) = r.reference_flicker {
                 chk(format!("{k} reference flicker"), v);
+            }
+            if let Some(v) = r.static_flicker {
+                chk(format!("{k} static flicker"), v);
             }
         }
         for p in &self.curve {
@@ -325,8 +346,15 @@ impl Report {
     }
 
     /// All tables as markdown, with units; the best value per effect is in
-    /// bold in Table 3 and the temporal table (lower is better).
+    /// bold in Table 3 and the temporal table (lower is better). Links are
+    /// relative to the report folder.
     pub fn to_markdown(&self) -> String {
+        self.to_markdown_linked("")
+    }
+
+    /// [`Report::to_markdown`] with `prefix` before every link (for a copy
+    /// of the markdown outside the report folder, e.g. `results/`).
+    pub fn to_markdown_linked(&self, prefix: &str) -> String {
         let m = &self.meta;
         let mut s = String::new();
         let title = if m.title.is_empty() {
@@ -358,26 +386,29 @@ impl Report {
             s.push('\n');
         }
 
+        s.push_str(&self.summary_markdown());
+
         // Table 1.
         s.push_str("## Table 1: GPU time and memory\n\n");
         if self.timings.is_empty() {
             s.push_str("(no data)\n\n");
         } else {
             s.push_str(
-                "| Effect | Method | Frames | GPU median (ms) | GPU min (ms) | GPU max (ms) | GPU memory (MB) |\n\
-                 |---|---|--:|--:|--:|--:|--:|\n",
+                "| Effect | Method | Frames | GPU median (ms) | GPU min (ms) | GPU max (ms) | GPU memory (MB) | Frame median (ms) |\n\
+                 |---|---|--:|--:|--:|--:|--:|--:|\n",
             );
             for r in &self.timings {
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {} |",
+                    "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} |",
                     md(&r.effect),
                     md(&r.method),
                     r.frames,
                     r.gpu_ms_median,
                     r.gpu_ms_min,
                     r.gpu_ms_max,
-                    r.gpu_memory_mb.map_or("–".into(), |v| format!("{v:.1}"))
+                    r.gpu_memory_mb.map_or("–".into(), |v| format!("{v:.1}")),
+                    r.frame_ms_median.map_or("–".into(), |v| format!("{v:.3}"))
                 );
             }
             s.push('\n');
@@ -407,34 +438,23 @@ impl Report {
 
         // Table 3.
         s.push_str("## Table 3: Accuracy\n\n");
-        if self.accuracy.is_empty() {
+        let means: Vec<&AccuracyRow> = self.accuracy.iter().filter(|r| r.scene.is_none()).collect();
+        let per_scene: Vec<&AccuracyRow> =
+            self.accuracy.iter().filter(|r| r.scene.is_some()).collect();
+        if means.is_empty() {
             s.push_str("(no data)\n\n");
         } else {
             s.push_str(
                 "Lower is better; the best value per effect is in bold. 3D MSE: at the points \
                  (methods with a 3D stage). 2D MSE: linear images. DSSIM = (1 - SSIM) / 2 and \
-                 FLIP (LDR) on the tone-mapped images; all unitless.\n\n\
-                 | Effect | Method | 3D MSE | 2D MSE | 2D MSE (tone-mapped) | DSSIM | FLIP |\n\
-                 |---|---|--:|--:|--:|--:|--:|\n",
+                 FLIP (LDR) on the tone-mapped images; all unitless. Image metrics are means \
+                 over the scenes of the effect.\n\n",
             );
-            let rows = &self.accuracy;
-            let cols: [fn(&AccuracyRow) -> Option<f64>; 5] = [
-                |r| r.mse_3d,
-                |r| Some(r.mse_2d),
-                |r| r.mse_2d_tonemapped,
-                |r| Some(r.dssim),
-                |r| Some(r.flip),
-            ];
-            let fmts: [fn(f64) -> String; 5] = [sci, sci, sci, fixed4, fixed4];
-            for r in rows {
-                let _ = write!(s, "| {} | {} |", md(&r.effect), md(&r.method));
-                for (col, fmt) in cols.iter().zip(fmts) {
-                    let best = best_in_group(rows, |x| x.effect == r.effect, col);
-                    let _ = write!(s, " {} |", cell(col(r), best, fmt));
-                }
-                s.push('\n');
-            }
-            s.push('\n');
+            accuracy_table(&mut s, &means, false);
+        }
+        if !per_scene.is_empty() {
+            s.push_str("### Per scene\n\n");
+            accuracy_table(&mut s, &per_scene, true);
         }
 
         // Temporal.
@@ -445,9 +465,10 @@ impl Report {
             s.push_str(
                 "Mean over frames t >= 1, masked pixels and channels, on linear values: temporal \
                  error `|(I_t - I_{t-1}) - (R_t - R_{t-1})|` (lower is better, best per effect in \
-                 bold); flicker `|I_t - I_{t-1}|` (compare with the reference's).\n\n\
-                 | Effect | Method | Temporal error | Flicker | Reference flicker |\n\
-                 |---|---|--:|--:|--:|\n",
+                 bold); flicker `|I_t - I_{t-1}|` (compare with the reference's); static flicker: \
+                 the same between two renders of one frame, where the reference has none.\n\n\
+                 | Effect | Method | Temporal error | Flicker | Reference flicker | Static flicker |\n\
+                 |---|---|--:|--:|--:|--:|\n",
             );
             let rows = &self.temporal;
             for r in rows {
@@ -455,12 +476,13 @@ impl Report {
                     best_in_group(rows, |x| x.effect == r.effect, |x| Some(x.temporal_error));
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {} | {} | {} |",
+                    "| {} | {} | {} | {} | {} | {} |",
                     md(&r.effect),
                     md(&r.method),
                     cell(Some(r.temporal_error), best, sci),
                     sci(r.flicker),
-                    r.reference_flicker.map_or("–".into(), sci)
+                    r.reference_flicker.map_or("–".into(), sci),
+                    r.static_flicker.map_or("–".into(), sci)
                 );
             }
             s.push('\n');
@@ -479,11 +501,11 @@ impl Report {
             let (series, log_y) = self.curve_series();
             let _ = writeln!(
                 s,
-                "x: GPU time per frame (ms), y: {}{}. Data: [{CURVE_CSV}]({CURVE_CSV}).\n",
+                "x: GPU time per frame (ms), y: {}{}. Data: [{CURVE_CSV}]({prefix}{CURVE_CSV}).\n",
                 md(metric),
                 if log_y { " (log scale)" } else { "" }
             );
-            let _ = writeln!(s, "![speed/accuracy curve]({CURVE_PNG})\n");
+            let _ = writeln!(s, "![speed/accuracy curve]({prefix}{CURVE_PNG})\n");
             for sr in &series {
                 let [r, g, b] = sr.color;
                 let _ = writeln!(s, "* #{r:02x}{g:02x}{b:02x}: {}", md(&sr.name));
@@ -494,19 +516,198 @@ impl Report {
         // Grids.
         s.push_str("## Images\n\n");
         if self.grids.is_empty() {
-            s.push_str("(no data)\n");
+            s.push_str("(no data)\n\n");
         }
         for g in &self.grids {
             let _ = writeln!(s, "### {}\n", md_or_dash(&g.caption));
-            let _ = writeln!(s, "![{}]({})\n", md(&g.caption), g.file);
+            let _ = writeln!(s, "![{}]({prefix}{})\n", md(&g.caption), g.file);
             for (i, row) in g.rows.iter().enumerate() {
                 let labels: Vec<String> = row.iter().map(|l| md(l)).collect();
                 let _ = writeln!(s, "* Row {}, left to right: {}", i + 1, labels.join(" | "));
             }
             s.push('\n');
         }
+        s.push_str(PAPER_TABLES);
         s
     }
+
+    /// Wins and losses of `ours` against every other method: one
+    /// comparison per effect, metric (3D MSE, 2D MSE, DSSIM, FLIP of the
+    /// scene means, temporal error) and method where both have a value.
+    /// Ties (equal values) count as losses.
+    pub fn comparisons(&self) -> Vec<Comparison> {
+        type Col = fn(&AccuracyRow) -> Option<f64>;
+        let cols: [(&str, Col); 4] = [
+            ("3D MSE", |r| r.mse_3d),
+            ("2D MSE", |r| Some(r.mse_2d)),
+            ("DSSIM", |r| Some(r.dssim)),
+            ("FLIP", |r| Some(r.flip)),
+        ];
+        let mut out = Vec::new();
+        let means: Vec<&AccuracyRow> = self.accuracy.iter().filter(|r| r.scene.is_none()).collect();
+        for ours in means.iter().filter(|r| r.method == OURS) {
+            for other in means
+                .iter()
+                .filter(|r| r.effect == ours.effect && r.method != OURS)
+            {
+                for (metric, col) in cols {
+                    if let (Some(a), Some(b)) = (col(ours), col(other)) {
+                        out.push(Comparison::new(&ours.effect, &other.method, metric, a, b));
+                    }
+                }
+            }
+        }
+        for ours in self.temporal.iter().filter(|r| r.method == OURS) {
+            for other in self
+                .temporal
+                .iter()
+                .filter(|r| r.effect == ours.effect && r.method != OURS)
+            {
+                out.push(Comparison::new(
+                    &ours.effect,
+                    &other.method,
+                    "temporal error",
+                    ours.temporal_error,
+                    other.temporal_error,
+                ));
+            }
+        }
+        out
+    }
+
+    fn summary_markdown(&self) -> String {
+        let c = self.comparisons();
+        if c.is_empty() {
+            return String::new();
+        }
+        let mut s = String::from("## Summary: ours against each other method\n\n");
+        let wins = c.iter().filter(|c| c.ours_wins).count();
+        let _ = writeln!(
+            s,
+            "Ours is lower (better) in **{wins} of {}** comparisons (effect x metric x method; \
+             the paper: 46 of 48).\n",
+            c.len()
+        );
+        let losses: Vec<&Comparison> = c.iter().filter(|c| !c.ours_wins).collect();
+        if losses.is_empty() {
+            s.push_str("No losses.\n\n");
+        } else {
+            s.push_str("Where ours does not win:\n\n");
+            for l in losses {
+                let _ = writeln!(
+                    s,
+                    "* {} {}: ours {} vs {} {} ({:+.1}%)",
+                    md(&l.effect),
+                    l.metric,
+                    sci(l.ours),
+                    md(&l.other_method),
+                    sci(l.other),
+                    l.relative_difference() * 100.0
+                );
+            }
+            s.push('\n');
+        }
+        s
+    }
+}
+
+/// The method whose wins `Report::comparisons` counts.
+pub const OURS: &str = "ours";
+
+/// One metric of ours against one other method.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Comparison {
+    pub effect: String,
+    pub other_method: String,
+    pub metric: &'static str,
+    pub ours: f64,
+    pub other: f64,
+    pub ours_wins: bool,
+}
+
+impl Comparison {
+    fn new(effect: &str, other_method: &str, metric: &'static str, ours: f64, other: f64) -> Self {
+        Comparison {
+            effect: effect.into(),
+            other_method: other_method.into(),
+            metric,
+            ours,
+            other,
+            ours_wins: ours < other,
+        }
+    }
+
+    /// `(ours - other) / other` (0 when both are 0).
+    pub fn relative_difference(&self) -> f64 {
+        if self.other == 0.0 {
+            if self.ours == 0.0 {
+                0.0
+            } else {
+                f64::INFINITY
+            }
+        } else {
+            (self.ours - self.other) / self.other
+        }
+    }
+}
+
+/// The paper's Table 1 and Table 3 (GTX 1080, 1024 x 1024), for context.
+const PAPER_TABLES: &str = "## For context: the paper's numbers\n\n\
+Hermosilla et al. 2019, on an NVIDIA GTX 1080 at 1024 x 1024, their own scenes and \
+network; not comparable number for number with the tables above (other device, scenes, \
+reference and tone mapping), shown for the relations between methods.\n\n\
+Table 1 (time, memory):\n\n\
+| Method | AO | GI | SSS |\n|---|--:|--:|--:|\n\
+| SS | 1.8 ms, 3.14 MB | 65.0 ms, 9.34 MB | 31.0 ms, 10.4 MB |\n\
+| 2D-only | 26.5 ms, 3.25 MB | 41.7 ms, 9.61 MB | 49.6 ms, 10.6 MB |\n\
+| 3D-only | 71.8 ms, 3.25 MB | 121.9 ms, 9.61 MB | 104.0 ms, 10.6 MB |\n\
+| Ours | 43.3 ms, 3.25 MB | 107.6 ms, 9.61 MB | 105.6 ms, 10.6 MB |\n\n\
+Table 3 (3D MSE / 2D MSE / DSSIM; ours and 3D-only share the 3D MSE by construction):\n\n\
+| Method | AO | GI | SSS |\n|---|--:|--:|--:|\n\
+| SS | – / .24 / .013 | – / .11 / .041 | – / .49 / .034 |\n\
+| 2D-only | .086 / .25 / .015 | .062 / .15 / .043 | .0215 / .43 / .018 |\n\
+| 3D-only | .073 / .21 / .014 | .047 / .12 / .043 | .0164 / .29 / .013 |\n\
+| Ours | .073 / .16 / .012 | .047 / .12 / .042 | .0164 / .19 / .017 |\n";
+
+/// Table 3 rows (with a scene column for per-scene rows); bold marks the
+/// best per effect (and scene).
+fn accuracy_table(s: &mut String, rows: &[&AccuracyRow], with_scene: bool) {
+    if with_scene {
+        s.push_str(
+            "| Effect | Scene | Method | 3D MSE | 2D MSE | 2D MSE (tone-mapped) | DSSIM | FLIP |\n\
+             |---|---|---|--:|--:|--:|--:|--:|\n",
+        );
+    } else {
+        s.push_str(
+            "| Effect | Method | 3D MSE | 2D MSE | 2D MSE (tone-mapped) | DSSIM | FLIP |\n\
+             |---|---|--:|--:|--:|--:|--:|\n",
+        );
+    }
+    let cols: [fn(&AccuracyRow) -> Option<f64>; 5] = [
+        |r| r.mse_3d,
+        |r| Some(r.mse_2d),
+        |r| r.mse_2d_tonemapped,
+        |r| Some(r.dssim),
+        |r| Some(r.flip),
+    ];
+    let fmts: [fn(f64) -> String; 5] = [sci, sci, sci, fixed4, fixed4];
+    for r in rows {
+        let _ = write!(s, "| {} |", md(&r.effect));
+        if with_scene {
+            let _ = write!(s, " {} |", md(r.scene.as_deref().unwrap_or("")));
+        }
+        let _ = write!(s, " {} |", md(&r.method));
+        for (col, fmt) in cols.iter().zip(fmts) {
+            let best = best_in_group(
+                rows,
+                |x| x.effect == r.effect && x.scene == r.scene,
+                |x| col(x),
+            );
+            let _ = write!(s, " {} |", cell(col(r), best, fmt));
+        }
+        s.push('\n');
+    }
+    s.push('\n');
 }
 
 fn series_name(effect: &str, method: &str) -> String {
@@ -606,6 +807,7 @@ mod tests {
             r.accuracy.push(AccuracyRow {
                 effect: "ao".into(),
                 method: method.into(),
+                scene: None,
                 mse_3d: m3,
                 mse_2d: m2,
                 mse_2d_tonemapped: Some(m2 * 2.0),
@@ -616,6 +818,7 @@ mod tests {
         r.accuracy.push(AccuracyRow {
             effect: "gi".into(),
             method: "ours".into(),
+            scene: None,
             mse_3d: None,
             mse_2d: 0.5,
             mse_2d_tonemapped: None,
@@ -628,6 +831,7 @@ mod tests {
             temporal_error: 0.0025,
             flicker: 0.01,
             reference_flicker: Some(0.0125),
+            static_flicker: Some(0.0),
         });
         for (r0, ms, e) in [(0.1, 1.0, 0.01), (0.05, 2.0, 0.004), (0.025, 4.0, 0.001)] {
             r.curve.push(CurvePoint {
@@ -706,13 +910,13 @@ mod tests {
         let md = sample().to_markdown();
         for h in [
             "## Table 1: GPU time and memory",
-            "| Effect | Method | Frames | GPU median (ms) | GPU min (ms) | GPU max (ms) | GPU memory (MB) |",
+            "| Effect | Method | Frames | GPU median (ms) | GPU min (ms) | GPU max (ms) | GPU memory (MB) | Frame median (ms) |",
             "## Table 2: Point hierarchy and network passes per r0",
             "| Effect | r0 (world units) | L0 points | f3D (ms) | f2D (ms) |",
             "## Table 3: Accuracy",
             "| Effect | Method | 3D MSE | 2D MSE | 2D MSE (tone-mapped) | DSSIM | FLIP |",
             "## Temporal stability",
-            "| Effect | Method | Temporal error | Flicker | Reference flicker |",
+            "| Effect | Method | Temporal error | Flicker | Reference flicker | Static flicker |",
             "## Speed/accuracy curve",
             "![speed/accuracy curve](curve.png)",
             "## Images",
@@ -737,12 +941,54 @@ mod tests {
             "{md}"
         );
         assert!(
-            md.contains("| ao | ours | 4 | 2.500 | 1.000 | 4.000 | 120.5 |"),
+            md.contains("| ao | ours | 4 | 2.500 | 1.000 | 4.000 | 120.5 | – |"),
             "{md}"
         );
         assert!(md.contains("(log scale)"));
         let empty = Report::default().to_markdown();
         assert!(empty.contains("## Table 3: Accuracy\n\n(no data)"));
+    }
+
+    #[test]
+    fn summary_counts_wins_and_lists_losses() {
+        let mut r = sample();
+        // ao: ours vs ss on 2D MSE, DSSIM, FLIP (ss has no 3D MSE) and vs
+        // 3d-only on all four; gi has only ours.
+        let c = r.comparisons();
+        assert_eq!(c.len(), 7, "{c:?}");
+        let losses: Vec<_> = c.iter().filter(|c| !c.ours_wins).collect();
+        assert_eq!(losses.len(), 1);
+        assert_eq!(
+            (losses[0].other_method.as_str(), losses[0].metric),
+            ("3d-only", "DSSIM")
+        );
+        let md = r.to_markdown();
+        assert!(
+            md.contains("Ours is lower (better) in **6 of 7** comparisons"),
+            "{md}"
+        );
+        assert!(
+            md.contains("* ao DSSIM: ours 5.000e-2 vs 3d-only 4.000e-2 (+25.0%)"),
+            "{md}"
+        );
+        // A tie is not a win; per-scene rows do not count and get their own table.
+        r.accuracy[1].dssim = 0.04;
+        let mut scene_row = r.accuracy[1].clone();
+        scene_row.scene = Some("horse".into());
+        scene_row.mse_2d = 1.0;
+        r.accuracy.push(scene_row);
+        assert_eq!(r.comparisons().iter().filter(|c| !c.ours_wins).count(), 1);
+        let md = r.to_markdown();
+        assert!(md.contains("### Per scene"), "{md}");
+        assert!(
+            md.contains("| ao | horse | ours | **1.000e-3** | **1.000e0** |"),
+            "{md}"
+        );
+        assert!(md.contains("the paper's numbers"));
+        // Links can be prefixed for a copy outside the report folder.
+        assert!(r
+            .to_markdown_linked("results/")
+            .contains("](results/curve.png)"));
     }
 
     #[test]

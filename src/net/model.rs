@@ -31,6 +31,16 @@ pub enum Variant {
 }
 
 impl Effect {
+    /// The 3D-only splat's value at a query with no L0 point in reach:
+    /// the effect with no geometry nearby (AO: unoccluded; no indirect
+    /// light, no subsurface light). Never NaN.
+    pub fn empty_splat_value(self) -> f32 {
+        match self {
+            Effect::Ao => 1.0,
+            Effect::Gi | Effect::Sss => 0.0,
+        }
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Effect::Ao => "ao",
@@ -216,7 +226,8 @@ impl NetGeometry {
 
 /// The 3D-only splat: normal-aware weighted average of the L0 values within
 /// `r`: w = max(0, n_q . n_j)² (1 - d / r)², normalised per query; a query
-/// with no usable neighbour gets 0.
+/// with no usable neighbour gets `Effect::empty_splat_value` (in
+/// `Network::forward`).
 pub fn splat_pairs(
     l0: &[Vec3],
     l0_normals: &[Vec3],
@@ -415,7 +426,16 @@ impl Network {
                     v.dtype(),
                     v.device(),
                 )?;
-                zeros.index_add(&g.gather.centre, &(vals * w)?, 0)
+                let splat = zeros.index_add(&g.gather.centre, &(vals * &w)?, 0)?;
+                let fallback = self.config.effect.empty_splat_value();
+                if fallback == 0.0 {
+                    return Ok(splat);
+                }
+                // Queries without a usable neighbour get the effect's value
+                // with no geometry nearby.
+                let hits = zeros.index_add(&g.gather.centre, &w.ones_like()?, 0)?;
+                let empty = hits.eq(0.0)?.to_dtype(v.dtype())?;
+                splat + (empty * fallback as f64)?
             }
             _ => {
                 let latent = match &self.f3d {

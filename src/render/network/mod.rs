@@ -620,7 +620,8 @@ impl NetworkPass {
                 shaders::NET_SPLAT_COMP,
                 pool.layout,
                 std::mem::size_of::<SplatConstants>() as u32,
-                &[colours],
+                // Spec constants are raw 32-bit words: the float's bits.
+                &[colours, effect.empty_splat_value().to_bits()],
             )?;
             (pool, pipeline, set)
         } else {

@@ -1,0 +1,1145 @@
+//! `deeplight eval`: every method (screen space, 2d-only, 3d-only, ours)
+//! against the path-traced ground truth on the same scenes and frames —
+//! accuracy (3D MSE on a baked test split, 2D MSE, DSSIM, FLIP), GPU time
+//! and memory, points and network time per r0, the speed/accuracy curve,
+//! temporal stability — written as a report (src/eval/report.rs).
+//! References are cached on disk, keyed by everything they depend on.
+
+use super::headless::{new_renderer, render_with, HeadlessFrame, HeadlessOptions};
+use super::learn::{cancel_flag, dataset_effect, split_mse};
+use crate::eval::grid::Tile;
+use crate::eval::report::{
+    AccuracyRow, CurvePoint, LevelRow, Report, ReportMeta, TemporalRow, TimingRow,
+};
+use crate::eval::tonemap::ToneMap;
+use crate::eval::{dssim, flip, mse, mse_tonemapped, temporal_metrics, ImageRgb, Mask};
+use crate::gpu::{live_gpu_bytes, Context, PassTime};
+use crate::net::{Effect, Variant};
+use crate::reference::{self, SamplerKind, TraceScene};
+use crate::render::learned::{weights_path, LearnedSettings};
+use crate::render::screen_space::{ScreenSpacePass, SsQuality};
+use crate::render::RenderSettings;
+use crate::scene::Scene;
+use anyhow::{bail, ensure, Context as _, Result};
+use clap::{Args, ValueEnum};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Passes that compute direct light only: the paper leaves direct
+/// illumination out of every method's time ("independent of our approach").
+const DIRECT_LIGHT_PASSES: [&str; 1] = [crate::render::point_light::PointLightPass::NAME];
+
+/// Bump when the reference images change meaning (cache invalidation).
+const REFERENCE_CACHE_VERSION: u32 = 1;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum EvalEffect {
+    Ao,
+    Gi,
+    Sss,
+}
+
+impl EvalEffect {
+    fn net(self) -> Effect {
+        match self {
+            EvalEffect::Ao => Effect::Ao,
+            EvalEffect::Gi => Effect::Gi,
+            EvalEffect::Sss => Effect::Sss,
+        }
+    }
+
+    fn reference(self) -> reference::Effect {
+        match self {
+            EvalEffect::Ao => reference::Effect::Ao,
+            EvalEffect::Gi => reference::Effect::Gi,
+            EvalEffect::Sss => reference::Effect::Sss,
+        }
+    }
+
+    /// The shipped test scenes of the effect (none of their animals was in
+    /// the training data, see docs/results.md).
+    fn default_scenes(self) -> Vec<PathBuf> {
+        let dir = Scene::default_path()
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default();
+        let names: &[&str] = match self {
+            EvalEffect::Ao | EvalEffect::Gi => &["default.toml", "deer.toml", "static.toml"],
+            EvalEffect::Sss => &["sss.toml", "deer-sss.toml", "envmap.toml"],
+        };
+        names.iter().map(|n| dir.join(n)).collect()
+    }
+}
+
+/// A shading method of the comparison.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum EvalMethod {
+    /// The screen-space baseline (SSAO, SSGI, SSSS) at the paper's settings.
+    Ss,
+    #[value(name = "2d-only")]
+    TwoDOnly,
+    #[value(name = "3d-only")]
+    ThreeDOnly,
+    Ours,
+}
+
+impl EvalMethod {
+    fn name(self) -> &'static str {
+        match self {
+            EvalMethod::Ss => "ss",
+            EvalMethod::TwoDOnly => "2d-only",
+            EvalMethod::ThreeDOnly => "3d-only",
+            EvalMethod::Ours => "ours",
+        }
+    }
+
+    fn variant(self) -> Option<Variant> {
+        match self {
+            EvalMethod::Ss => None,
+            EvalMethod::TwoDOnly => Some(Variant::TwoDOnly),
+            EvalMethod::ThreeDOnly => Some(Variant::ThreeDOnly),
+            EvalMethod::Ours => Some(Variant::Ours),
+        }
+    }
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct EvalArgs {
+    /// Effects to evaluate (comma-separated: ao,gi,sss).
+    #[arg(long, value_enum, value_delimiter = ',', required = true)]
+    pub effect: Vec<EvalEffect>,
+    /// Scene files (default: the shipped test scenes of each effect; a
+    /// scene without a medium is skipped for SSS).
+    #[arg(long, num_args = 1..)]
+    pub scenes: Vec<PathBuf>,
+    /// Baked dataset folders for the 3D MSE on their test split (one per
+    /// effect; the effect is read from the manifest). Without one, the 3D
+    /// MSE column stays empty for that effect.
+    #[arg(long)]
+    pub data: Vec<PathBuf>,
+    /// Split of the datasets for the 3D MSE.
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Methods to compare (comma-separated).
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [EvalMethod::Ss, EvalMethod::TwoDOnly, EvalMethod::ThreeDOnly, EvalMethod::Ours])]
+    pub methods: Vec<EvalMethod>,
+    /// Evaluation resolution (images, timings, memory).
+    #[arg(long, default_value = "512x512", value_parser = crate::util::parse_size)]
+    pub size: (u32, u32),
+    /// Keyframe of the image comparison.
+    #[arg(long, default_value_t = 0)]
+    pub frame: usize,
+    /// Consecutive keyframes of the temporal clip (from --frame; 0 or 1: no
+    /// temporal measurement).
+    #[arg(long, default_value_t = 8)]
+    pub frames: usize,
+    /// Resolution of the temporal clip (default: half of --size).
+    #[arg(long, value_parser = crate::util::parse_size)]
+    pub temporal_size: Option<(u32, u32)>,
+    /// Reference samples per pixel.
+    #[arg(long, default_value_t = 512)]
+    pub spp: u32,
+    /// Poisson radius of the learned methods (images, Table 1, 3D MSE).
+    #[arg(long, default_value_t = LearnedSettings::DEFAULT_R0)]
+    pub r0: f32,
+    /// r0 values of Table 2 and the speed/accuracy curve (comma-separated).
+    #[arg(long, value_delimiter = ',', default_values_t = [0.01f32, 0.015, 0.02, 0.03, 0.04, 0.05])]
+    pub r0_sweep: Vec<f32>,
+    /// Frames timed per method (after the warm-up; median, min, max).
+    #[arg(long, default_value_t = 10)]
+    pub timing_frames: usize,
+    /// Frames rendered before timing.
+    #[arg(long, default_value_t = 2)]
+    pub warmup: usize,
+    /// Reference image cache (default: $XDG_CACHE_HOME/deeplight/reference
+    /// or ~/.cache/deeplight/reference).
+    #[arg(long)]
+    pub cache: Option<PathBuf>,
+    /// Report folder: report.md, results.json, curve.csv/png, grids.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write the report's markdown here, its links pointing into --out
+    /// (e.g. docs/results.md next to --out docs/results).
+    #[arg(long)]
+    pub markdown: Option<PathBuf>,
+}
+
+/// One method's render of one frame, on the host.
+struct MethodFrame {
+    effect: ImageRgb,
+    mask: Mask,
+    /// GPU ms of the method's own passes (direct light excluded).
+    method_ms: f64,
+    frame_ms: f64,
+    level_counts: Option<[u32; 5]>,
+    pass_times: Vec<PassTime>,
+}
+
+impl MethodFrame {
+    fn new(f: HeadlessFrame, method: EvalMethod) -> Result<MethodFrame> {
+        let effect = ImageRgb::from_rgba(f.width, f.height, &f.effect)?;
+        let mask = Mask::from_position_id(f.width, f.height, &f.position_id)?;
+        Ok(MethodFrame {
+            effect,
+            mask,
+            method_ms: method_gpu_ms(&f.pass_times, method),
+            frame_ms: f.pass_times.iter().map(|p| p.ms).sum(),
+            level_counts: f.level_counts,
+            pass_times: f.pass_times,
+        })
+    }
+
+    fn pass_ms(&self, name: &str) -> f64 {
+        self.pass_times
+            .iter()
+            .filter(|p| p.name == name)
+            .map(|p| p.ms)
+            .sum()
+    }
+}
+
+/// GPU time of the passes that belong to `method`: the learned passes
+/// (point cloud, hierarchy, f3D, f2D) or the screen-space pass; direct
+/// light is left out as in the paper.
+fn method_gpu_ms(passes: &[PassTime], method: EvalMethod) -> f64 {
+    let own: &[&str] = match method {
+        EvalMethod::Ss => &ScreenSpacePass::PASSES,
+        _ => &crate::render::learned::LearnedShading::PASSES,
+    };
+    passes
+        .iter()
+        .filter(|p| own.contains(&p.name) && !DIRECT_LIGHT_PASSES.contains(&p.name))
+        .map(|p| p.ms)
+        .sum()
+}
+
+fn settings_for(effect: EvalEffect, method: EvalMethod, r0: f32) -> RenderSettings {
+    let e = effect.net();
+    RenderSettings {
+        learned: method.variant().map(|variant| LearnedSettings {
+            effect: e,
+            variant,
+            r0,
+            samples: LearnedSettings::DEFAULT_SAMPLES,
+        }),
+        screen_space: (method == EvalMethod::Ss).then_some((e, SsQuality::Paper)),
+        ..RenderSettings::default()
+    }
+}
+
+/// What the whole run does, for the progress bar.
+struct Progress {
+    multi: MultiProgress,
+    main: ProgressBar,
+}
+
+impl Progress {
+    fn new(steps: u64) -> Progress {
+        let multi = MultiProgress::new();
+        let main = multi.add(ProgressBar::new(steps));
+        main.set_style(
+            ProgressStyle::with_template(
+                "eval [{bar:30}] {pos}/{len} steps, {elapsed_precise} elapsed, ETA {eta}: {msg}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        Progress { multi, main }
+    }
+
+    fn step(&self, msg: String) {
+        self.main.set_message(msg);
+    }
+
+    fn done(&self) {
+        self.main.inc(1);
+    }
+
+    fn println(&self, line: String) {
+        let _ = self.multi.println(line);
+    }
+}
+
+/// Path-traced references, cached as EXR files named by a hash of the
+/// scene (file, geometry at the time, light, camera), effect, time, size,
+/// samples and seed.
+struct ReferenceCache {
+    dir: PathBuf,
+    rendered: u32,
+    reused: u32,
+}
+
+impl ReferenceCache {
+    fn new(dir: Option<PathBuf>) -> Result<ReferenceCache> {
+        let dir = match dir {
+            Some(d) => d,
+            None => {
+                let base = std::env::var_os("XDG_CACHE_HOME")
+                    .filter(|v| !v.is_empty())
+                    .map(PathBuf::from)
+                    .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))
+                    .context(
+                        "no cache folder: set --cache DIR (neither XDG_CACHE_HOME nor HOME is set)",
+                    )?;
+                base.join("deeplight").join("reference")
+            }
+        };
+        std::fs::create_dir_all(&dir).with_context(|| {
+            format!(
+                "{}: cannot create the reference cache folder (choose another with --cache)",
+                dir.display()
+            )
+        })?;
+        Ok(ReferenceCache {
+            dir,
+            rendered: 0,
+            reused: 0,
+        })
+    }
+
+    fn key(scene: &Scene, effect: EvalEffect, t: f32, size: (u32, u32), spp: u32) -> String {
+        let mut h = Fnv64::new();
+        h.write(&REFERENCE_CACHE_VERSION.to_le_bytes());
+        if let Some(src) = &scene.source {
+            h.write(&std::fs::read(src).unwrap_or_default());
+        }
+        for k in &scene.keyframes {
+            h.write(bytemuck::cast_slice(k));
+        }
+        h.write(bytemuck::cast_slice(&scene.indices));
+        h.write(&scene.fps.to_le_bytes());
+        h.write(format!("{:?}", scene.light).as_bytes());
+        h.write(format!("{:?}", scene.camera).as_bytes());
+        h.write(format!("{:?}", scene.material).as_bytes());
+        h.write(format!("{:?} {}", scene.ground, scene.ao_radius).as_bytes());
+        h.write(effect.reference().name().as_bytes());
+        h.write(&t.to_bits().to_le_bytes());
+        h.write(&size.0.to_le_bytes());
+        h.write(&size.1.to_le_bytes());
+        h.write(&spp.to_le_bytes());
+        format!(
+            "{}-{}-{}x{}-{}spp-{:016x}.exr",
+            scene.object_name,
+            effect.reference().name(),
+            size.0,
+            size.1,
+            spp,
+            h.0
+        )
+    }
+
+    fn get(
+        &mut self,
+        scene: &Scene,
+        effect: EvalEffect,
+        frame: usize,
+        size: (u32, u32),
+        spp: u32,
+        progress: &Progress,
+    ) -> Result<ImageRgb> {
+        let t = scene.time_of_frame(frame);
+        let path = self.dir.join(Self::key(scene, effect, t, size, spp));
+        if path.is_file() {
+            match read_rgb_exr(&path) {
+                Ok(img) if (img.width, img.height) == size => {
+                    self.reused += 1;
+                    return Ok(img);
+                }
+                // A damaged cache entry is re-rendered, not fatal.
+                _ => progress.println(format!(
+                    "warning: {}: unreadable cache entry, rendering it again",
+                    path.display()
+                )),
+            }
+        }
+        let trace = TraceScene::from_scene(scene, t).context("building the trace scene")?;
+        let settings = reference::RenderSettings {
+            effect: effect.reference(),
+            spp,
+            width: size.0,
+            height: size.1,
+            seed: 0,
+            sampler: SamplerKind::Sobol,
+            ao_radius: scene.ao_radius,
+        };
+        let bar = progress
+            .multi
+            .add(ProgressBar::new(size.0 as u64 * size.1 as u64));
+        bar.set_style(
+            ProgressStyle::with_template("  reference [{bar:30}] {pos}/{len} px, ETA {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        let image = reference::render_image(
+            &trace,
+            &scene.camera,
+            &settings,
+            Some(cancel_flag()),
+            Some(&bar),
+        );
+        bar.finish_and_clear();
+        progress.multi.remove(&bar);
+        let image = image?;
+        image.write_exr(&path)?;
+        self.rendered += 1;
+        let data = image.pixels.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+        ImageRgb::new(size.0, size.1, data)
+    }
+}
+
+/// FNV-1a, 64 bit: a stable hash for cache keys.
+struct Fnv64(u64);
+
+impl Fnv64 {
+    fn new() -> Fnv64 {
+        Fnv64(0xcbf2_9ce4_8422_2325)
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 ^= b as u64;
+            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+}
+
+/// An RGB(A) float EXR as an image.
+pub fn read_rgb_exr(path: &Path) -> Result<ImageRgb> {
+    use exr::prelude::*;
+    let image = read_first_rgba_layer_from_file(
+        path,
+        |resolution, _| {
+            (
+                resolution.width(),
+                vec![0f32; resolution.width() * resolution.height() * 3],
+            )
+        },
+        |(width, px): &mut (usize, Vec<f32>),
+         pos: Vec2<usize>,
+         (r, g, b, _a): (f32, f32, f32, f32)| {
+            let i = (pos.y() * *width + pos.x()) * 3;
+            px[i..i + 3].copy_from_slice(&[r, g, b]);
+        },
+    )
+    .with_context(|| format!("{}: cannot read the EXR", path.display()))?;
+    let size = image.layer_data.size;
+    let (_, data) = image.layer_data.channel_data.pixels;
+    ImageRgb::new(size.width() as u32, size.height() as u32, data)
+}
+
+/// One scene of an effect.
+struct EvalScene {
+    name: String,
+    scene: Scene,
+}
+
+fn load_scenes(effect: EvalEffect, explicit: &[PathBuf]) -> Result<Vec<EvalScene>> {
+    let (paths, skip_unsupported) = if explicit.is_empty() {
+        (effect.default_scenes(), false)
+    } else {
+        (explicit.to_vec(), true)
+    };
+    let mut out = Vec::new();
+    for p in &paths {
+        let scene = Scene::load(p).with_context(|| format!("loading scene {}", p.display()))?;
+        if effect == EvalEffect::Sss && scene.material.medium.is_none() {
+            if skip_unsupported {
+                continue;
+            }
+            bail!(
+                "{}: the SSS evaluation needs an object with a medium ([object.medium])",
+                p.display()
+            );
+        }
+        let name = p
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| scene.object_name.clone());
+        out.push(EvalScene { name, scene });
+    }
+    ensure!(
+        !out.is_empty(),
+        "--scenes: none of the scenes has an object with a medium, so none can show SSS"
+    );
+    Ok(out)
+}
+
+fn check_args(a: &EvalArgs) -> Result<()> {
+    ensure!(!a.methods.is_empty(), "--methods: give at least one method");
+    ensure!(
+        a.spp > 0,
+        "--spp 0: the reference needs at least 1 sample per pixel"
+    );
+    ensure!(
+        a.timing_frames > 0,
+        "--timing-frames 0: time at least one frame"
+    );
+    for &r0 in a.r0_sweep.iter().chain([&a.r0]) {
+        ensure!(
+            r0.is_finite() && r0 > 0.0 && r0 <= 1.0,
+            "r0 {r0}: must be in (0, 1] (the viewer's range is 0.005-0.05)"
+        );
+    }
+    let (w, h) = a.size;
+    ensure!(
+        w >= 8 && h >= 8,
+        "--size {w}x{h}: at least 8x8 (SSIM's window is 11 px)"
+    );
+    if let Some((tw, th)) = a.temporal_size {
+        ensure!(
+            tw >= 8 && th >= 8,
+            "--temporal-size {tw}x{th}: at least 8x8"
+        );
+    }
+    if let Some(md) = &a.markdown {
+        ensure!(
+            md.extension().is_some_and(|e| e == "md"),
+            "--markdown {}: expected a .md file",
+            md.display()
+        );
+    }
+    for d in &a.data {
+        ensure!(
+            d.is_dir(),
+            "--data {}: no such dataset folder (bake one with `deeplight bake`)",
+            d.display()
+        );
+    }
+    Ok(())
+}
+
+pub fn run_eval(a: EvalArgs) -> Result<()> {
+    check_args(&a)?;
+    let mut effects = a.effect.clone();
+    effects.dedup();
+    // Datasets by effect (validated before any long work starts).
+    let mut datasets: Vec<(Effect, PathBuf)> = Vec::new();
+    for d in &a.data {
+        let e = dataset_effect(d)?;
+        ensure!(
+            !datasets.iter().any(|(x, _)| *x == e),
+            "--data: two datasets for {}",
+            e.name()
+        );
+        datasets.push((e, d.clone()));
+    }
+    let mut scenes = Vec::new();
+    for &e in &effects {
+        scenes.push(load_scenes(e, &a.scenes)?);
+    }
+    let ctx = Arc::new(Context::headless().context("initialising Vulkan")?);
+    let mut cache = ReferenceCache::new(a.cache.clone())?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("{}: cannot create the report folder", a.out.display()))?;
+
+    let temporal = a.frames >= 2;
+    let steps: u64 = effects
+        .iter()
+        .zip(&scenes)
+        .map(|(_, sc)| {
+            let learned = a.methods.iter().filter(|m| m.variant().is_some()).count() as u64;
+            sc.len() as u64 * (1 + a.methods.len() as u64) // references + method renders
+                + a.methods.len() as u64 // timings
+                + a.r0_sweep.len() as u64 * learned.max(1) + 2 // sweep + size sweep
+                + if temporal { a.methods.len() as u64 + 1 } else { 0 }
+                + learned // 3D MSE
+        })
+        .sum();
+    let progress = Progress::new(steps);
+    let mut report = Report {
+        meta: ReportMeta {
+            title: "deeplight evaluation".into(),
+            scene: scenes
+                .iter()
+                .flatten()
+                .map(|s| s.name.clone())
+                .collect::<std::collections::BTreeSet<_>>()
+                .into_iter()
+                .collect::<Vec<_>>()
+                .join(", "),
+            device: ctx.device_name.clone(),
+            width: a.size.0,
+            height: a.size.1,
+            flip_ppd: crate::eval::FLIP_DEFAULT_PPD,
+            curve_metric: "2D MSE (linear, scene 1 of the effect)".into(),
+            notes: Vec::new(),
+        },
+        ..Default::default()
+    };
+    for (&effect, scenes) in effects.iter().zip(&scenes) {
+        eval_effect(
+            &a,
+            &ctx,
+            effect,
+            scenes,
+            datasets
+                .iter()
+                .find(|(e, _)| *e == effect.net())
+                .map(|(_, d)| d.as_path()),
+            &mut cache,
+            &progress,
+            &mut report,
+        )?;
+    }
+    progress.main.finish_and_clear();
+    let temporal_size = a.temporal_size.unwrap_or((a.size.0 / 2, a.size.1 / 2));
+    report.meta.notes.extend([
+        format!(
+            "Reference: the CPU path tracer (`deeplight reference`), {} spp per pixel, one ray \
+             through each pixel centre; {} rendered this run, {} from the cache {}.",
+            a.spp,
+            cache.rendered,
+            cache.reused,
+            cache.dir.display()
+        ),
+        format!(
+            "Images of keyframe {} at {}x{}; learned methods at r0 {} with {} surface samples; \
+             screen space at the paper's settings (SSAO 16 directions x 32 steps, SSGI/SSSS \
+             54 x 54 px).",
+            a.frame,
+            a.size.0,
+            a.size.1,
+            a.r0,
+            LearnedSettings::DEFAULT_SAMPLES
+        ),
+        format!(
+            "Table 1: GPU ms of each method's own passes (point cloud, hierarchy, f3D, f2D; or \
+             the screen-space pass), median of {} frames of the animation after {} warm-up \
+             frames; direct light (shadow maps, G-buffer, light at the points, composite) is \
+             left out as in the paper, the frame median includes it. Memory: GPU bytes the \
+             method adds to the renderer with the effect off.",
+            a.timing_frames, a.warmup
+        ),
+        "Table 2 and the curve: scene 1 of each effect. On lavapipe the gather's (f2D) time \
+         shows up in the f3D timestamp scope (a known driver behaviour, docs/gpu-network.md): \
+         use their sum there."
+            .to_string(),
+        if temporal {
+            format!(
+                "Temporal stability: keyframes {}..{} of scene 1 of each effect at {}x{}; the \
+                 reference's own noise adds to every method's temporal error alike.",
+                a.frame,
+                a.frame + a.frames - 1,
+                temporal_size.0,
+                temporal_size.1
+            )
+        } else {
+            "Temporal stability: not measured (--frames < 2).".to_string()
+        },
+    ]);
+    report.write(&a.out)?;
+    if let Some(md) = &a.markdown {
+        let prefix = link_prefix(md, &a.out);
+        let text = report.to_markdown_linked(&prefix);
+        crate::util::atomic_write(md, |tmp| Ok(std::fs::write(tmp, &text)?))?;
+    }
+    let wins = report.comparisons();
+    println!(
+        "wrote {} (ours better in {} of {} comparisons; references: {} rendered, {} cached)",
+        a.out.join(crate::eval::report::REPORT_MD).display(),
+        wins.iter().filter(|c| c.ours_wins).count(),
+        wins.len(),
+        cache.rendered,
+        cache.reused
+    );
+    Ok(())
+}
+
+/// The folder of `out` as seen from the folder of `markdown` ("" when the
+/// same), with a trailing slash.
+fn link_prefix(markdown: &Path, out: &Path) -> String {
+    let md_dir = markdown.parent().unwrap_or(Path::new(""));
+    let abs = |p: &Path| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let (md_dir, out) = (abs(md_dir), abs(out));
+    let rel = out
+        .strip_prefix(&md_dir)
+        .map(Path::to_path_buf)
+        .unwrap_or(out);
+    let s = rel.to_string_lossy().replace('\\', "/");
+    if s.is_empty() {
+        s
+    } else {
+        format!("{s}/")
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn eval_effect(
+    a: &EvalArgs,
+    ctx: &Arc<Context>,
+    effect: EvalEffect,
+    scenes: &[EvalScene],
+    data: Option<&Path>,
+    cache: &mut ReferenceCache,
+    progress: &Progress,
+    report: &mut Report,
+) -> Result<()> {
+    let ename = effect.net().name();
+    // Accuracy sums over scenes: (2D MSE, tone-mapped, DSSIM, FLIP).
+    let mut sums: Vec<[f64; 4]> = vec![[0.0; 4]; a.methods.len()];
+    for (si, sc) in scenes.iter().enumerate() {
+        progress.step(format!("{ename} {}: reference", sc.name));
+        let reference = cache.get(&sc.scene, effect, a.frame, a.size, a.spp, progress)?;
+        progress.done();
+        let mut tiles = Vec::new();
+        let mut mask0: Option<Mask> = None;
+        let mut renders = Vec::new();
+        for &m in &a.methods {
+            progress.step(format!("{ename} {}: {}", sc.name, m.name()));
+            let f = render_once(ctx, &sc.scene, effect, m, a.r0, a.size, a.frame)?;
+            progress.done();
+            renders.push((m, f));
+        }
+        for (mi, (m, f)) in renders.iter().enumerate() {
+            let mask = mask0.get_or_insert_with(|| f.mask.clone()).clone();
+            let what = format!("{ename} {} {}", sc.name, m.name());
+            f.effect.check_finite(&what)?;
+            let row = [
+                mse(&reference, &f.effect, &mask)?,
+                mse_tonemapped(&reference, &f.effect, &mask)?,
+                dssim(&reference, &f.effect, &mask)?,
+                flip(
+                    &tone(&reference, &reference, &mask)?,
+                    &tone(&reference, &f.effect, &mask)?,
+                    &mask,
+                    crate::eval::FLIP_DEFAULT_PPD,
+                )?,
+            ];
+            for k in 0..4 {
+                sums[mi][k] += row[k];
+            }
+            report.accuracy.push(AccuracyRow {
+                effect: ename.into(),
+                method: m.name().into(),
+                scene: Some(sc.name.clone()),
+                mse_3d: None,
+                mse_2d: row[0],
+                mse_2d_tonemapped: Some(row[1]),
+                dssim: row[2],
+                flip: row[3],
+            });
+            tiles.push(Tile {
+                label: m.name().into(),
+                image: tone(&reference, &f.effect, &mask)?,
+            });
+        }
+        let mask = mask0.context("no method rendered")?;
+        tiles.push(Tile {
+            label: format!("reference ({} spp)", a.spp),
+            image: tone(&reference, &reference, &mask)?,
+        });
+        report.add_comparison_grid(
+            &a.out,
+            &format!("grid-{ename}-{}.png", sc.name),
+            &format!(
+                "{} on {} (keyframe {}, {}x{}), tone-mapped by the reference",
+                ename.to_uppercase(),
+                sc.name,
+                a.frame,
+                a.size.0,
+                a.size.1
+            ),
+            &tiles,
+            &mask,
+        )?;
+        if si == 0 {
+            timings_and_sweeps(
+                a, ctx, effect, sc, &reference, &mask, cache, progress, report,
+            )?;
+            if a.frames >= 2 {
+                temporal_rows(a, ctx, effect, sc, cache, progress, report)?;
+            }
+        }
+    }
+    // Scene means, with the 3D MSE of the learned variants.
+    let n = scenes.len() as f64;
+    for (mi, &m) in a.methods.iter().enumerate() {
+        let mse_3d = match (m.variant(), data) {
+            (Some(v), Some(d)) => {
+                progress.step(format!("{ename} {}: 3D MSE on {}", m.name(), d.display()));
+                let w = weights_path(effect.net(), v);
+                let r = split_mse(&w, d, &a.split, a.r0)
+                    .with_context(|| format!("3D MSE of {}", w.display()))?;
+                progress.done();
+                Some(r.mean as f64)
+            }
+            _ => None,
+        };
+        report.accuracy.push(AccuracyRow {
+            effect: ename.into(),
+            method: m.name().into(),
+            scene: None,
+            mse_3d,
+            mse_2d: sums[mi][0] / n,
+            mse_2d_tonemapped: Some(sums[mi][1] / n),
+            dssim: sums[mi][2] / n,
+            flip: sums[mi][3] / n,
+        });
+    }
+    Ok(())
+}
+
+/// The reference's tone map applied to `img`.
+fn tone(reference: &ImageRgb, img: &ImageRgb, mask: &Mask) -> Result<ImageRgb> {
+    Ok(ToneMap::from_reference(reference, mask)?.apply(img))
+}
+
+fn options(
+    scene: &Scene,
+    effect: EvalEffect,
+    method: EvalMethod,
+    r0: f32,
+    size: (u32, u32),
+    frame: usize,
+) -> HeadlessOptions {
+    HeadlessOptions {
+        width: size.0,
+        height: size.1,
+        time: scene.time_of_frame(frame),
+        settings: settings_for(effect, method, r0),
+        camera: None,
+        weights: None,
+    }
+}
+
+fn render_once(
+    ctx: &Arc<Context>,
+    scene: &Scene,
+    effect: EvalEffect,
+    method: EvalMethod,
+    r0: f32,
+    size: (u32, u32),
+    frame: usize,
+) -> Result<MethodFrame> {
+    let o = options(scene, effect, method, r0, size, frame);
+    let mut r = new_renderer(ctx, scene, &o)?;
+    MethodFrame::new(render_with(ctx, &mut r, scene, &o)?, method)
+}
+
+/// GPU times of `warmup + n` frames of the animation from `frame` with
+/// one renderer, warm-up dropped.
+#[allow(clippy::too_many_arguments)]
+fn time_frames(
+    ctx: &Arc<Context>,
+    scene: &Scene,
+    effect: EvalEffect,
+    method: EvalMethod,
+    r0: f32,
+    size: (u32, u32),
+    first: usize,
+    warmup: usize,
+    n: usize,
+) -> Result<Vec<MethodFrame>> {
+    let o = options(scene, effect, method, r0, size, first);
+    let mut r = new_renderer(ctx, scene, &o)?;
+    let mut out = Vec::new();
+    for i in 0..warmup + n {
+        let oi = HeadlessOptions {
+            time: scene.time_of_frame(first + i),
+            ..o.clone()
+        };
+        let f = MethodFrame::new(render_with(ctx, &mut r, scene, &oi)?, method)?;
+        if i >= warmup {
+            out.push(f);
+        }
+    }
+    Ok(out)
+}
+
+/// An f32 as the f64 of its shortest decimal form (0.03, not
+/// 0.029999999329447746), for the report.
+fn decimal(v: f32) -> f64 {
+    v.to_string().parse().unwrap_or(v as f64)
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n == 0 {
+        0.0
+    } else if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        (s[n / 2 - 1] + s[n / 2]) / 2.0
+    }
+}
+
+/// GPU bytes a renderer with `method` holds beyond one with the effect off.
+fn method_memory(
+    ctx: &Arc<Context>,
+    scene: &Scene,
+    effect: EvalEffect,
+    method: EvalMethod,
+    r0: f32,
+    size: (u32, u32),
+) -> Result<f64> {
+    let before = live_gpu_bytes();
+    let off = HeadlessOptions {
+        settings: RenderSettings::default(),
+        ..options(scene, effect, method, r0, size, 0)
+    };
+    let base = {
+        let _r = new_renderer(ctx, scene, &off)?;
+        live_gpu_bytes() - before
+    };
+    let with = {
+        let _r = new_renderer(ctx, scene, &options(scene, effect, method, r0, size, 0))?;
+        live_gpu_bytes() - before
+    };
+    Ok(with.saturating_sub(base) as f64 / 1e6)
+}
+
+/// Table 1 (every method), Table 2 and the speed/accuracy curve (r0 sweep
+/// of the learned methods, screen-space presets, a resolution sweep of
+/// ours) on one scene.
+#[allow(clippy::too_many_arguments)]
+fn timings_and_sweeps(
+    a: &EvalArgs,
+    ctx: &Arc<Context>,
+    effect: EvalEffect,
+    sc: &EvalScene,
+    reference: &ImageRgb,
+    mask: &Mask,
+    cache: &mut ReferenceCache,
+    progress: &Progress,
+    report: &mut Report,
+) -> Result<()> {
+    let ename = effect.net().name();
+    for &m in &a.methods {
+        progress.step(format!("{ename} {}: timing {}", sc.name, m.name()));
+        let frames = time_frames(
+            ctx,
+            &sc.scene,
+            effect,
+            m,
+            a.r0,
+            a.size,
+            a.frame,
+            a.warmup,
+            a.timing_frames,
+        )?;
+        let ms: Vec<f64> = frames.iter().map(|f| f.method_ms).collect();
+        let frame_ms: Vec<f64> = frames.iter().map(|f| f.frame_ms).collect();
+        let memory = method_memory(ctx, &sc.scene, effect, m, a.r0, a.size)?;
+        let mut row = TimingRow::from_samples(ename, m.name(), &ms, Some(memory))?;
+        row.frame_ms_median = Some(median(&frame_ms));
+        report.timings.push(row);
+        progress.done();
+    }
+    // r0 sweep: Table 2 (ours) and the curve (every learned method).
+    let learned: Vec<EvalMethod> = a
+        .methods
+        .iter()
+        .copied()
+        .filter(|m| m.variant().is_some())
+        .collect();
+    for &m in &learned {
+        for &r0 in &a.r0_sweep {
+            progress.step(format!("{ename} {}: {} at r0 {r0}", sc.name, m.name()));
+            let f = render_once(ctx, &sc.scene, effect, m, r0, a.size, a.frame)?;
+            f.effect
+                .check_finite(&format!("{ename} {} at r0 {r0}", m.name()))?;
+            let error = mse(reference, &f.effect, mask)?;
+            let timed = time_frames(
+                ctx,
+                &sc.scene,
+                effect,
+                m,
+                r0,
+                a.size,
+                a.frame,
+                a.warmup.min(1),
+                a.timing_frames.min(3),
+            )?;
+            let ms = median(&timed.iter().map(|f| f.method_ms).collect::<Vec<_>>());
+            report.curve.push(CurvePoint {
+                effect: ename.into(),
+                method: m.name().into(),
+                r0: Some(decimal(r0)),
+                gpu_ms: ms,
+                error,
+            });
+            if m == EvalMethod::Ours {
+                let l0 = f.level_counts.map_or(0, |c| c[1]) as u64;
+                report.levels.push(LevelRow {
+                    effect: ename.into(),
+                    r0: decimal(r0),
+                    l0_points: l0,
+                    f3d_ms: median(&timed.iter().map(|f| f.pass_ms("f3D")).collect::<Vec<_>>()),
+                    f2d_ms: median(&timed.iter().map(|f| f.pass_ms("f2D")).collect::<Vec<_>>()),
+                });
+            }
+            progress.done();
+        }
+    }
+    // Screen space: its presets as points.
+    if a.methods.contains(&EvalMethod::Ss) {
+        progress.step(format!("{ename} {}: screen-space presets", sc.name));
+        for q in [SsQuality::Paper, SsQuality::Fast] {
+            let mut o = options(&sc.scene, effect, EvalMethod::Ss, a.r0, a.size, a.frame);
+            o.settings.screen_space = Some((effect.net(), q));
+            let mut r = new_renderer(ctx, &sc.scene, &o)?;
+            let mut ms = Vec::new();
+            let mut last = None;
+            for _ in 0..a.warmup.min(1) + a.timing_frames.min(3) {
+                let f = MethodFrame::new(render_with(ctx, &mut r, &sc.scene, &o)?, EvalMethod::Ss)?;
+                ms.push(f.method_ms);
+                last = Some(f);
+            }
+            let f = last.context("no frame")?;
+            report.curve.push(CurvePoint {
+                effect: ename.into(),
+                method: format!("ss ({})", ss_quality_name(q)),
+                r0: None,
+                gpu_ms: median(&ms[a.warmup.min(1).min(ms.len() - 1)..]),
+                error: mse(reference, &f.effect, mask)?,
+            });
+        }
+    }
+    progress.done();
+    // Resolution sweep of ours at the evaluation r0 (references per size).
+    if a.methods.contains(&EvalMethod::Ours) {
+        progress.step(format!("{ename} {}: resolution sweep", sc.name));
+        for div in [4u32, 2, 1] {
+            let size = (a.size.0 / div, a.size.1 / div);
+            if size.0 < 8 || size.1 < 8 {
+                continue;
+            }
+            let reference = cache.get(&sc.scene, effect, a.frame, size, a.spp, progress)?;
+            let timed = time_frames(
+                ctx,
+                &sc.scene,
+                effect,
+                EvalMethod::Ours,
+                a.r0,
+                size,
+                a.frame,
+                a.warmup.min(1),
+                a.timing_frames.min(3),
+            )?;
+            let f = render_once(
+                ctx,
+                &sc.scene,
+                effect,
+                EvalMethod::Ours,
+                a.r0,
+                size,
+                a.frame,
+            )?;
+            report.curve.push(CurvePoint {
+                effect: ename.into(),
+                method: "ours (size sweep)".into(),
+                r0: Some(decimal(a.r0)),
+                gpu_ms: median(&timed.iter().map(|f| f.method_ms).collect::<Vec<_>>()),
+                error: mse(&reference, &f.effect, &f.mask)?,
+            });
+        }
+    }
+    progress.done();
+    Ok(())
+}
+
+fn ss_quality_name(q: SsQuality) -> &'static str {
+    match q {
+        SsQuality::Paper => "paper",
+        SsQuality::Fast => "fast",
+    }
+}
+
+/// Temporal error and flicker over the clip, and the static flicker.
+fn temporal_rows(
+    a: &EvalArgs,
+    ctx: &Arc<Context>,
+    effect: EvalEffect,
+    sc: &EvalScene,
+    cache: &mut ReferenceCache,
+    progress: &Progress,
+    report: &mut Report,
+) -> Result<()> {
+    let ename = effect.net().name();
+    let size = a.temporal_size.unwrap_or((a.size.0 / 2, a.size.1 / 2));
+    let size = (size.0.max(8), size.1.max(8));
+    progress.step(format!("{ename} {}: temporal references", sc.name));
+    let mut refs = Vec::new();
+    for k in 0..a.frames {
+        refs.push(cache.get(&sc.scene, effect, a.frame + k, size, a.spp, progress)?);
+    }
+    progress.done();
+    for &m in &a.methods {
+        progress.step(format!("{ename} {}: temporal clip, {}", sc.name, m.name()));
+        let frames = time_frames(ctx, &sc.scene, effect, m, a.r0, size, a.frame, 0, a.frames)?;
+        let images: Vec<ImageRgb> = frames.iter().map(|f| f.effect.clone()).collect();
+        let masks: Vec<Mask> = frames.iter().map(|f| f.mask.clone()).collect();
+        let t = temporal_metrics(&images, &refs, &masks)?;
+        // Static: the same frame twice with one renderer.
+        let o = options(&sc.scene, effect, m, a.r0, size, a.frame);
+        let mut r = new_renderer(ctx, &sc.scene, &o)?;
+        let f1 = MethodFrame::new(render_with(ctx, &mut r, &sc.scene, &o)?, m)?;
+        let f2 = MethodFrame::new(render_with(ctx, &mut r, &sc.scene, &o)?, m)?;
+        let static_flicker = crate::eval::flicker(&[f1.effect, f2.effect], &[f1.mask])?;
+        report.temporal.push(TemporalRow {
+            effect: ename.into(),
+            method: m.name().into(),
+            temporal_error: t.temporal_error,
+            flicker: t.flicker,
+            reference_flicker: Some(t.reference_flicker),
+            static_flicker: Some(static_flicker),
+        });
+        progress.done();
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn method_time_leaves_out_direct_light_and_raster_passes() {
+        let p = |name, ms| PassTime { name, ms };
+        let passes = [
+            p("shadow maps", 5.0),
+            p("point hierarchy", 2.0),
+            p(crate::render::point_light::PointLightPass::NAME, 1.0),
+            p("f3D", 10.0),
+            p("f2D", 3.0),
+            p("SSAO", 7.0),
+            p("composite", 4.0),
+        ];
+        assert_eq!(method_gpu_ms(&passes, EvalMethod::Ours), 15.0);
+        assert_eq!(method_gpu_ms(&passes, EvalMethod::Ss), 7.0);
+    }
+
+    #[test]
+    fn cache_keys_change_with_every_input() {
+        let scene = Scene::load(&Scene::default_path()).unwrap();
+        let k = |e, t, s, spp| ReferenceCache::key(&scene, e, t, s, spp);
+        let base = k(EvalEffect::Ao, 0.0, (32, 32), 16);
+        assert_eq!(base, k(EvalEffect::Ao, 0.0, (32, 32), 16));
+        for other in [
+            k(EvalEffect::Gi, 0.0, (32, 32), 16),
+            k(EvalEffect::Ao, 0.5, (32, 32), 16),
+            k(EvalEffect::Ao, 0.0, (32, 16), 16),
+            k(EvalEffect::Ao, 0.0, (32, 32), 17),
+        ] {
+            assert_ne!(base, other);
+        }
+        let mut moved = scene.clone();
+        moved.camera.position.x += 0.01;
+        assert_ne!(
+            base,
+            ReferenceCache::key(&moved, EvalEffect::Ao, 0.0, (32, 32), 16)
+        );
+    }
+
+    #[test]
+    fn markdown_links_point_into_the_report_folder() {
+        assert_eq!(
+            link_prefix(Path::new("docs/results.md"), Path::new("docs/results")),
+            "results/"
+        );
+        assert_eq!(link_prefix(Path::new("r/report2.md"), Path::new("r")), "");
+    }
+}

@@ -1,0 +1,245 @@
+//! `deeplight eval` end to end on a miniature problem: a tiny baked dataset
+//! (3D MSE), one small scene, few samples, two frames — the report must be
+//! complete (every table, the curve, the grid), consistent with its
+//! inputs, and a rerun must take every reference from the cache.
+
+mod common;
+
+use common::*;
+use deeplight::eval::Report;
+use std::process::{Command, Output};
+
+fn deeplight(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_deeplight"))
+        .args(args)
+        .env("DEEPLIGHT_VALIDATION", "1")
+        .output()
+        .expect("running deeplight")
+}
+
+fn assert_ok(o: &Output) -> String {
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(
+        o.status.success(),
+        "deeplight failed ({}):\n{err}",
+        o.status
+    );
+    assert!(!err.contains("validation error"), "{err}");
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn cache_files(dir: &std::path::Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn miniature_eval_writes_a_complete_report() {
+    let tmp = TempDir::new("eval");
+    let data = tmp.path("data");
+    let cache = tmp.path("cache");
+    let out = tmp.path("report");
+    let md = tmp.path("results.md");
+    assert_ok(&deeplight(&[
+        "bake",
+        "--effect",
+        "ao",
+        "--procedural",
+        "3",
+        "--points",
+        "600",
+        "--spp",
+        "4",
+        "--split",
+        "0.34,0.33,0.33",
+        "--out",
+        data.to_str().unwrap(),
+    ]));
+    let scene = assets().join("scenes/default.toml");
+    let args = [
+        "eval",
+        "--effect",
+        "ao",
+        "--scenes",
+        scene.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--size",
+        "32x32",
+        "--spp",
+        "4",
+        "--frames",
+        "2",
+        "--temporal-size",
+        "16x16",
+        "--timing-frames",
+        "2",
+        "--warmup",
+        "0",
+        "--r0-sweep",
+        "0.03,0.05",
+        "--cache",
+        cache.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--markdown",
+        md.to_str().unwrap(),
+    ];
+    let stdout = assert_ok(&deeplight(&args));
+    assert!(stdout.contains("references: "), "{stdout}");
+    let report = Report::read_json(&out.join("results.json")).unwrap();
+    let methods = ["ss", "2d-only", "3d-only", "ours"];
+
+    // Table 1: every method, positive times; the learned methods allocate
+    // GPU memory for their points and network.
+    assert_eq!(report.timings.len(), 4);
+    for (row, m) in report.timings.iter().zip(methods) {
+        assert_eq!((row.effect.as_str(), row.method.as_str()), ("ao", m));
+        assert_eq!(row.frames, 2);
+        assert!(row.gpu_ms_median > 0.0, "{row:?}");
+        assert!(row.frame_ms_median.unwrap() >= row.gpu_ms_median, "{row:?}");
+        if m != "ss" {
+            assert!(row.gpu_memory_mb.unwrap() > 0.1, "{row:?}");
+        }
+    }
+    // Table 2: one row per r0, fewer points at the larger radius.
+    assert_eq!(report.levels.len(), 2);
+    assert_eq!(report.levels[0].r0, 0.03);
+    assert!(report.levels[0].l0_points > report.levels[1].l0_points);
+    assert!(report.levels.iter().all(|l| l.f3d_ms > 0.0));
+    // Table 3: a per-scene row and a mean row per method; the 3D MSE for
+    // the learned methods only.
+    let means: Vec<_> = report
+        .accuracy
+        .iter()
+        .filter(|r| r.scene.is_none())
+        .collect();
+    let per_scene: Vec<_> = report
+        .accuracy
+        .iter()
+        .filter(|r| r.scene.is_some())
+        .collect();
+    assert_eq!((means.len(), per_scene.len()), (4, 4));
+    for r in &means {
+        assert_eq!(r.mse_3d.is_some(), r.method != "ss", "{r:?}");
+        assert!(r.mse_2d > 0.0 && r.dssim > 0.0 && r.flip > 0.0, "{r:?}");
+        let s = per_scene.iter().find(|s| s.method == r.method).unwrap();
+        assert_eq!(s.mse_2d, r.mse_2d, "one scene: the mean is the scene");
+    }
+    // Temporal: every method, deterministic renders (static flicker 0).
+    assert_eq!(report.temporal.len(), 4);
+    for t in &report.temporal {
+        assert!(t.temporal_error.is_finite() && t.reference_flicker.unwrap() > 0.0);
+        assert_eq!(t.static_flicker, Some(0.0), "{t:?}");
+    }
+    // The curve: 3 learned methods x 2 r0, 2 screen-space presets, up to
+    // 3 sizes of ours (32/4 = 8 is the smallest allowed).
+    assert_eq!(report.curve.len(), 3 * 2 + 2 + 3, "{:?}", report.curve);
+    assert!(report.curve.iter().all(|p| p.gpu_ms > 0.0 && p.error > 0.0));
+    // Files: report, JSON, curve, grid; the markdown copy links into the folder.
+    for f in [
+        "report.md",
+        "results.json",
+        "curve.csv",
+        "curve.png",
+        "grid-ao-default.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    assert_eq!(report.grids.len(), 1);
+    let text = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for h in [
+        "## Summary: ours against each other method",
+        "## Table 1",
+        "## Table 2",
+        "## Table 3",
+        "### Per scene",
+        "## Temporal stability",
+        "## Speed/accuracy curve",
+        "![AO on default",
+        "the paper's numbers",
+    ] {
+        assert!(text.contains(h), "report.md lacks {h}");
+    }
+    let copy = std::fs::read_to_string(&md).unwrap();
+    assert!(copy.contains("](report/grid-ao-default.png)"), "{copy}");
+
+    // Rerun: the references come from the cache (none rendered), the
+    // image metrics are identical.
+    let before = cache_files(&cache);
+    assert!(!before.is_empty());
+    let stdout = assert_ok(&deeplight(&args));
+    assert!(stdout.contains("references: 0 rendered"), "{stdout}");
+    assert_eq!(cache_files(&cache), before);
+    let again = Report::read_json(&out.join("results.json")).unwrap();
+    assert_eq!(again.accuracy, report.accuracy);
+}
+
+#[test]
+fn eval_rejects_bad_input_before_any_work() {
+    let tmp = TempDir::new("eval-bad");
+    let out = tmp.path("r");
+    let o = out.to_str().unwrap();
+    let plain = assets().join("scenes/default.toml");
+    for (args, needle) in [
+        (
+            vec!["eval", "--effect", "ao", "--spp", "0", "--out", o],
+            "--spp 0",
+        ),
+        (
+            vec![
+                "eval",
+                "--effect",
+                "ao",
+                "--r0-sweep",
+                "0.03,-1",
+                "--out",
+                o,
+            ],
+            "r0 -1",
+        ),
+        (
+            vec!["eval", "--effect", "ao", "--size", "4x4", "--out", o],
+            "--size 4x4",
+        ),
+        (
+            vec![
+                "eval",
+                "--effect",
+                "ao",
+                "--data",
+                "/no/such/dataset",
+                "--out",
+                o,
+            ],
+            "/no/such/dataset",
+        ),
+        (
+            vec![
+                "eval",
+                "--effect",
+                "sss",
+                "--scenes",
+                plain.to_str().unwrap(),
+                "--out",
+                o,
+            ],
+            "medium",
+        ),
+        (
+            vec!["eval", "--effect", "ao", "--markdown", "x.txt", "--out", o],
+            "x.txt",
+        ),
+    ] {
+        let r = deeplight(&args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success(), "{args:?} succeeded");
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!out.exists(), "{args:?} created the report folder");
+    }
+}
