@@ -88,6 +88,9 @@ fn miniature_eval_writes_a_complete_report() {
         out.to_str().unwrap(),
         "--markdown",
         md.to_str().unwrap(),
+        // Grids at half size: the metrics must still use the full images.
+        "--grid-max",
+        "16",
     ];
     let stdout = assert_ok(&deeplight(&args));
     assert!(stdout.contains("references: "), "{stdout}");
@@ -151,6 +154,9 @@ fn miniature_eval_writes_a_complete_report() {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     assert_eq!(report.grids.len(), 1);
+    let grid = image::open(out.join("grid-ao-default.png")).unwrap();
+    // 5 tiles of 16 px with 4 px gaps, two rows.
+    assert_eq!((grid.width(), grid.height()), (4 + 5 * 20, 4 + 2 * 20));
     let text = std::fs::read_to_string(out.join("report.md")).unwrap();
     for h in [
         "## Summary: ours against each other method",

@@ -159,6 +159,10 @@ pub struct EvalArgs {
     /// Report folder: report.md, results.json, curve.csv/png, grids.
     #[arg(long)]
     pub out: PathBuf,
+    /// Largest tile side of the image grids: bigger images are shown
+    /// box-filtered by an integer factor (metrics always use full size).
+    #[arg(long, default_value_t = 256)]
+    pub grid_max: u32,
     /// Also write the report's markdown here, its links pointing into --out
     /// (e.g. docs/results.md next to --out docs/results).
     #[arg(long)]
@@ -249,6 +253,14 @@ impl Progress {
     }
 
     fn step(&self, msg: String) {
+        // Without a terminal the bar is hidden: log the steps as lines.
+        if self.main.is_hidden() {
+            eprintln!(
+                "eval [{}/{}] {msg}",
+                self.main.position() + 1,
+                self.main.length().unwrap_or(0)
+            );
+        }
         self.main.set_message(msg);
     }
 
@@ -611,6 +623,11 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
              method adds to the renderer with the effect off.",
             a.timing_frames, a.warmup
         ),
+        format!(
+            "Image grids: tiles box-filtered to at most {} px a side (the metrics use the \
+             full images); the error row is FLIP on the shown tiles.",
+            a.grid_max
+        ),
         "Table 2 and the curve: scene 1 of each effect. On lavapipe the gather's (f2D) time \
          shows up in the f3D timestamp scope (a known driver behaviour, docs/gpu-network.md): \
          use their sum there."
@@ -729,6 +746,15 @@ fn eval_effect(
             label: format!("reference ({} spp)", a.spp),
             image: tone(&reference, &reference, &mask)?,
         });
+        let k = a.size.0.max(a.size.1).div_ceil(a.grid_max.max(8));
+        let tiles: Vec<Tile> = tiles
+            .into_iter()
+            .map(|t| Tile {
+                label: t.label,
+                image: shrink(&t.image, k),
+            })
+            .collect();
+        let grid_mask = shrink_mask(&mask, k)?;
         report.add_comparison_grid(
             &a.out,
             &format!("grid-{ename}-{}.png", sc.name),
@@ -741,7 +767,7 @@ fn eval_effect(
                 a.size.1
             ),
             &tiles,
-            &mask,
+            &grid_mask,
         )?;
         if si == 0 {
             timings_and_sweeps(
@@ -778,6 +804,53 @@ fn eval_effect(
         });
     }
     Ok(())
+}
+
+/// Box filter by `k` x `k` pixel blocks (partial blocks at the right and
+/// bottom edges are dropped); `k <= 1` returns the image.
+fn shrink(img: &ImageRgb, k: u32) -> ImageRgb {
+    if k <= 1 {
+        return img.clone();
+    }
+    let (w, h) = (img.width / k, img.height / k);
+    let mut data = Vec::with_capacity((w * h * 3) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let mut sum = [0.0f32; 3];
+            for dy in 0..k {
+                for dx in 0..k {
+                    let p = img.pixel(x * k + dx, y * k + dy);
+                    for c in 0..3 {
+                        sum[c] += p[c];
+                    }
+                }
+            }
+            data.extend(sum.map(|v| v / (k * k) as f32));
+        }
+    }
+    ImageRgb {
+        width: w,
+        height: h,
+        data,
+    }
+}
+
+/// The mask shrunk as [`shrink`]: a block counts when most of it does.
+fn shrink_mask(mask: &Mask, k: u32) -> Result<Mask> {
+    if k <= 1 {
+        return Ok(mask.clone());
+    }
+    let (w, h) = (mask.width / k, mask.height / k);
+    let mut bits = Vec::with_capacity((w * h) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let n = (0..k * k)
+                .filter(|i| mask.get(x * k + i % k, y * k + i / k))
+                .count() as u32;
+            bits.push(2 * n > k * k);
+        }
+    }
+    Mask::new(w, h, bits)
 }
 
 /// The reference's tone map applied to `img`.
@@ -1132,6 +1205,24 @@ mod tests {
             base,
             ReferenceCache::key(&moved, EvalEffect::Ao, 0.0, (32, 32), 16)
         );
+    }
+
+    #[test]
+    fn grids_shrink_by_box_filtering() {
+        let img = ImageRgb::new(4, 2, (0..24).map(|v| v as f32).collect()).unwrap();
+        let s = shrink(&img, 2);
+        assert_eq!((s.width, s.height), (2, 1));
+        // Block of pixels 0, 1, 4, 5 (channel 0: 0, 3, 12, 15).
+        assert_eq!(s.pixel(0, 0)[0], 7.5);
+        assert_eq!(shrink(&img, 1), img);
+        let m = Mask::new(
+            4,
+            2,
+            vec![true, true, false, false, true, false, false, false],
+        )
+        .unwrap();
+        let sm = shrink_mask(&m, 2).unwrap();
+        assert_eq!(sm.bits, vec![true, false]);
     }
 
     #[test]
