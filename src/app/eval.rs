@@ -541,6 +541,7 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
         scenes.push(load_scenes(e, &a.scenes)?);
     }
     let ctx = Arc::new(Context::headless().context("initialising Vulkan")?);
+    let load_at_start = load_average();
     let mut cache = ReferenceCache::new(a.cache.clone())?;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("{}: cannot create the report folder", a.out.display()))?;
@@ -645,6 +646,14 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
             "Temporal stability: not measured (--frames < 2).".to_string()
         },
     ]);
+    if let (Some(start), Some(end)) = (load_at_start, load_average()) {
+        report.meta.notes.push(format!(
+            "Machine load (1-minute load average) at the start and end of the run: \
+             {start:.1} and {end:.1} on {} cores; GPU times on a CPU driver such as \
+             lavapipe grow with it.",
+            std::thread::available_parallelism().map_or(0, |n| n.get())
+        ));
+    }
     report.write(&a.out)?;
     if let Some(md) = &a.markdown {
         let prefix = link_prefix(md, &a.out);
@@ -661,6 +670,16 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
         cache.reused
     );
     Ok(())
+}
+
+/// The 1-minute load average (Linux), to qualify the timings.
+fn load_average() -> Option<f64> {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
 }
 
 /// The folder of `out` as seen from the folder of `markdown` ("" when the

@@ -11,6 +11,10 @@
 //! So a pixel of the reference at the 0.9 luminance percentile with a grey
 //! colour becomes exactly 1.0 (before and after the gamma); about 10% of
 //! the masked reference pixels saturate.
+//!
+//! An effect that is zero on most of the mask (SSS: no subsurface light on
+//! the ground) would give P90 = 0; then the percentile is taken over the
+//! masked reference pixels with a positive luminance instead.
 
 use super::{ImageRgb, Mask};
 use anyhow::{ensure, Result};
@@ -42,7 +46,11 @@ impl ToneMap {
             .zip(&mask.bits)
             .filter_map(|(y, &m)| m.then_some(y))
             .collect();
-        let p = percentile(&mut lum, TONEMAP_PERCENTILE);
+        let mut p = percentile(&mut lum, TONEMAP_PERCENTILE);
+        if p == 0.0 {
+            lum.retain(|&y| y > 0.0);
+            p = percentile(&mut lum, TONEMAP_PERCENTILE);
+        }
         ensure!(
             p > 0.0 && p.is_finite(),
             "tone mapping: the reference's {} luminance percentile over the mask is {p}; \
@@ -163,6 +171,19 @@ mod tests {
                 assert!((a - b).abs() <= tol, "k = {k}: {a} vs {b}");
             }
         }
+    }
+
+    #[test]
+    fn mostly_black_references_use_their_lit_pixels() {
+        // 97 of 100 pixels black (like SSS on the ground): P90 over all is 0,
+        // so it comes from the lit ones (1, 2, 4): 2 + 0.8 (4 - 2) = 3.6.
+        let mut data = vec![0.0f32; 300];
+        data[..3].copy_from_slice(&[1.0; 3]);
+        data[3..6].copy_from_slice(&[2.0; 3]);
+        data[6..9].copy_from_slice(&[4.0; 3]);
+        let img = ImageRgb::new(100, 1, data).unwrap();
+        let tm = ToneMap::from_reference(&img, &Mask::full(100, 1).unwrap()).unwrap();
+        assert!((tm.scale - 1.0 / 3.6).abs() < 1e-6, "{}", tm.scale);
     }
 
     #[test]
