@@ -68,6 +68,8 @@ pub fn bench_frames(
         weights: weights.map(|w| w.to_path_buf()),
     };
     let mut renderer = new_renderer(ctx, scene, &base).context("creating the renderer")?;
+    // A benchmark measures every pass of every frame.
+    renderer.set_latent_reuse(false);
     let mut records = Vec::new();
     let mut per_pass: Vec<(String, Vec<f64>)> = Vec::new();
     let mut totals = Vec::new();

@@ -27,6 +27,9 @@ pub struct HeadlessFrame {
     /// Points in the samples and L0..L3 (learned effects only).
     pub level_counts: Option<[u32; 5]>,
     pub pass_times: Vec<PassTime>,
+    /// The learned passes re-used the last frame's latent codes (only f2D
+    /// ran; see `Renderer::set_latent_reuse`).
+    pub latents_reused: bool,
 }
 
 impl HeadlessFrame {
@@ -142,6 +145,9 @@ pub fn render_with(
         Ok(())
     })
     .context("rendering the frame")?;
+    renderer
+        .check_finite()
+        .context("checking the frame for NaN/Inf")?;
     let floats = |b: &Buffer| -> GpuResult<Vec<f32>> {
         Ok(bytemuck::cast_slice::<u8, f32>(b.read_bytes()?).to_vec())
     };
@@ -154,6 +160,7 @@ pub fn render_with(
         effect: floats(&effect_buf)?,
         level_counts: renderer.learned().map(|l| l.level_counts().0),
         pass_times: renderer.pass_times(),
+        latents_reused: renderer.latents_reused(),
     })
 }
 

@@ -4,6 +4,7 @@
 //! (`render --timings`, `bench frame --timings`). Warm-up frames are marked.
 
 use crate::gpu::PassTime;
+use crate::render::point_cloud::PointCloudPass;
 use crate::render::RenderSettings;
 use serde::Serialize;
 use std::path::Path;
@@ -24,6 +25,10 @@ pub struct FrameRecord {
     pub points: Option<[u32; 5]>,
     /// Wall-clock time of the frame on the CPU (record, submit, wait), ms.
     pub cpu_ms: f64,
+    /// The learned passes re-used the last frame's latent codes: the point
+    /// cloud, hierarchy, light at points and f3D did not run (they are
+    /// absent from `passes`), only f2D.
+    pub latents_reused: bool,
     /// GPU time of each pass, ms, in the order they ran.
     pub passes: Vec<(String, f64)>,
     pub gpu_total_ms: f64,
@@ -62,6 +67,11 @@ impl FrameRecord {
             r0: learned.map(|l| l.r0),
             points,
             cpu_ms,
+            // A timed learned frame always opens the point-cloud scope
+            // unless it re-used the latents (no timestamps: unknown, false).
+            latents_reused: learned.is_some()
+                && !passes.is_empty()
+                && !passes.iter().any(|p| p.name == PointCloudPass::NAME),
             passes: passes.iter().map(|p| (p.name.to_string(), p.ms)).collect(),
             gpu_total_ms: passes.iter().map(|p| p.ms).sum(),
         }
@@ -98,7 +108,7 @@ pub fn to_csv(records: &[FrameRecord]) -> String {
         }
     }
     let mut out = String::from(
-        "frame,warmup,device,width,height,effect,method,r0,samples,l0,l1,l2,l3,cpu_ms,gpu_total_ms",
+        "frame,warmup,device,width,height,effect,method,r0,samples,l0,l1,l2,l3,cpu_ms,latents_reused,gpu_total_ms",
     );
     for n in &names {
         out.push_str(&format!(",gpu_ms:{n}"));
@@ -112,7 +122,7 @@ pub fn to_csv(records: &[FrameRecord]) -> String {
                 .join(",")
         });
         out.push_str(&format!(
-            "{},{},\"{}\",{},{},{},{},{},{},{:.4},{:.4}",
+            "{},{},\"{}\",{},{},{},{},{},{},{:.4},{},{:.4}",
             r.frame,
             r.warmup,
             r.device.replace('"', "'"),
@@ -123,6 +133,7 @@ pub fn to_csv(records: &[FrameRecord]) -> String {
             r.r0.map_or(String::new(), |v| v.to_string()),
             pts,
             r.cpu_ms,
+            r.latents_reused,
             r.gpu_total_ms
         ));
         for n in &names {
@@ -191,6 +202,21 @@ mod tests {
         assert!(lines[1].starts_with("3,true,\"dev\",64,32,gi,ours,0.02,100,50,10,3,1,"));
         assert!(lines[1].ends_with(",1.0000,"), "{}", lines[1]);
         assert!(lines[2].ends_with(",2.5000,2.0000,0.5000"), "{}", lines[2]);
+    }
+
+    #[test]
+    fn a_learned_frame_without_its_point_passes_re_used_the_latents() {
+        let full = record(false, &[("point cloud", 0.1), ("f3D", 2.0), ("f2D", 0.5)]);
+        let reused = record(false, &[("f2D", 0.5)]);
+        assert!(!full.latents_reused);
+        assert!(reused.latents_reused);
+        assert!(!record(false, &[]).latents_reused);
+        let csv = to_csv(&[full, reused]);
+        assert!(csv
+            .lines()
+            .nth(2)
+            .unwrap()
+            .contains(",12.5000,true,0.5000,"));
     }
 
     #[test]

@@ -89,6 +89,16 @@ impl DescriptorSets {
         .vk("vkAllocateDescriptorSets")?;
         Ok(sets[0])
     }
+
+    /// Frees every set of the pool (none may be in use by pending commands).
+    pub fn reset(&self) -> GpuResult<()> {
+        unsafe {
+            self.ctx
+                .device
+                .reset_descriptor_pool(self.pool, vk::DescriptorPoolResetFlags::empty())
+        }
+        .vk("vkResetDescriptorPool")
+    }
 }
 
 impl Drop for DescriptorSets {

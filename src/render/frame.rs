@@ -7,6 +7,7 @@
 //! passes run only when an effect is on.
 
 use super::composite::CompositePass;
+use super::finite_check::{Checked, FiniteCheckPass, Items};
 use super::gbuffer::GBufferPass;
 use super::learned::{LearnedSettings, LearnedShading};
 use super::lights::{raster_lights, shadow_views, RasterLight};
@@ -85,7 +86,15 @@ pub struct Renderer {
     uniforms: Buffer,
     timer: GpuTimer,
     lights: Vec<RasterLight>,
+    /// Skip f3D and its inputs while nothing they see changes.
+    reuse_latents: bool,
+    finite_check: Option<FiniteCheckPass>,
     pub settings: RenderSettings,
+}
+
+/// `DEEPLIGHT_CHECK_FINITE=1`: every renderer runs the NaN/Inf check.
+pub fn finite_check_requested() -> bool {
+    std::env::var("DEEPLIGHT_CHECK_FINITE").is_ok_and(|v| v == "1")
 }
 
 impl Renderer {
@@ -143,10 +152,54 @@ impl Renderer {
             uniforms,
             timer,
             lights,
+            reuse_latents: true,
+            finite_check: None,
             settings,
         };
+        renderer.set_finite_check(finite_check_requested())?;
         renderer.set_screen_space(scene, settings.screen_space)?;
         Ok(renderer)
+    }
+
+    /// Turns the NaN/Inf check of every later frame on or off (read the
+    /// result with [`Renderer::check_finite`] once a frame has retired).
+    pub fn set_finite_check(&mut self, on: bool) -> GpuResult<()> {
+        match (on, self.finite_check.is_some()) {
+            (true, false) => self.finite_check = Some(FiniteCheckPass::create(&self.ctx)?),
+            (false, true) => self.finite_check = None,
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// The NaN/Inf count per checked resource of the last retired frame
+    /// (None when the check is off).
+    pub fn finite_counts(&self) -> Option<GpuResult<Vec<(String, u32)>>> {
+        self.finite_check.as_ref().map(|c| c.counts())
+    }
+
+    /// An error naming the resources with NaN/Inf values in the last
+    /// retired frame; Ok when the check is off.
+    pub fn check_finite(&self) -> GpuResult<()> {
+        match &self.finite_check {
+            Some(c) => c.report(),
+            None => Ok(()),
+        }
+    }
+
+    /// With `on` (the default), a frame whose f3D inputs equal the last
+    /// frame's re-uses the latent codes and runs only f2D of the learned
+    /// passes. Off: every pass runs every frame (benchmarks of f3D).
+    pub fn set_latent_reuse(&mut self, on: bool) {
+        self.reuse_latents = on;
+        if let (false, Some(l)) = (on, &mut self.learned) {
+            l.invalidate();
+        }
+    }
+
+    /// Whether the last recorded frame re-used the latent codes.
+    pub fn latents_reused(&self) -> bool {
+        self.learned.as_ref().is_some_and(|l| l.latents_reused())
     }
 
     /// Switches the screen-space baseline (the caller makes sure the GPU no
@@ -356,7 +409,10 @@ impl Renderer {
             scene.ground.albedo,
         );
         if let Some(l) = &mut self.learned {
-            l.cmd_record(cmd, scene, &mut self.timer);
+            let inputs = self
+                .reuse_latents
+                .then(|| f3d_inputs(&u, scene, t, self.settings.ambient));
+            l.cmd_record(cmd, scene, &mut self.timer, inputs);
         }
         if let Some(ss) = &self.screen_space {
             self.timer.begin(cmd, ss.name());
@@ -365,6 +421,49 @@ impl Renderer {
         self.timer.begin(cmd, CompositePass::NAME);
         self.composite.cmd_dispatch(cmd);
         self.timer.end(cmd);
+        if let Some(check) = &mut self.finite_check {
+            let mut buffers = Vec::new();
+            let mut counts = None;
+            if let Some(l) = &self.learned {
+                let levels = l.hierarchy().levels();
+                counts = Some(&levels.counts);
+                // Per-point buffers hold `capacity` rows of a fixed stride.
+                let capacity = levels.capacity as u64;
+                let cloud = l.point_cloud();
+                buffers.push(Checked {
+                    name: "point cloud points".into(),
+                    buffer: &cloud.points,
+                    words_per_item: 8,
+                    items: Items::Fixed(cloud.count),
+                });
+                for (s, set) in levels.sets.iter().enumerate() {
+                    buffers.push(per_point(&set.points, capacity, s));
+                }
+                let light = l.light();
+                buffers.push(per_point(&light.direct, capacity, 1));
+                buffers.push(Checked {
+                    name: light.light_scale.name.clone(),
+                    buffer: &light.light_scale,
+                    words_per_item: 1,
+                    items: Items::Fixed(1),
+                });
+                buffers.push(per_point(&light.x0, capacity, 1));
+                let net = l.network();
+                for (level, f) in net.level_features().iter().enumerate() {
+                    buffers.push(per_point(f, capacity, level + 1));
+                }
+                buffers.push(per_point(net.latent(), capacity, 1));
+                if let Some(p) = net.point_predictions() {
+                    buffers.push(per_point(p, capacity, 1));
+                }
+            }
+            let mut images: Vec<(&str, &crate::gpu::Image)> = Vec::new();
+            if self.learned.is_some() || self.screen_space.is_some() {
+                images.push(("effect image", &self.composite.effect));
+            }
+            images.push(("HDR image", &self.composite.hdr));
+            check.cmd_check(cmd, counts, &buffers, &images)?;
+        }
         Ok(())
     }
 
@@ -408,6 +507,49 @@ fn validate_extent(width: u32, height: u32) -> GpuResult<()> {
         )));
     }
     Ok(())
+}
+
+/// A per-point buffer of point set `set`: `capacity` rows of a fixed stride.
+fn per_point(buffer: &Buffer, capacity: u64, set: usize) -> Checked<'_> {
+    Checked {
+        name: buffer.name.clone(),
+        buffer,
+        words_per_item: (buffer.size / (4 * capacity)).max(1) as u32,
+        items: Items::Set(set),
+    }
+}
+
+/// What the point cloud, the hierarchy, the light at points and f3D of a
+/// frame depend on besides r0 and the learned passes' own settings (a
+/// change of those rebuilds the passes): the lights, their shadow views,
+/// the materials, and the time when the object is animated. Not the camera.
+fn f3d_inputs(u: &FrameUniforms, scene: &Scene, t: f32, ambient: f32) -> Vec<u32> {
+    let mut key: Vec<u32> = Vec::new();
+    let mut push = |bytes: &[u8]| {
+        key.extend(bytes.chunks(4).map(|c| {
+            let mut w = [0u8; 4];
+            w[..c.len()].copy_from_slice(c);
+            u32::from_le_bytes(w)
+        }))
+    };
+    push(bytemuck::bytes_of(&u.light_position));
+    push(bytemuck::bytes_of(&u.light_intensity));
+    push(bytemuck::bytes_of(&u.light_shadow));
+    push(bytemuck::bytes_of(&u.shadow_view_proj));
+    push(bytemuck::bytes_of(&u.object_albedo));
+    push(bytemuck::bytes_of(&u.ground_albedo));
+    push(bytemuck::bytes_of(&u.counts.x));
+    push(bytemuck::bytes_of(&u.params.y));
+    push(bytemuck::bytes_of(&ambient));
+    if let Some(m) = scene.material.medium {
+        push(bytemuck::bytes_of(&[m.sigma_a, m.sigma_s]));
+        push(bytemuck::bytes_of(&m.ior));
+    }
+    // Any change of time may move an animated object; a static one does
+    // not move (the lights are static in the scene format).
+    let time = if scene.is_animated() { t } else { 0.0 };
+    push(bytemuck::bytes_of(&time));
+    key
 }
 
 /// Near/far planes that enclose the scene bounds as seen from the camera.

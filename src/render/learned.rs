@@ -64,6 +64,10 @@ pub struct LearnedShading {
     config: NetConfig,
     /// Host copy of the point-set counts, written at the end of each frame.
     counts_readback: Buffer,
+    /// What f3D and its inputs saw in the last recorded frame (see
+    /// [`LearnedShading::cmd_record`]).
+    last_inputs: Option<Vec<u32>>,
+    reused: bool,
     pub settings: LearnedSettings,
     pub weights_file: PathBuf,
 }
@@ -124,6 +128,8 @@ impl LearnedShading {
         )?;
         Ok(LearnedShading {
             counts_readback,
+            last_inputs: None,
+            reused: false,
             network,
             light,
             hierarchy,
@@ -146,12 +152,43 @@ impl LearnedShading {
     }
 
     /// Records the learned passes (after the shadow maps and the g-buffer of
-    /// this frame, before the composite).
-    pub fn cmd_record(&mut self, cmd: vk::CommandBuffer, scene: &Scene, timer: &mut GpuTimer) {
+    /// this frame, before the composite). `inputs`: everything but the
+    /// camera that the point cloud, the hierarchy, the light at points and
+    /// f3D depend on (animation time, lights, materials); when it and r0
+    /// equal the last frame's, their outputs are still in the buffers and
+    /// only f2D runs (the latent codes are re-used). None: always run all.
+    pub fn cmd_record(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        scene: &Scene,
+        timer: &mut GpuTimer,
+        inputs: Option<Vec<u32>>,
+    ) {
         let r0 = self
             .settings
             .r0
             .clamp(LearnedSettings::R0_RANGE.0 * 0.1, 1.0);
+        let medium = scene
+            .material
+            .medium
+            .map(|m| QueryMedium {
+                sigma_a: m.sigma_a.to_array(),
+                sigma_s: m.sigma_s.to_array(),
+                ior: m.ior,
+            })
+            .unwrap_or_default();
+        let inputs = inputs.map(|mut k| {
+            k.push(r0.to_bits());
+            k
+        });
+        self.reused = inputs.is_some() && inputs == self.last_inputs;
+        self.last_inputs = inputs;
+        if self.reused {
+            self.network
+                .cmd_run_pixels(cmd, self.hierarchy.levels(), r0, medium, Some(timer));
+            self.cmd_copy_counts(cmd);
+            return;
+        }
         timer.begin(cmd, PointCloudPass::NAME);
         self.point_cloud.cmd_dispatch(cmd);
         timer.begin(cmd, PointHierarchyPass::NAME);
@@ -165,17 +202,24 @@ impl LearnedShading {
         timer.begin(cmd, PointLightPass::NAME);
         self.light
             .cmd_dispatch(cmd, self.hierarchy.levels(), scene.material.medium.as_ref());
-        let medium = scene
-            .material
-            .medium
-            .map(|m| QueryMedium {
-                sigma_a: m.sigma_a.to_array(),
-                sigma_s: m.sigma_s.to_array(),
-                ior: m.ior,
-            })
-            .unwrap_or_default();
         self.network
             .cmd_run(cmd, self.hierarchy.levels(), r0, medium, Some(timer));
+        self.cmd_copy_counts(cmd);
+    }
+
+    /// Whether the last recorded frame re-used the latent codes (skipped
+    /// the point cloud, hierarchy, light at points and f3D).
+    pub fn latents_reused(&self) -> bool {
+        self.reused
+    }
+
+    /// Forgets the last frame's inputs: the next frame runs every pass.
+    pub fn invalidate(&mut self) {
+        self.last_inputs = None;
+    }
+
+    /// Copies the point-set counts for the host ([`Self::level_counts`]).
+    fn cmd_copy_counts(&self, cmd: vk::CommandBuffer) {
         let levels = self.hierarchy.levels();
         let ctx = levels.context();
         memory_barrier(
@@ -231,5 +275,9 @@ impl LearnedShading {
 
     pub fn point_cloud(&self) -> &PointCloudPass {
         &self.point_cloud
+    }
+
+    pub fn network(&self) -> &NetworkPass {
+        &self.network
     }
 }

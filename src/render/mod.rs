@@ -1,6 +1,7 @@
 //! Render passes, one file each, and the frame that orders them.
 
 pub mod composite;
+pub mod finite_check;
 pub mod frame;
 pub mod gbuffer;
 pub mod learned;

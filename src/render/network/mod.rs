@@ -830,7 +830,33 @@ impl NetworkPass {
         levels: &PointLevels,
         r0: f32,
         medium: QueryMedium,
+        timer: Option<&mut GpuTimer>,
+    ) {
+        self.cmd_record(cmd, levels, r0, medium, timer, true);
+    }
+
+    /// Records f2D only, over the latent codes (and densities) of the last
+    /// frame that ran f3D with the same levels and r0: for a scene where
+    /// nothing f3D sees has changed.
+    pub fn cmd_run_pixels(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        levels: &PointLevels,
+        r0: f32,
+        medium: QueryMedium,
+        timer: Option<&mut GpuTimer>,
+    ) {
+        self.cmd_record(cmd, levels, r0, medium, timer, false);
+    }
+
+    fn cmd_record(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        levels: &PointLevels,
+        r0: f32,
+        medium: QueryMedium,
         mut timer: Option<&mut GpuTimer>,
+        f3d: bool,
     ) {
         debug_assert_eq!(
             levels.counts.buffer, self.counts,
@@ -838,16 +864,6 @@ impl NetworkPass {
         );
         let device = &self.ctx.device;
         let grids: [GridParams; POINT_SETS] = std::array::from_fn(|s| levels.sets[s].grid);
-        let compute_barrier = || {
-            memory_barrier(
-                device,
-                cmd,
-                vk::PipelineStageFlags2::COMPUTE_SHADER,
-                vk::AccessFlags2::SHADER_STORAGE_WRITE,
-                vk::PipelineStageFlags2::COMPUTE_SHADER,
-                vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::SHADER_STORAGE_WRITE,
-            )
-        };
         // Whatever wrote the levels, counts, x0 and the query images (and
         // last frame's readers of our buffers) come before.
         memory_barrier(
@@ -860,6 +876,34 @@ impl NetworkPass {
                 | vk::AccessFlags2::SHADER_STORAGE_WRITE
                 | vk::AccessFlags2::INDIRECT_COMMAND_READ,
         );
+        let (slots, uses) = self.density_plan(r0);
+        if f3d {
+            self.cmd_f3d(cmd, &grids, &slots, &uses, r0, timer.as_deref_mut());
+        }
+        self.cmd_f2d(cmd, &grids, &uses, medium, timer);
+    }
+
+    /// Density, the encoder-decoder and the per-point head.
+    fn cmd_f3d(
+        &self,
+        cmd: vk::CommandBuffer,
+        grids: &[GridParams; POINT_SETS],
+        slots: &[(usize, f32)],
+        uses: &[usize],
+        r0: f32,
+        mut timer: Option<&mut GpuTimer>,
+    ) {
+        let device = &self.ctx.device;
+        let compute_barrier = || {
+            memory_barrier(
+                device,
+                cmd,
+                vk::PipelineStageFlags2::COMPUTE_SHADER,
+                vk::AccessFlags2::SHADER_STORAGE_WRITE,
+                vk::PipelineStageFlags2::COMPUTE_SHADER,
+                vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::SHADER_STORAGE_WRITE,
+            )
+        };
         let layer_timing = self.layer_timing;
         if let (false, Some(t)) = (layer_timing, timer.as_deref_mut()) {
             t.begin(cmd, F3D);
@@ -870,7 +914,6 @@ impl NetworkPass {
             }
         };
         scope(cmd, "density");
-        let (slots, uses) = self.density_plan(r0);
         let capacity = self.capacity;
         for (i, &(level, sigma)) in slots.iter().enumerate() {
             let s = set_of(level);
@@ -972,7 +1015,19 @@ impl NetworkPass {
             );
             compute_barrier();
         }
+    }
 
+    /// The per-pixel pass (timer scope [`F2D`]).
+    fn cmd_f2d(
+        &self,
+        cmd: vk::CommandBuffer,
+        grids: &[GridParams; POINT_SETS],
+        uses: &[usize],
+        medium: QueryMedium,
+        mut timer: Option<&mut GpuTimer>,
+    ) {
+        let device = &self.ctx.device;
+        let capacity = self.capacity;
         if let Some(t) = timer.as_deref_mut() {
             t.begin(cmd, F2D);
         }
