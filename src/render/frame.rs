@@ -440,7 +440,10 @@ impl Renderer {
                     buffers.push(per_point(&set.points, capacity, s));
                 }
                 let light = l.light();
-                buffers.push(per_point(&light.direct, capacity, 1));
+                // AO's inputs are normals only: it never writes `direct`.
+                if light.effect != Effect::Ao {
+                    buffers.push(per_point(&light.direct, capacity, 1));
+                }
                 buffers.push(Checked {
                     name: light.light_scale.name.clone(),
                     buffer: &light.light_scale,
