@@ -364,16 +364,36 @@ fn a_2048_frame_is_finite() {
     assert_no_validation_errors();
 }
 
-/// Mean absolute AO error against the path-traced reference over the object
-/// pixels, across r0: the error changes smoothly (no neighbour pair differs
-/// by more than `CLIFF`x).
+/// Mean absolute AO error against the path-traced reference (64 spp) of
+/// the pixels that see the object or the ground.
+fn ao_error(f: &HeadlessFrame, reference: &deeplight::reference::Image) -> f32 {
+    let (mut sum, mut n) = (0.0f32, 0);
+    for y in 0..f.height {
+        for x in 0..f.width {
+            if f.id_at(x, y) == 0 {
+                continue;
+            }
+            let i = ((y * f.width + x) * 4) as usize;
+            sum += (f.effect[i] - reference.at(x, y).x).abs();
+            n += 1;
+        }
+    }
+    assert!(n > 500, "{n} covered pixels");
+    sum / n as f32
+}
+
+/// AO error against the reference across r0: it changes smoothly (no
+/// neighbour pair differs by more than `CLIFF`x), with enough samples for
+/// the smallest r0 (80,000) and with the default 20,000, where r0 below
+/// what the samples support is raised to `min_r0` (without that the error
+/// jumped 9x, 0.03 -> 0.27, between r0 0.01 and 0.005).
 #[test]
 fn ao_error_against_the_reference_has_no_cliff_across_r0() {
-    const CLIFF: f32 = 2.0;
+    const CLIFF: f32 = 1.5;
     let _g = serial();
     let ctx = context();
     let scene = scene("static.toml");
-    let size = 32;
+    let size = 40;
     let reference = deeplight::reference::render_reference(
         &scene,
         0.0,
@@ -385,33 +405,33 @@ fn ao_error_against_the_reference_has_no_cliff_across_r0() {
         &std::sync::atomic::AtomicBool::new(false),
     )
     .unwrap();
-    let mut errors = Vec::new();
-    for r0 in [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.04, 0.05] {
-        let o = options(learned(Effect::Ao, Variant::Ours, r0, 20_000), size, 0.0);
-        let f = checked_frame(&ctx, &scene, &o).unwrap();
-        let (mut sum, mut n) = (0.0f32, 0);
-        for y in 0..size {
-            for x in 0..size {
-                if f.id_at(x, y) != 1 {
-                    continue;
-                }
-                let i = ((y * size + x) * 4) as usize;
-                sum += (f.effect[i] - reference.at(x, y).x).abs();
-                n += 1;
-            }
+    for samples in [80_000, LearnedSettings::DEFAULT_SAMPLES] {
+        let mut errors = Vec::new();
+        for r0 in [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.04, 0.05] {
+            let o = options(learned(Effect::Ao, Variant::Ours, r0, samples), size, 0.0);
+            let mut r = checked_renderer(&ctx, &scene, &o);
+            let f = render_with(&ctx, &mut r, &scene, &o).unwrap();
+            let effective = r.learned().unwrap().effective_r0();
+            assert!(effective >= r0);
+            errors.push((
+                r0,
+                effective,
+                ao_error(&f, &reference),
+                f.level_counts.unwrap()[1],
+            ));
         }
-        assert!(n > 50, "{n} object pixels");
-        errors.push((r0, sum / n as f32, f.level_counts.unwrap()[1]));
-    }
-    eprintln!("AO mean abs error vs the reference (r0, error, L0 points): {errors:?}");
-    for w in errors.windows(2) {
-        let (a, b) = (w[0].1, w[1].1);
-        assert!(
-            a.max(b) <= CLIFF * a.min(b).max(0.01),
-            "error jumps between r0 {} and {}: {errors:?}",
-            w[0].0,
-            w[1].0
+        eprintln!(
+            "{samples} samples: AO mean abs error vs the reference (r0, effective r0, error, L0 points): {errors:?}"
         );
+        for w in errors.windows(2) {
+            let (a, b) = (w[0].2, w[1].2);
+            assert!(
+                a.max(b) <= CLIFF * a.min(b),
+                "{samples} samples: error jumps between r0 {} and {}: {errors:?}",
+                w[0].0,
+                w[1].0
+            );
+        }
     }
     assert_no_validation_errors();
 }

@@ -8,7 +8,7 @@
 use super::composite::CompositePass;
 use super::gbuffer::GBuffer;
 use super::network::{NetworkPass, QueryMedium};
-use super::point_cloud::{scene_samples, PointCloudPass};
+use super::point_cloud::{min_r0, sampled_areas, scene_samples, PointCloudPass};
 use super::point_hierarchy::PointHierarchyPass;
 use super::point_levels::{SetCounts, POINT_SETS};
 use super::point_light::PointLightPass;
@@ -68,6 +68,8 @@ pub struct LearnedShading {
     /// [`LearnedShading::cmd_record`]).
     last_inputs: Option<Vec<u32>>,
     reused: bool,
+    /// The smallest r0 the fixed samples support ([`min_r0`]).
+    min_r0: f32,
     pub settings: LearnedSettings,
     pub weights_file: PathBuf,
 }
@@ -130,6 +132,10 @@ impl LearnedShading {
             counts_readback,
             last_inputs: None,
             reused: false,
+            min_r0: {
+                let (object, ground) = sampled_areas(scene);
+                min_r0(object + ground, samples.len())
+            },
             network,
             light,
             hierarchy,
@@ -164,10 +170,7 @@ impl LearnedShading {
         timer: &mut GpuTimer,
         inputs: Option<Vec<u32>>,
     ) {
-        let r0 = self
-            .settings
-            .r0
-            .clamp(LearnedSettings::R0_RANGE.0 * 0.1, 1.0);
+        let r0 = self.effective_r0();
         let medium = scene
             .material
             .medium
@@ -205,6 +208,16 @@ impl LearnedShading {
         self.network
             .cmd_run(cmd, self.hierarchy.levels(), r0, medium, Some(timer));
         self.cmd_copy_counts(cmd);
+    }
+
+    /// The r0 the passes run at: the setting, but not below what the
+    /// samples support (a smaller one would leave the convolutions'
+    /// receptive fields nearly empty).
+    pub fn effective_r0(&self) -> f32 {
+        self.settings
+            .r0
+            .clamp(LearnedSettings::R0_RANGE.0 * 0.1, 1.0)
+            .max(self.min_r0.min(1.0))
     }
 
     /// Whether the last recorded frame re-used the latent codes (skipped

@@ -18,9 +18,9 @@ use std::sync::Arc;
 /// Side of the ground square that gets points (the bake's ground patch).
 pub const GROUND_PATCH: f32 = 2.0;
 
-/// `count` samples split between the object (rest pose) and the ground
-/// patch in proportion to their areas; deterministic in `seed`.
-pub fn scene_samples(scene: &Scene, count: usize, seed: u64) -> Vec<SurfaceSample> {
+/// Areas of the object (rest pose) and of the ground patch that the
+/// samples cover.
+pub fn sampled_areas(scene: &Scene) -> (f64, f64) {
     let rest = scene.geometry_at(0.0).object;
     let object_area: f64 = rest
         .indices
@@ -29,9 +29,31 @@ pub fn scene_samples(scene: &Scene, count: usize, seed: u64) -> Vec<SurfaceSampl
             let [a, b, c] = [t[0], t[1], t[2]].map(|i| rest.positions[i as usize].as_dvec3());
             0.5 * (b - a).cross(c - a).length()
         })
+        .filter(|a| a.is_finite())
         .sum();
     let patch = GROUND_PATCH.min(scene.ground.size) as f64;
-    let ground_area = patch * patch;
+    (object_area, patch * patch)
+}
+
+/// Points a saturated Poisson-disk set of radius r holds per unit area,
+/// times r² (measured: L0 of 80,000-200,000 samples at r0 0.005-0.01 on
+/// the shipped scenes).
+pub const POISSON_DENSITY: f64 = 0.45;
+
+/// The smallest Poisson radius `count` samples over `area` support: below
+/// it L0 is no longer a Poisson-disk set of radius r0 but (nearly) all the
+/// samples, sparser than the network expects, and the output degrades
+/// sharply (docs/robustness.md, "Numerical extremes").
+pub fn min_r0(area: f64, count: usize) -> f32 {
+    (POISSON_DENSITY * area / count.max(1) as f64).sqrt() as f32
+}
+
+/// `count` samples split between the object (rest pose) and the ground
+/// patch in proportion to their areas; deterministic in `seed`.
+pub fn scene_samples(scene: &Scene, count: usize, seed: u64) -> Vec<SurfaceSample> {
+    let rest = scene.geometry_at(0.0).object;
+    let (object_area, ground_area) = sampled_areas(scene);
+    let patch = ground_area.sqrt();
     let n_object = ((count as f64) * object_area / (object_area + ground_area)).round() as usize;
     let mut out: Vec<SurfaceSample> = sample_surface(&rest, n_object, seed)
         .into_iter()
