@@ -325,6 +325,10 @@ struct ViewArgs {
     /// r0, effect, method) and write them as CSV (or JSON) on exit.
     #[arg(long)]
     capture: Option<PathBuf>,
+    /// With --exit-after-frames: switch effect / method / r0 every frame
+    /// and resize / minimise the window every few frames (robustness test).
+    #[arg(long, requires = "exit_after_frames")]
+    stress: bool,
     #[command(flatten)]
     look: LookArgs,
 }
@@ -434,6 +438,7 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
         settings: args.look.settings()?,
         weights: args.look.weights.clone(),
         capture: args.capture,
+        stress: args.stress,
     })
 }
 

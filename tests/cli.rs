@@ -180,6 +180,64 @@ fn viewer_with_learned_gi_runs_and_captures_timings() {
     );
 }
 
+/// The viewer survives switching effect / method / r0 every frame (SSS on
+/// a scene without a medium included: an error in the panel, no exit),
+/// window resizes and minimises (a swapchain without images), with
+/// validation on.
+#[test]
+fn viewer_survives_stress_switching_resizes_and_minimise() {
+    assert!(
+        which("xvfb-run"),
+        "xvfb-run not found: install xvfb and xauth (see README)"
+    );
+    let dir = TempDir::new("cli-view-stress");
+    let capture = dir.path("t.csv");
+    let o = Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 640x480x24"])
+        .arg(env!("CARGO_BIN_EXE_deeplight"))
+        .args([
+            "view",
+            "--size",
+            "160x120",
+            "--exit-after-frames",
+            "24",
+            "--stress",
+            "--capture",
+        ])
+        .arg(&capture)
+        .env("DEEPLIGHT_VALIDATION", "1")
+        .output()
+        .unwrap();
+    assert_ok(&o);
+    let csv = std::fs::read_to_string(&capture).unwrap();
+    // Every effect and method was on at some frame.
+    for (effect, method) in [
+        ("ao", "ours"),
+        ("gi", "2d-only"),
+        ("ao", "3d-only"),
+        ("ao", "ss"),
+        ("gi", "ss"),
+        ("off", "-"),
+    ] {
+        assert!(
+            csv.lines()
+                .any(|l| l.contains(&format!(",{effect},{method},"))),
+            "{effect} {method} never ran:\n{csv}"
+        );
+    }
+    // At least two window sizes were rendered.
+    let sizes: std::collections::BTreeSet<String> = csv
+        .lines()
+        .skip(1)
+        // After the quoted device name (which may hold commas).
+        .map(|l| {
+            let rest = &l[l.rfind('"').unwrap() + 2..];
+            rest.split(',').take(2).collect::<Vec<_>>().join("x")
+        })
+        .collect();
+    assert!(sizes.len() >= 2, "sizes {sizes:?}");
+}
+
 /// The window path: 30 frames under Xvfb, a screenshot that shows the scene
 /// (it matches the headless render away from the panel) and the egui panel
 /// (top left differs from the headless render).

@@ -144,6 +144,14 @@ impl Swapchain {
         Ok(true)
     }
 
+    /// Drops the images as a minimise does (a zero-extent recreate): the
+    /// swapchain is unusable until the next `recreate`. For the viewer's
+    /// stress mode, where a window system may not minimise.
+    pub fn release_images(&mut self) {
+        self.ctx.wait_idle();
+        self.destroy_images();
+    }
+
     pub fn is_usable(&self) -> bool {
         self.swapchain != vk::SwapchainKHR::null() && !self.images.is_empty()
     }

@@ -33,6 +33,42 @@ pub struct ViewerOptions {
     pub weights: Option<PathBuf>,
     /// Frame-timing capture written on exit (CSV or JSON).
     pub capture: Option<PathBuf>,
+    /// Robustness test mode: every frame switches effect / method / r0,
+    /// and every few frames the window is resized or minimised.
+    pub stress: bool,
+}
+
+/// The stress mode's settings for frame `i`: a different effect, method or
+/// r0 every frame (SSS included, which a scene without a medium refuses:
+/// the viewer shows the error and falls back to no effect).
+fn stress_settings(settings: &mut RenderSettings, options: &ViewerOptions, i: u64) {
+    use crate::net::{Effect, Variant};
+    use crate::render::learned::LearnedSettings;
+    use crate::render::screen_space::SsQuality;
+    let samples = options
+        .settings
+        .learned
+        .map_or(6000, |l| l.samples.min(6000));
+    let r0 = 0.01 + 0.01 * (i % 5) as f32;
+    let l = |effect, variant| {
+        Some(LearnedSettings {
+            effect,
+            variant,
+            r0,
+            samples,
+        })
+    };
+    let (learned, ss) = match i % 8 {
+        0 | 1 => (l(Effect::Ao, Variant::Ours), None),
+        2 => (l(Effect::Gi, Variant::TwoDOnly), None),
+        3 => (l(Effect::Ao, Variant::ThreeDOnly), None),
+        4 => (None, Some((Effect::Ao, SsQuality::Fast))),
+        5 => (None, Some((Effect::Gi, SsQuality::Fast))),
+        6 => (None, None),
+        _ => (l(Effect::Sss, Variant::Ours), None),
+    };
+    settings.learned = learned;
+    settings.screen_space = ss;
 }
 
 /// Frames at the start of a capture that are marked as warm-up.
@@ -150,6 +186,8 @@ struct ViewerState {
     learned_error: Option<String>,
     records: Vec<super::timings::FrameRecord>,
     needs_resize: bool,
+    /// Draw calls so far (drawn or not), for the stress mode.
+    stress_step: u64,
     ctx: Arc<Context>,
     window: Arc<Window>,
 }
@@ -364,6 +402,7 @@ impl ViewerState {
             learned_error: None,
             records: Vec::new(),
             needs_resize: false,
+            stress_step: 0,
             ctx,
             window,
         })
@@ -419,6 +458,30 @@ impl ViewerState {
                 .map_err(|e| anyhow::anyhow!("egui: {e}"))?;
         }
 
+        if options.stress {
+            self.stress_step += 1;
+            match self.stress_step % 8 {
+                // Alternate sizes; the Resized event recreates the swapchain.
+                3 => {
+                    let small = (self.stress_step / 8) % 2 == 0;
+                    let (w, h) = if small {
+                        (200, 150)
+                    } else {
+                        (options.width, options.height)
+                    };
+                    let _ = self
+                        .window
+                        .request_inner_size(winit::dpi::PhysicalSize::new(w, h));
+                    self.needs_resize = true;
+                }
+                // A minimise: no images, nothing drawn this call.
+                6 => {
+                    self.swapchain.release_images();
+                    return Ok(false);
+                }
+                _ => {}
+            }
+        }
         if self.needs_resize || !self.swapchain.is_usable() {
             let size = self.window.inner_size();
             if !self.swapchain.recreate(size.width, size.height)? {
@@ -468,6 +531,9 @@ impl ViewerState {
             panel(ui, &ui_state, &mut settings, playback, &mut orbit, home);
         });
         self.orbit = orbit;
+        if options.stress {
+            stress_settings(&mut settings, options, frame_index);
+        }
         if settings.learned != self.renderer.settings.learned
             || settings.screen_space != self.renderer.settings.screen_space
         {
