@@ -464,6 +464,12 @@ fn a_static_scene_reuses_its_latents_until_something_changes() {
     }
     assert!(has_pass(&f2, "f2D"));
     assert_eq!(f1.effect, f2.effect, "reused latents changed the effect");
+    let gpu_ms = |f: &HeadlessFrame| f.pass_times.iter().map(|p| p.ms).sum::<f64>();
+    eprintln!(
+        "GI 24x24, 6000 samples: full frame {:.2} GPU ms, reused-latents frame {:.2} GPU ms",
+        gpu_ms(&f1),
+        gpu_ms(&f2)
+    );
     let rec = deeplight::app::timings::FrameRecord::new(
         2,
         false,
