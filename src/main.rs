@@ -472,6 +472,8 @@ fn render(args: RenderArgs) -> anyhow::Result<()> {
     };
     let ctx = Arc::new(Context::headless().context("initialising Vulkan")?);
     let mut renderer = new_renderer(&ctx, &scene, &options)?;
+    // --repeat measures every pass of every frame (no re-used latents).
+    renderer.set_latent_reuse(false);
     let mut records = Vec::new();
     let mut frame = None;
     for i in 0..args.warmup + args.repeat {
