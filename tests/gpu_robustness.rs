@@ -353,7 +353,6 @@ fn extreme_scenes_stay_finite_for_every_effect() {
 /// The largest headless size (2048x2048) for one cheap combination (AO,
 /// ours, r0 at the top of the slider): finite, every pixel written.
 #[test]
-#[ignore = "about a minute on lavapipe; run with --ignored"]
 fn a_2048_frame_is_finite() {
     let _g = serial();
     let ctx = context();
@@ -361,6 +360,15 @@ fn a_2048_frame_is_finite() {
     let o = options(learned(Effect::Ao, Variant::Ours, 0.05, 4000), 2048, 0.0);
     let f = checked_frame(&ctx, &scene, &o).unwrap();
     assert_eq!(f.effect.len(), 2048 * 2048 * 4);
+    // Every pixel that sees a surface got the effect (a = 1).
+    let mut seen = 0;
+    for px in 0..2048 * 2048 {
+        if f.position_id[px * 4 + 3].round() as u32 != 0 {
+            assert_eq!(f.effect[px * 4 + 3], 1.0, "pixel {px}");
+            seen += 1;
+        }
+    }
+    assert!(seen > 1_000_000, "{seen} pixels see a surface");
     assert_no_validation_errors();
 }
 
