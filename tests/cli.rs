@@ -183,7 +183,7 @@ fn viewer_with_learned_gi_runs_and_captures_timings() {
 /// The viewer survives switching effect / method / r0 every frame (SSS on
 /// a scene without a medium included: an error in the panel, no exit),
 /// window resizes and minimises (a swapchain without images), with
-/// validation on.
+/// validation and the NaN/Inf check on.
 #[test]
 fn viewer_survives_stress_switching_resizes_and_minimise() {
     assert!(
@@ -206,6 +206,7 @@ fn viewer_survives_stress_switching_resizes_and_minimise() {
         ])
         .arg(&capture)
         .env("DEEPLIGHT_VALIDATION", "1")
+        .env("DEEPLIGHT_CHECK_FINITE", "1")
         .output()
         .unwrap();
     assert_ok(&o);

@@ -431,6 +431,10 @@ impl ViewerState {
         // The previous frame has retired: its timings are readable and its
         // egui textures may be freed.
         self.pass_times = self.renderer.pass_times();
+        // DEEPLIGHT_CHECK_FINITE=1: stop at the first frame with NaN/Inf.
+        self.renderer
+            .check_finite()
+            .context("checking the frame for NaN/Inf")?;
         self.level_counts = self.renderer.learned().map(|l| l.level_counts());
         if frame_index > 0 {
             let gpu: f64 = self.pass_times.iter().map(|p| p.ms).sum();
