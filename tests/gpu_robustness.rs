@@ -713,7 +713,7 @@ fn soak_300_frames_does_not_grow() {
 
 /// The documented long run: 10,000 frames, r0 changing every 100.
 #[test]
-#[ignore = "the long soak (about an hour on lavapipe): cargo test --test gpu_robustness -- --ignored soak_10000"]
+#[ignore = "the long soak (about 30 min on lavapipe): cargo test --test gpu_robustness -- --ignored soak_10000"]
 fn soak_10000_frames_does_not_grow() {
     soak(10_000, 100);
 }
