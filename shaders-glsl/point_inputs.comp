@@ -32,7 +32,8 @@ void main() {
     CloudPoint p = points[i];
     bool ground = p.position.w > 0.5;
     vec3 albedo = ground ? frame.ground_albedo.rgb : frame.object_albedo.rgb;
-    vec3 e = direct[i].rgb / light_scale;
+    // Scale 0: no light reached L0 (point_scale.comp).
+    vec3 e = light_scale > 0.0 ? direct[i].rgb / light_scale : vec3(0.0);
     for (uint k = 0u; k < pc.colours; ++k) {
         uint o = (i * pc.colours + k) * pc.inputs;
         x0[o + 0u] = p.normal.x;

@@ -1,7 +1,12 @@
 #version 460
 #extension GL_GOOGLE_include_directive : require
 // The light scale of the GI / SSS inputs (src/net/features.rs light_scale):
-// the mean direct luminance over the L0 points, 1 when it is not positive.
+// the mean direct luminance over the L0 points. When it is not positive
+// (no light reaches the points) it is 0, unlike the CPU's 1: the outputs
+// are multiplied by it, and light transport is linear in the light, so no
+// direct light means no GI / SSS — the network's response to all-zero
+// inputs is its biases, not 0 (docs/robustness.md). point_inputs.comp then
+// writes 0 for the light columns, as the CPU's E / 1 = 0.
 // One workgroup; a fixed summation order, so the result is deterministic.
 #include "points.glsl"
 
@@ -30,6 +35,6 @@ void main() {
     if (t == 0u) {
         float mean = partial[0] / float(max(n, 1u));
         bool usable = !isnan(mean) && !isinf(mean) && mean > 1e-12;
-        light_scale = usable ? mean : 1.0;
+        light_scale = usable ? mean : 0.0;
     }
 }

@@ -717,3 +717,48 @@ fn soak_300_frames_does_not_grow() {
 fn soak_10000_frames_does_not_grow() {
     soak(10_000, 100);
 }
+
+/// GI is linear in the light: the light scale normalises the network's
+/// inputs, so 1e6 W/sr gives the 15 W/sr frame times 1e6 / 15 (a parity
+/// check at the extreme that needs no oracle), and no light gives no
+/// indirect light.
+#[test]
+fn gi_scales_with_the_light_and_vanishes_without_it() {
+    let _g = serial();
+    let ctx = context();
+    let dir = TempDir::new("robust-linear");
+    let mut frames = Vec::new();
+    for intensity in [15.0, 1e6, 0.0] {
+        let knobs = SceneKnobs {
+            intensity,
+            medium: None,
+            ..SceneKnobs::default()
+        };
+        let scene = make_scene(&dir, &format!("i{}", intensity as u32), &knobs);
+        let o = options(learned(Effect::Gi, Variant::Ours, 0.03, 6000), 24, 0.0);
+        frames.push(checked_frame(&ctx, &scene, &o).unwrap().effect);
+    }
+    // rgb only (a = 1 where a surface is seen).
+    let rgb =
+        |f: &[f32]| -> Vec<f32> { f.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect() };
+    let (base, bright) = (rgb(&frames[0]), rgb(&frames[1]));
+    let peak = base.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    assert!(peak > 0.0);
+    let k = 1e6 / 15.0;
+    let worst = base
+        .iter()
+        .zip(&bright)
+        .map(|(a, b)| (b / k - a).abs())
+        .fold(0.0f32, f32::max);
+    let zero = frames[2]
+        .chunks_exact(4)
+        .map(|p| p[0].abs().max(p[1].abs()).max(p[2].abs()))
+        .fold(0.0f32, f32::max);
+    eprintln!("GI: peak {peak}, 1e6 vs 15 W/sr worst {worst}, no light: max {zero}");
+    assert!(
+        worst <= 1e-4 * peak,
+        "1e6 W/sr is not 15 W/sr scaled: {worst} of {peak}"
+    );
+    assert!(zero <= 1e-6, "GI without light: {zero}");
+    assert_no_validation_errors();
+}
