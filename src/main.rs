@@ -329,6 +329,10 @@ struct ViewArgs {
     /// r0, effect, method) and write them as CSV (or JSON) on exit.
     #[arg(long)]
     capture: Option<PathBuf>,
+    /// With --exit-after-frames: switch effect / method / r0 every frame
+    /// and resize / minimise the window every few frames (robustness test).
+    #[arg(long, requires = "exit_after_frames")]
+    stress: bool,
     #[command(flatten)]
     look: LookArgs,
 }
@@ -439,6 +443,7 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
         settings: args.look.settings()?,
         weights: args.look.weights.clone(),
         capture: args.capture,
+        stress: args.stress,
     })
 }
 
@@ -472,6 +477,8 @@ fn render(args: RenderArgs) -> anyhow::Result<()> {
     };
     let ctx = Arc::new(Context::headless().context("initialising Vulkan")?);
     let mut renderer = new_renderer(&ctx, &scene, &options)?;
+    // --repeat measures every pass of every frame (no re-used latents).
+    renderer.set_latent_reuse(false);
     let mut records = Vec::new();
     let mut frame = None;
     for i in 0..args.warmup + args.repeat {
