@@ -177,7 +177,23 @@ struct MethodFrame {
     method_ms: f64,
     frame_ms: f64,
     level_counts: Option<[u32; 5]>,
+    /// The Poisson radius the learned passes used (the requested one,
+    /// raised to what the fixed samples support).
+    effective_r0: Option<f32>,
     pass_times: Vec<PassTime>,
+}
+
+/// Renders one frame with `r` and takes it to the host.
+fn render_method(
+    ctx: &Arc<Context>,
+    r: &mut crate::render::Renderer,
+    scene: &Scene,
+    o: &HeadlessOptions,
+    method: EvalMethod,
+) -> Result<MethodFrame> {
+    let mut f = MethodFrame::new(render_with(ctx, r, scene, o)?, method)?;
+    f.effective_r0 = r.learned().map(|l| l.effective_r0());
+    Ok(f)
 }
 
 impl MethodFrame {
@@ -190,6 +206,7 @@ impl MethodFrame {
             method_ms: method_gpu_ms(&f.pass_times, method),
             frame_ms: f.pass_times.iter().map(|p| p.ms).sum(),
             level_counts: f.level_counts,
+            effective_r0: None,
             pass_times: f.pass_times,
         })
     }
@@ -629,6 +646,12 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
              full images); the error row is FLIP on the shown tiles.",
             a.grid_max
         ),
+        format!(
+            "Table 2 and the curve list the Poisson radius the passes used: a requested r0 \
+             below what the {} fixed surface samples support is raised to it \
+             (docs/learned-shading.md, min_r0).",
+            LearnedSettings::DEFAULT_SAMPLES
+        ),
         "Table 2 and the curve: scene 1 of each effect. On lavapipe the gather's (f2D) time \
          shows up in the f3D timestamp scope (a known driver behaviour, docs/gpu-network.md): \
          use their sum there."
@@ -906,7 +929,7 @@ fn render_once(
 ) -> Result<MethodFrame> {
     let o = options(scene, effect, method, r0, size, frame);
     let mut r = new_renderer(ctx, scene, &o)?;
-    MethodFrame::new(render_with(ctx, &mut r, scene, &o)?, method)
+    render_method(ctx, &mut r, scene, &o, method)
 }
 
 /// GPU times of `warmup + n` frames of the animation from `frame` with
@@ -925,13 +948,15 @@ fn time_frames(
 ) -> Result<Vec<MethodFrame>> {
     let o = options(scene, effect, method, r0, size, first);
     let mut r = new_renderer(ctx, scene, &o)?;
+    // Time every pass, also where a static scene would re-use its latents.
+    r.set_latent_reuse(false);
     let mut out = Vec::new();
     for i in 0..warmup + n {
         let oi = HeadlessOptions {
             time: scene.time_of_frame(first + i),
             ..o.clone()
         };
-        let f = MethodFrame::new(render_with(ctx, &mut r, scene, &oi)?, method)?;
+        let f = render_method(ctx, &mut r, scene, &oi, method)?;
         if i >= warmup {
             out.push(f);
         }
@@ -1046,10 +1071,11 @@ fn timings_and_sweeps(
                 a.timing_frames.min(3),
             )?;
             let ms = median(&timed.iter().map(|f| f.method_ms).collect::<Vec<_>>());
+            let r0_used = f.effective_r0.unwrap_or(r0);
             report.curve.push(CurvePoint {
                 effect: ename.into(),
                 method: m.name().into(),
-                r0: Some(decimal(r0)),
+                r0: Some(decimal(r0_used)),
                 gpu_ms: ms,
                 error,
             });
@@ -1057,7 +1083,7 @@ fn timings_and_sweeps(
                 let l0 = f.level_counts.map_or(0, |c| c[1]) as u64;
                 report.levels.push(LevelRow {
                     effect: ename.into(),
-                    r0: decimal(r0),
+                    r0: decimal(r0_used),
                     l0_points: l0,
                     f3d_ms: median(&timed.iter().map(|f| f.pass_ms("f3D")).collect::<Vec<_>>()),
                     f2d_ms: median(&timed.iter().map(|f| f.pass_ms("f2D")).collect::<Vec<_>>()),
@@ -1076,7 +1102,7 @@ fn timings_and_sweeps(
             let mut ms = Vec::new();
             let mut last = None;
             for _ in 0..a.warmup.min(1) + a.timing_frames.min(3) {
-                let f = MethodFrame::new(render_with(ctx, &mut r, &sc.scene, &o)?, EvalMethod::Ss)?;
+                let f = render_method(ctx, &mut r, &sc.scene, &o, EvalMethod::Ss)?;
                 ms.push(f.method_ms);
                 last = Some(f);
             }
@@ -1168,8 +1194,8 @@ fn temporal_rows(
         // Static: the same frame twice with one renderer.
         let o = options(&sc.scene, effect, m, a.r0, size, a.frame);
         let mut r = new_renderer(ctx, &sc.scene, &o)?;
-        let f1 = MethodFrame::new(render_with(ctx, &mut r, &sc.scene, &o)?, m)?;
-        let f2 = MethodFrame::new(render_with(ctx, &mut r, &sc.scene, &o)?, m)?;
+        let f1 = render_method(ctx, &mut r, &sc.scene, &o, m)?;
+        let f2 = render_method(ctx, &mut r, &sc.scene, &o, m)?;
         let static_flicker = crate::eval::flicker(&[f1.effect, f2.effect], &[f1.mask])?;
         report.temporal.push(TemporalRow {
             effect: ename.into(),
