@@ -374,7 +374,22 @@ struct ExportArgs {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // --help, --version and a bare `deeplight scene` print help as clap does.
+        Err(e)
+            if !e.use_stderr()
+                || e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand =>
+        {
+            e.exit()
+        }
+        Err(e) => {
+            // Every failure of the program is one `error: ...` line (scripts
+            // and tests rely on it); clap's usage errors span several lines.
+            eprintln!("error: {}", usage_error_line(&e.render().to_string()));
+            return ExitCode::from(2);
+        }
+    };
     let result = run(cli);
     let validation_errors = validation_error_count();
     match result {
@@ -661,4 +676,23 @@ fn check_extension(path: &std::path::Path, ext: &str, flag: &str) -> anyhow::Res
         bail!("{flag} {}: expected a .{ext} file", path.display());
     }
     Ok(())
+}
+
+/// A clap usage error (message, tips, usage, possible values) as one line.
+fn usage_error_line(rendered: &str) -> String {
+    let parts: Vec<&str> = rendered
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
+        .collect();
+    let mut line = String::new();
+    for p in parts {
+        if !line.is_empty() {
+            // "...not provided:" introduces the next line; others are separate items.
+            line.push_str(if line.ends_with(':') { " " } else { "; " });
+        }
+        line.push_str(p);
+    }
+    let line = line.strip_prefix("error: ").unwrap_or(&line);
+    format!("{line} (see --help)")
 }

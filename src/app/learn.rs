@@ -205,7 +205,7 @@ pub fn run_dataset_stats(a: DatasetStatsArgs) -> anyhow::Result<()> {
     let mut max_label = 0.0f32;
     let mut labels = Vec::new();
     for o in &m.objects {
-        let r = ObjectRecord::read(&a.data.join(&o.file))?;
+        let r = read_object(&a.data, &a.data.join(&o.file))?;
         let e = counts.entry(o.split.clone()).or_default();
         e.0 += 1;
         e.1 += r.len();
@@ -271,8 +271,21 @@ pub struct TrainArgs {
 fn load_split(data: &Path, m: &Manifest, split: &str) -> anyhow::Result<Vec<ObjectRecord>> {
     m.files(data, split)
         .iter()
-        .map(|f| ObjectRecord::read(f))
+        .map(|f| read_object(data, f))
         .collect()
+}
+
+/// Reads one object file of a dataset; a file the manifest lists but that is
+/// not there gets its own message (an interrupted copy, a hand-edited manifest).
+fn read_object(data: &Path, file: &Path) -> anyhow::Result<ObjectRecord> {
+    if !file.is_file() {
+        bail!(
+            "{}: listed in the manifest of {} but missing: re-bake the dataset (or copy it again)",
+            file.display(),
+            data.display()
+        );
+    }
+    ObjectRecord::read(file)
 }
 
 fn effect_of(m: &Manifest, data: &Path) -> anyhow::Result<Effect> {
@@ -507,7 +520,7 @@ pub fn run_infer(a: InferArgs) -> anyhow::Result<()> {
     }
     let records: Vec<ObjectRecord> = files
         .iter()
-        .map(|f| ObjectRecord::read(f))
+        .map(|f| read_object(&a.data, f))
         .collect::<anyhow::Result<_>>()?;
     let mut report = serde_json::Map::new();
     for w in &a.weights {

@@ -84,17 +84,32 @@ pub fn keyframe_files(folder: &Path) -> Result<Vec<PathBuf>, SceneError> {
 /// topology: the same number of `v` lines and the same triangle list as frame 0.
 pub fn load_keyframes(folder: &Path) -> Result<Keyframes, SceneError> {
     let files = keyframe_files(folder)?;
-    let first = load_obj(&files[0])?;
-    let rest: Vec<Result<ObjMesh, SceneError>> =
-        files[1..].par_iter().map(|f| load_obj(f)).collect();
+    let meshes: Vec<Result<ObjMesh, SceneError>> = files.par_iter().map(|f| load_obj(f)).collect();
+    keyframes_from_meshes(&files, meshes)
+}
+
+/// The keyframe checks of [`load_keyframes`] on meshes already parsed (one
+/// per file of `files`, in order; the first error wins): every frame needs
+/// frame 0's vertex count and triangle list. Public for the fuzz targets.
+pub fn keyframes_from_meshes(
+    files: &[PathBuf],
+    meshes: Vec<Result<ObjMesh, SceneError>>,
+) -> Result<Keyframes, SceneError> {
+    let mut meshes = meshes.into_iter();
+    let Some(first) = meshes.next() else {
+        return Err(SceneError::animation(
+            files.first().map_or(Path::new(""), |p| p.as_path()),
+            "no keyframes",
+        ));
+    };
     let mut frames = Vec::with_capacity(files.len());
     let ObjMesh {
         positions,
         indices,
         file_vertex_count,
-    } = first;
+    } = first?;
     frames.push(positions);
-    for (file, mesh) in files[1..].iter().zip(rest) {
+    for (file, mesh) in files[1..].iter().zip(meshes) {
         let mesh = mesh?;
         if mesh.file_vertex_count != file_vertex_count || mesh.positions.len() != frames[0].len() {
             return Err(SceneError::animation(
@@ -130,7 +145,8 @@ pub fn load_keyframes(folder: &Path) -> Result<Keyframes, SceneError> {
 /// The fixed normalisation of a set of positions: `(scale, translation)` such
 /// that `p * scale + translation` has its largest bounding-box side 1, its
 /// bounding-box centre at x = z = 0 and its minimum y at 0. `None` if the
-/// positions are empty, non-finite or all coincide.
+/// positions are empty, non-finite or all coincide, or if the extent is not
+/// representable (beyond f32 range, or so small that 1/extent overflows).
 pub fn normalisation(positions: &[Vec3]) -> Option<(f32, Vec3)> {
     let (lo, hi) = aabb(positions)?;
     let extent = (hi - lo).max_element();
@@ -138,9 +154,37 @@ pub fn normalisation(positions: &[Vec3]) -> Option<(f32, Vec3)> {
         return None;
     }
     let scale = 1.0 / extent;
-    let centre = (lo + hi) * 0.5;
+    // Halving before adding: lo + hi overflows for coordinates near f32::MAX.
+    let centre = lo * 0.5 + hi * 0.5;
     let translation = Vec3::new(-centre.x * scale, -lo.y * scale, -centre.z * scale);
-    Some((scale, translation))
+    // A subnormal extent makes the scale infinite.
+    (scale.is_finite() && translation.is_finite()).then_some((scale, translation))
+}
+
+/// Normalises every keyframe by frame 0's [`normalisation`] (the object keeps
+/// its motion). Errors (a message without the file) when frame 0 has no
+/// usable size or a later frame leaves the f32 range once scaled.
+pub fn normalise_keyframes(frames: Vec<Vec<Vec3>>) -> Result<(f32, Vec3, Vec<Vec<Vec3>>), String> {
+    let first = frames.first().map_or(&[][..], |f| f.as_slice());
+    let (scale, translation) = normalisation(first).ok_or_else(|| {
+        format!(
+            "the mesh has no usable size (all vertices coincide, or its bounding box is too large or too small for f32: largest side {})",
+            aabb(first).map_or(0.0, |(lo, hi)| (hi - lo).max_element())
+        )
+    })?;
+    let mut out = Vec::with_capacity(frames.len());
+    for (k, f) in frames.into_iter().enumerate() {
+        let f: Vec<Vec3> = f.into_iter().map(|p| p * scale + translation).collect();
+        if let Some(v) = f.iter().position(|p| !p.is_finite()) {
+            return Err(format!(
+                "{}: vertex {} is out of range once scaled like frame_000.obj (by {scale}): the keyframes differ too much in size",
+                frame_file_name(k),
+                v + 1
+            ));
+        }
+        out.push(f);
+    }
+    Ok((scale, translation, out))
 }
 
 /// Axis-aligned bounding box `(min, max)`; `None` for no points.

@@ -74,14 +74,22 @@ impl EnvMap {
         if !path.is_file() {
             return Err(SceneError::envmap(path, "file not found"));
         }
+        let bytes = std::fs::read(path).map_err(|e| SceneError::io(path, &e))?;
+        EnvMap::from_bytes(&bytes, path)
+    }
+
+    /// Decode an env map held in memory; `path` gives the format (its
+    /// extension) and names the file in errors. [`EnvMap::load`] without the
+    /// file system (also the entry point of the fuzz target).
+    pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<EnvMap, SceneError> {
         let ext = path
             .extension()
             .and_then(|e| e.to_str())
             .map(str::to_ascii_lowercase)
             .unwrap_or_default();
         let map = match ext.as_str() {
-            "exr" => load_exr(path)?,
-            "hdr" => load_hdr(path)?,
+            "exr" => load_exr(bytes, path)?,
+            "hdr" => load_hdr(bytes, path)?,
             _ => {
                 return Err(SceneError::envmap(
                     path,
@@ -184,24 +192,51 @@ pub fn env_lookup_direction(dir: Vec3, rotation_deg: f32) -> Vec3 {
     glam::Quat::from_rotation_y(-rotation_deg.to_radians()) * dir
 }
 
-fn load_exr(path: &Path) -> Result<EnvMap, SceneError> {
+/// The largest env map accepted (texels): 16k x 8k, 1.5 GiB as f32 RGB. A
+/// header claiming more is rejected before the decoder allocates for it.
+pub const MAX_ENVMAP_TEXELS: usize = 16384 * 8192;
+
+fn load_exr(bytes: &[u8], path: &Path) -> Result<EnvMap, SceneError> {
     use exr::prelude::*;
-    let owned = path.to_path_buf();
+    use std::io::Cursor;
+    // A corrupt header reads as an error below, with the decoder's message.
+    let header = std::panic::catch_unwind(|| {
+        exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false)
+    });
+    if let Ok(Ok(meta)) = header {
+        if let Some(h) = meta.headers.iter().find(|h| {
+            h.layer_size.width().saturating_mul(h.layer_size.height()) > MAX_ENVMAP_TEXELS
+        }) {
+            return Err(SceneError::envmap(
+                path,
+                format!(
+                    "EXR is too large ({}x{}; an env map may have at most 16384x8192 texels)",
+                    h.layer_size.width(),
+                    h.layer_size.height()
+                ),
+            ));
+        }
+    }
     let result = std::panic::catch_unwind(move || {
-        read_first_rgba_layer_from_file(
-            &owned,
-            |resolution, _channels| {
-                (
-                    resolution.width(),
-                    vec![glam::Vec3::ZERO; resolution.width() * resolution.height()],
-                )
-            },
-            |(width, texels): &mut (usize, Vec<glam::Vec3>),
-             position: Vec2<usize>,
-             (r, g, b, _a): (f32, f32, f32, f32)| {
-                texels[position.y() * *width + position.x()] = glam::Vec3::new(r, g, b);
-            },
-        )
+        read()
+            .no_deep_data()
+            .largest_resolution_level()
+            .rgba_channels(
+                |resolution, _channels: &RgbaChannels| {
+                    (
+                        resolution.width(),
+                        vec![glam::Vec3::ZERO; resolution.width() * resolution.height()],
+                    )
+                },
+                |(width, texels): &mut (usize, Vec<glam::Vec3>),
+                 position: Vec2<usize>,
+                 (r, g, b, _a): (f32, f32, f32, f32)| {
+                    texels[position.y() * *width + position.x()] = glam::Vec3::new(r, g, b);
+                },
+            )
+            .first_valid_layer()
+            .all_attributes()
+            .from_buffered(Cursor::new(bytes))
     });
     let image = match result {
         Ok(Ok(image)) => image,
@@ -234,11 +269,11 @@ fn load_exr(path: &Path) -> Result<EnvMap, SceneError> {
         .ok_or_else(|| SceneError::envmap(path, format!("EXR has an empty data window ({w}x{h})")))
 }
 
-fn load_hdr(path: &Path) -> Result<EnvMap, SceneError> {
-    let reader = image::ImageReader::open(path)
-        .map_err(|e| SceneError::envmap(path, format!("cannot open: {e}")))?;
-    let mut reader = reader;
-    reader.set_format(image::ImageFormat::Hdr);
+fn load_hdr(bytes: &[u8], path: &Path) -> Result<EnvMap, SceneError> {
+    // The reader's default limits (512 MiB) reject a header that claims a
+    // huge image before anything is allocated for it.
+    let reader =
+        image::ImageReader::with_format(std::io::Cursor::new(bytes), image::ImageFormat::Hdr);
     let img = reader
         .decode()
         .map_err(|e| SceneError::envmap(path, format!("corrupt or truncated Radiance HDR: {e}")))?;

@@ -205,16 +205,12 @@ impl Scene {
                 ("object.animation", name, k.frames, k.indices)
             }
         };
-        let (scale, translation) =
-            animation::normalisation(&frames[0]).ok_or_else(|| SceneError::Scene {
+        let (scale, translation, keyframes) =
+            animation::normalise_keyframes(frames).map_err(|message| SceneError::Scene {
                 path: path.to_path_buf(),
                 pos: None,
-                message: format!("{key}: the mesh has zero size (all vertices coincide)"),
+                message: format!("{key}: {message}"),
             })?;
-        let keyframes: Vec<Vec<Vec3>> = frames
-            .into_iter()
-            .map(|f| f.into_iter().map(|p| p * scale + translation).collect())
-            .collect();
 
         let light = match desc.light {
             LightDesc::Point {

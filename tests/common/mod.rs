@@ -2,6 +2,8 @@
 //! on the machine's device (lavapipe in CI), shipped scenes, image diffs.
 #![allow(dead_code)]
 
+pub mod cli;
+
 use deeplight::gpu::{validation_error_count, validation_messages, Context};
 use deeplight::scene::Scene;
 use std::path::{Path, PathBuf};
