@@ -4,6 +4,7 @@
 pub mod app;
 pub mod bake;
 pub mod eval;
+pub mod fuzzing;
 pub mod gpu;
 pub mod net;
 pub mod points;
