@@ -84,4 +84,12 @@ fn fixed_cases_give_the_intended_errors() {
         e.starts_with("frame_001.obj: vertex 2 is out of range"),
         "{e}"
     );
+    // Normals of tiny and huge triangles are unit (the squares of their
+    // cross products underflow or overflow).
+    for s in [1e-20f32, 1e-12, 1.0, 1e18] {
+        let p = [glam::Vec3::ZERO, glam::Vec3::X * s, glam::Vec3::Z * s];
+        for n in deeplight::scene::animation::vertex_normals(&p, &[0, 2, 1]) {
+            assert!((n - glam::Vec3::Y).length() < 1e-6, "{s}: {n}");
+        }
+    }
 }

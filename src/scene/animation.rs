@@ -218,9 +218,13 @@ pub fn vertex_normals(positions: &[Vec3], indices: &[u32]) -> Vec<Vec3> {
     }
     acc.into_iter()
         .map(|n| {
-            let len = n.length();
-            if len.is_finite() && len > 1e-30 {
-                let u = n / len;
+            // Scale to the largest component first: for tiny (or huge) sums
+            // the squares in `length` go subnormal (or overflow), and the
+            // normal came out 0.1% off unit length (found by fuzzing).
+            let m = n.abs().max_element();
+            if m.is_finite() && m > 0.0 {
+                let v = n / m;
+                let u = v / v.length();
                 if u.is_finite() {
                     return u;
                 }
