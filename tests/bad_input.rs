@@ -85,7 +85,11 @@ fn scene_files() {
     );
     export_fails(d, &s, &["syntax.toml:3:"]);
     let s = write(d, "header.toml", good.replace("[ground]", "[ground"));
-    export_fails(d, &s, &["header.toml:5:8:"]);
+    export_fails(
+        d,
+        &s,
+        &["header.toml:5:8: invalid table header; expected `.`, `]`"],
+    );
     let s = write(d, "equals.toml", good.replace("size = 4.0", "size = = 4.0"));
     export_fails(d, &s, &["equals.toml:6:8:"]);
     // Negative and zero sizes.

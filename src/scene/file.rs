@@ -174,7 +174,9 @@ impl Ctx<'_> {
         };
         let spanned = self.text.get(span.clone()).unwrap_or("");
         let line = self.line_of(span.start);
-        let on_header = header_name(line).is_some();
+        // A broken header (`[ground`) is a header line too: the table before
+        // it is not what the error is about.
+        let on_header = header_name(line).is_some() || line.trim_start().starts_with('[');
         // The table the error is about.
         let mut table = self.table_at(span.start);
         if on_header && !spanned.trim_start().starts_with('[') {
