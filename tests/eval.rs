@@ -148,7 +148,7 @@ fn miniature_eval_writes_a_complete_report() {
         "report.md",
         "results.json",
         "curve.csv",
-        "curve.png",
+        "curve-ao.png",
         "grid-ao-default.png",
     ] {
         assert!(out.join(f).is_file(), "{f} missing");

@@ -1,6 +1,7 @@
 //! The evaluation report: `results.json` (the [`Report`], serde), a
 //! markdown rendering `report.md`, the speed/accuracy curve as `curve.csv`
-//! and `curve.png`, and comparison grids (PNG) linked from the markdown.
+//! and one `curve-<effect>.png` per effect, and comparison grids (PNG)
+//! linked from the markdown.
 //! Every file is written atomically.
 
 use super::grid::{write_comparison_grid, Tile};
@@ -14,7 +15,10 @@ use std::path::Path;
 pub const RESULTS_JSON: &str = "results.json";
 pub const REPORT_MD: &str = "report.md";
 pub const CURVE_CSV: &str = "curve.csv";
-pub const CURVE_PNG: &str = "curve.png";
+/// The speed/accuracy plot of one effect.
+pub fn curve_png(effect: &str) -> String {
+    format!("curve-{effect}.png")
+}
 
 /// What was evaluated, and how.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -251,7 +255,8 @@ impl Report {
     }
 
     /// Writes results.json, report.md and (when the curve has points)
-    /// curve.csv and curve.png into `dir` (created if missing).
+    /// curve.csv and one curve-<effect>.png per effect into `dir` (created
+    /// if missing).
     pub fn write(&self, dir: &Path) -> Result<()> {
         let json = self.to_json()?;
         std::fs::create_dir_all(dir)
@@ -259,8 +264,10 @@ impl Report {
         if !self.curve.is_empty() {
             let csv = self.curve_csv();
             crate::util::atomic_write(&dir.join(CURVE_CSV), |tmp| Ok(std::fs::write(tmp, csv)?))?;
-            let (series, log_y) = self.curve_series();
-            write_line_plot(&dir.join(CURVE_PNG), &series, log_y)?;
+            for effect in self.curve_effects() {
+                let (series, log_y) = self.curve_series(&effect);
+                write_line_plot(&dir.join(curve_png(&effect)), &series, log_y)?;
+            }
         }
         let md = self.to_markdown();
         crate::util::atomic_write(&dir.join(REPORT_MD), |tmp| Ok(std::fs::write(tmp, md)?))?;
@@ -316,12 +323,24 @@ impl Report {
         s
     }
 
-    /// One series per (effect, method) in order of first appearance, points
-    /// sorted by GPU time; log y when all errors are positive and span at
-    /// least a factor 10.
-    fn curve_series(&self) -> (Vec<Series>, bool) {
-        let mut series: Vec<Series> = Vec::new();
+    /// The effects of the curve, in order of first appearance.
+    fn curve_effects(&self) -> Vec<String> {
+        let mut v: Vec<String> = Vec::new();
         for p in &self.curve {
+            if !v.contains(&p.effect) {
+                v.push(p.effect.clone());
+            }
+        }
+        v
+    }
+
+    /// One series per method of `effect` in order of first appearance,
+    /// points sorted by GPU time; log y when all its errors are positive
+    /// and span at least a factor 10.
+    fn curve_series(&self, effect: &str) -> (Vec<Series>, bool) {
+        let mut series: Vec<Series> = Vec::new();
+        let points: Vec<&CurvePoint> = self.curve.iter().filter(|p| p.effect == effect).collect();
+        for p in &points {
             let name = series_name(&p.effect, &p.method);
             let i = match series.iter().position(|s| s.name == name) {
                 Some(i) => i,
@@ -339,7 +358,7 @@ impl Report {
         for s in &mut series {
             s.points.sort_by(|a, b| a.0.total_cmp(&b.0));
         }
-        let errs = self.curve.iter().map(|p| p.error);
+        let errs = points.iter().map(|p| p.error);
         let lo = errs.clone().fold(f64::INFINITY, f64::min);
         let hi = errs.fold(f64::NEG_INFINITY, f64::max);
         (series, lo > 0.0 && hi / lo >= 10.0)
@@ -498,19 +517,28 @@ impl Report {
             } else {
                 &m.curve_metric
             };
-            let (series, log_y) = self.curve_series();
             let _ = writeln!(
                 s,
-                "x: GPU time per frame (ms), y: {}{}. Data: [{CURVE_CSV}]({prefix}{CURVE_CSV}).\n",
-                md(metric),
-                if log_y { " (log scale)" } else { "" }
+                "x: GPU time per frame (ms), y: {}; one plot per effect. Data: \
+                 [{CURVE_CSV}]({prefix}{CURVE_CSV}).\n",
+                md(metric)
             );
-            let _ = writeln!(s, "![speed/accuracy curve]({prefix}{CURVE_PNG})\n");
-            for sr in &series {
-                let [r, g, b] = sr.color;
-                let _ = writeln!(s, "* #{r:02x}{g:02x}{b:02x}: {}", md(&sr.name));
+            for effect in self.curve_effects() {
+                let (series, log_y) = self.curve_series(&effect);
+                let _ = writeln!(
+                    s,
+                    "### {}{}\n\n![speed/accuracy curve, {}]({prefix}{})\n",
+                    md(&effect),
+                    if log_y { " (log y)" } else { "" },
+                    md(&effect),
+                    curve_png(&effect)
+                );
+                for sr in &series {
+                    let [r, g, b] = sr.color;
+                    let _ = writeln!(s, "* #{r:02x}{g:02x}{b:02x}: {}", md(&sr.name));
+                }
+                s.push('\n');
             }
-            s.push('\n');
         }
 
         // Grids.
@@ -887,7 +915,7 @@ mod tests {
         r.write(&dir).unwrap();
         let back = Report::read_json(&dir.join(RESULTS_JSON)).unwrap();
         assert_eq!(back, r);
-        for f in [REPORT_MD, CURVE_CSV, CURVE_PNG, "grid-ao.png"] {
+        for f in [REPORT_MD, CURVE_CSV, "curve-ao.png", "grid-ao.png"] {
             assert!(dir.join(f).is_file(), "{f} missing");
         }
         let csv = std::fs::read_to_string(dir.join(CURVE_CSV)).unwrap();
@@ -918,7 +946,7 @@ mod tests {
             "## Temporal stability",
             "| Effect | Method | Temporal error | Flicker | Reference flicker | Static flicker |",
             "## Speed/accuracy curve",
-            "![speed/accuracy curve](curve.png)",
+            "![speed/accuracy curve, ao](curve-ao.png)",
             "## Images",
         ] {
             assert!(md.contains(h), "missing {h}\n{md}");
@@ -944,7 +972,7 @@ mod tests {
             md.contains("| ao | ours | 4 | 2.500 | 1.000 | 4.000 | 120.5 | – |"),
             "{md}"
         );
-        assert!(md.contains("(log scale)"));
+        assert!(md.contains("### ao (log y)"), "{md}");
         let empty = Report::default().to_markdown();
         assert!(empty.contains("## Table 3: Accuracy\n\n(no data)"));
     }
@@ -988,7 +1016,7 @@ mod tests {
         // Links can be prefixed for a copy outside the report folder.
         assert!(r
             .to_markdown_linked("results/")
-            .contains("](results/curve.png)"));
+            .contains("](results/curve-ao.png)"));
     }
 
     #[test]
