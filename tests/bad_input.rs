@@ -970,6 +970,17 @@ fn command_line_values() {
         &deeplight(&["reference", "--effect", "ao", "--spp", "0", "--out", exr]),
         "--spp 0: must be at least 1",
     );
+    // Within the command line's limits but beyond the device's (lavapipe:
+    // 128 MiB per storage-buffer binding): a message naming the buffer, the
+    // bytes and the limit, before any frame is submitted — not a device loss.
+    assert_clean_failure(
+        &render(&["--effect", "ao", "--samples", "4000000", "--size", "16x16"]),
+        "over the device's storage-buffer range",
+    );
+    assert_clean_failure(
+        &render(&["--effect", "gi", "--samples", "200000", "--size", "16x16"]),
+        "use fewer samples",
+    );
     // Nothing was written.
     let left: Vec<_> = std::fs::read_dir(d).unwrap().collect();
     assert!(left.is_empty(), "{left:?}");
