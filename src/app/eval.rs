@@ -652,10 +652,7 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
              (docs/learned-shading.md, min_r0).",
             LearnedSettings::DEFAULT_SAMPLES
         ),
-        "Table 2 and the curve: scene 1 of each effect. On lavapipe the gather's (f2D) time \
-         shows up in the f3D timestamp scope (a known driver behaviour, docs/gpu-network.md): \
-         use their sum there."
-            .to_string(),
+        "Table 2 and the curve: scene 1 of each effect.".to_string(),
         if temporal {
             format!(
                 "Temporal stability: keyframes {}..{} of scene 1 of each effect at {}x{}; the \
