@@ -5,26 +5,14 @@
 
 mod common;
 
-use common::*;
+use common::cli::{assert_clean_failure, assert_ok, deeplight};
+use common::{assets, TempDir};
 use deeplight::eval::Report;
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn deeplight(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_deeplight"))
-        .args(args)
-        .env("DEEPLIGHT_VALIDATION", "1")
-        .output()
-        .expect("running deeplight")
-}
-
-fn assert_ok(o: &Output) -> String {
-    let err = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(
-        o.status.success(),
-        "deeplight failed ({}):\n{err}",
-        o.status
-    );
-    assert!(!err.contains("validation error"), "{err}");
+/// Succeeds without validation errors; returns stdout.
+fn ok_stdout(o: &Output) -> String {
+    assert_ok(o);
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
@@ -44,7 +32,7 @@ fn miniature_eval_writes_a_complete_report() {
     let cache = tmp.path("cache");
     let out = tmp.path("report");
     let md = tmp.path("results.md");
-    assert_ok(&deeplight(&[
+    ok_stdout(&deeplight(&[
         "bake",
         "--effect",
         "ao",
@@ -92,7 +80,7 @@ fn miniature_eval_writes_a_complete_report() {
         "--grid-max",
         "16",
     ];
-    let stdout = assert_ok(&deeplight(&args));
+    let stdout = ok_stdout(&deeplight(&args));
     assert!(stdout.contains("references: "), "{stdout}");
     let report = Report::read_json(&out.join("results.json")).unwrap();
     let methods = ["ss", "2d-only", "3d-only", "ours"];
@@ -178,7 +166,7 @@ fn miniature_eval_writes_a_complete_report() {
     // image metrics are identical.
     let before = cache_files(&cache);
     assert!(!before.is_empty());
-    let stdout = assert_ok(&deeplight(&args));
+    let stdout = ok_stdout(&deeplight(&args));
     assert!(stdout.contains("references: 0 rendered"), "{stdout}");
     assert_eq!(cache_files(&cache), before);
     let again = Report::read_json(&out.join("results.json")).unwrap();
@@ -241,11 +229,8 @@ fn eval_rejects_bad_input_before_any_work() {
             "x.txt",
         ),
     ] {
-        let r = deeplight(&args);
-        let err = String::from_utf8_lossy(&r.stderr);
-        assert!(!r.status.success(), "{args:?} succeeded");
-        assert!(!err.contains("panicked"), "{err}");
-        assert!(err.contains(needle), "{args:?}: {err}");
+        // One `error:` line naming the problem, no panic, nothing created.
+        assert_clean_failure(&deeplight(&args), needle);
         assert!(!out.exists(), "{args:?} created the report folder");
     }
 }

@@ -1052,21 +1052,10 @@ fn timings_and_sweeps(
     for &m in &learned {
         for &r0 in &a.r0_sweep {
             progress.step(format!("{ename} {}: {} at r0 {r0}", sc.name, m.name()));
-            let f = render_once(ctx, &sc.scene, effect, m, r0, a.size, a.frame)?;
+            let (f, timed) = sweep_point(a, ctx, &sc.scene, effect, m, r0, a.size)?;
             f.effect
                 .check_finite(&format!("{ename} {} at r0 {r0}", m.name()))?;
             let error = mse(reference, &f.effect, mask)?;
-            let timed = time_frames(
-                ctx,
-                &sc.scene,
-                effect,
-                m,
-                r0,
-                a.size,
-                a.frame,
-                a.warmup.min(1),
-                a.timing_frames.min(3),
-            )?;
             let ms = median(&timed.iter().map(|f| f.method_ms).collect::<Vec<_>>());
             let r0_used = f.effective_r0.unwrap_or(r0);
             report.curve.push(CurvePoint {
@@ -1123,26 +1112,7 @@ fn timings_and_sweeps(
                 continue;
             }
             let reference = cache.get(&sc.scene, effect, a.frame, size, a.spp, progress)?;
-            let timed = time_frames(
-                ctx,
-                &sc.scene,
-                effect,
-                EvalMethod::Ours,
-                a.r0,
-                size,
-                a.frame,
-                a.warmup.min(1),
-                a.timing_frames.min(3),
-            )?;
-            let f = render_once(
-                ctx,
-                &sc.scene,
-                effect,
-                EvalMethod::Ours,
-                a.r0,
-                size,
-                a.frame,
-            )?;
+            let (f, timed) = sweep_point(a, ctx, &sc.scene, effect, EvalMethod::Ours, a.r0, size)?;
             report.curve.push(CurvePoint {
                 effect: ename.into(),
                 method: "ours (size sweep)".into(),
@@ -1154,6 +1124,32 @@ fn timings_and_sweeps(
     }
     progress.done();
     Ok(())
+}
+
+/// One point of a sweep with one renderer: the frame `--frame` (for the
+/// error; it is also the warm-up) and up to 3 timed frames after it.
+fn sweep_point(
+    a: &EvalArgs,
+    ctx: &Arc<Context>,
+    scene: &Scene,
+    effect: EvalEffect,
+    method: EvalMethod,
+    r0: f32,
+    size: (u32, u32),
+) -> Result<(MethodFrame, Vec<MethodFrame>)> {
+    let mut frames = time_frames(
+        ctx,
+        scene,
+        effect,
+        method,
+        r0,
+        size,
+        a.frame,
+        0,
+        1 + a.timing_frames.min(3),
+    )?;
+    let first = frames.remove(0);
+    Ok((first, frames))
 }
 
 fn ss_quality_name(q: SsQuality) -> &'static str {
