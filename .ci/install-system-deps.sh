@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs the system packages deeplight needs on a fresh Debian 12 (bookworm)
 # machine: lavapipe from Mesa 25 (bookworm-backports), the Vulkan loader,
-# validation layers, glslang, and the X11 libraries winit loads at run time.
+# validation layers, glslang, the X11 libraries winit loads at run time, and
+# Xvfb with a window manager (openbox) for the viewer's minimise test.
 # Idempotent; run as root.
 set -euo pipefail
 
@@ -30,4 +31,4 @@ apt-get update -qq
 apt-get install -y -qq --no-install-recommends -t bookworm-backports mesa-vulkan-drivers
 apt-get install -y -qq --no-install-recommends \
   libvulkan1 vulkan-tools vulkan-validationlayers glslang-tools spirv-tools \
-  xvfb xauth libx11-6 libxcursor1 libxrandr2 libxi6 libx11-xcb1 libxkbcommon0 libxkbcommon-x11-0
+  xvfb xauth x11-utils openbox libx11-6 libxcursor1 libxrandr2 libxi6 libx11-xcb1 libxkbcommon0 libxkbcommon-x11-0

@@ -1,12 +1,12 @@
 #version 460
 #extension GL_GOOGLE_include_directive : require
 // The light scale of the GI / SSS inputs (src/net/features.rs light_scale):
-// the mean direct luminance over the L0 points. When it is not positive
-// (no light reaches the points) it is 0, unlike the CPU's 1: the outputs
-// are multiplied by it, and light transport is linear in the light, so no
-// direct light means no GI / SSS — the network's response to all-zero
-// inputs is its biases, not 0 (docs/robustness.md). point_inputs.comp then
-// writes 0 for the light columns, as the CPU's E / 1 = 0.
+// the mean direct luminance over the L0 points, or 0 when it is not positive
+// (no light reaches the points). The outputs are multiplied by it, and light
+// transport is linear in the light, so no direct light means no GI / SSS —
+// the network's response to all-zero inputs is its biases, not 0
+// (docs/robustness.md). point_inputs.comp then writes 0 for the light
+// columns, as the CPU's E / light_divisor(0) = E / 1 = 0.
 // One workgroup; a fixed summation order, so the result is deterministic.
 #include "points.glsl"
 

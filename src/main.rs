@@ -532,7 +532,12 @@ fn render(args: RenderArgs) -> anyhow::Result<()> {
         frame.write_exr(exr)?;
     }
     if let Some(path) = &args.timings {
-        println!("device: {}", ctx.device_name);
+        println!(
+            "device: {} (memory budget {}: {})",
+            ctx.device_name,
+            deeplight::gpu::format_bytes(ctx.memory_budget.bytes),
+            ctx.memory_budget.source
+        );
         if let Some(p) = frame.level_counts {
             println!(
                 "points: samples {} L0 {} L1 {} L2 {} L3 {}",

@@ -985,3 +985,47 @@ fn command_line_values() {
     let left: Vec<_> = std::fs::read_dir(d).unwrap().collect();
     assert!(left.is_empty(), "{left:?}");
 }
+
+/// A size or point count the device cannot hold (here a budget lowered with
+/// DEEPLIGHT_GPU_MEMORY_LIMIT, as a smaller GPU would have it): a one-line
+/// message naming the allocation and the budget, non-zero exit, nothing
+/// written; what fits the same budget renders. A malformed limit is refused.
+#[test]
+fn device_memory_budget() {
+    let dir = TempDir::new("bad-memory");
+    let png_path = dir.0.join("x.png");
+    let png = png_path.to_str().unwrap();
+    let render = |limit: &str, args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_deeplight"))
+            .args(["render", "--out", png])
+            .args(args)
+            .env("DEEPLIGHT_VALIDATION", "1")
+            .env("DEEPLIGHT_GPU_MEMORY_LIMIT", limit)
+            .output()
+            .unwrap()
+    };
+    let o = render("64MiB", &["--size", "2048x2048"]);
+    assert_clean_failure(&o, "not enough GPU memory for 'g-buffer");
+    assert_clean_failure(
+        &o,
+        "the budget is 64.0 MiB (DEEPLIGHT_GPU_MEMORY_LIMIT=64MiB)",
+    );
+    let o = render(
+        "40MiB",
+        &["--size", "16x16", "--effect", "gi", "--samples", "1000000"],
+    );
+    assert_clean_failure(&o, "not enough GPU memory for 'point cloud");
+    assert_clean_failure(&o, "fewer point samples");
+    assert_clean_failure(
+        &render("lots", &[]),
+        "DEEPLIGHT_GPU_MEMORY_LIMIT='lots': expected a size such as 512MiB",
+    );
+    let left: Vec<_> = std::fs::read_dir(&dir.0).unwrap().collect();
+    assert!(left.is_empty(), "{left:?}");
+    // The same budget holds a smaller frame.
+    assert_ok(&render(
+        "64MiB",
+        &["--size", "64x64", "--effect", "gi", "--samples", "6000"],
+    ));
+    assert!(png_path.exists());
+}

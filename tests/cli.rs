@@ -144,7 +144,9 @@ fn viewer_with_learned_gi_runs_and_captures_timings() {
 
 /// The viewer survives switching effect / method / r0 every frame (SSS on
 /// a scene without a medium included: an error in the panel, no exit),
-/// window resizes and minimises (a swapchain without images), with
+/// window resizes, a zero-area swapchain (no images) and a real minimise:
+/// openbox runs as the window manager, the viewer iconifies its window,
+/// pauses while it is minimised, restores it and draws on — with
 /// validation and the NaN/Inf check on.
 #[test]
 fn viewer_survives_stress_switching_resizes_and_minimise() {
@@ -152,10 +154,21 @@ fn viewer_survives_stress_switching_resizes_and_minimise() {
         which("xvfb-run"),
         "xvfb-run not found: install xvfb and xauth (see README)"
     );
+    assert!(
+        which("openbox") && which("xprop"),
+        "openbox / xprop not found: install openbox and x11-utils (see README)"
+    );
     let dir = TempDir::new("cli-view-stress");
     let capture = dir.path("t.csv");
+    // The window manager first; xprop waits until it has announced itself.
+    let with_wm = "openbox --sm-disable >/dev/null 2>&1 & wm=$!; \
+        for i in $(seq 100); do \
+          xprop -root _NET_SUPPORTING_WM_CHECK 2>/dev/null | grep -q 'window id' && break; \
+          sleep 0.1; \
+        done; \
+        \"$0\" \"$@\"; rc=$?; kill $wm; exit $rc";
     let o = Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 640x480x24"])
+        .args(["-a", "-s", "-screen 0 640x480x24", "sh", "-c", with_wm])
         .arg(env!("CARGO_BIN_EXE_deeplight"))
         .args([
             "view",
@@ -172,6 +185,9 @@ fn viewer_survives_stress_switching_resizes_and_minimise() {
         .output()
         .unwrap();
     assert_ok(&o);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("window minimised: drawing paused"), "{out}");
+    assert!(out.contains("drawing resumed"), "{out}");
     let csv = std::fs::read_to_string(&capture).unwrap();
     // Every effect and method was on at some frame.
     for (effect, method) in [

@@ -215,6 +215,46 @@ fn light_at_points_matches_the_path_tracer_and_the_cpu_inputs() {
     assert_no_validation_errors();
 }
 
+/// No light at the points: the GPU's light scale is 0, as the CPU's
+/// `features::light_scale`, and the light columns of the inputs are 0.
+#[test]
+fn without_light_the_scale_and_the_light_inputs_are_zero_as_on_the_cpu() {
+    let ctx = context();
+    let dir = TempDir::new("learned-unlit");
+    let mut scene = scene("default.toml");
+    scene.light = deeplight::scene::Light::Point {
+        position: Vec3::new(0.0, 3.0, 0.0),
+        intensity: Vec3::ZERO,
+    };
+    let effect = Effect::Gi;
+    let w = random_weights(effect, Variant::Ours, &dir);
+    let f = render(&ctx, &scene, effect, Variant::Ours, 0.03, Some(w), 16);
+    let learned = f.renderer.learned().unwrap();
+    let n = l0_points(&ctx, &f.renderer).len();
+    let direct_bytes = read_buffer(&ctx, &learned.light().direct);
+    let direct: Vec<Vec3> = bytemuck::cast_slice::<u8, [f32; 4]>(&direct_bytes)[..n]
+        .iter()
+        .map(|d| Vec3::new(d[0], d[1], d[2]))
+        .collect();
+    assert!(direct.iter().all(|d| *d == Vec3::ZERO));
+    let scale_bytes = read_buffer(&ctx, &learned.light().light_scale);
+    let scale = f32::from_le_bytes(scale_bytes[..4].try_into().unwrap());
+    assert_eq!(scale, deeplight::net::features::light_scale(&direct));
+    assert_eq!(scale, 0.0);
+    let x0_bytes = read_buffer(&ctx, &learned.light().x0);
+    let x0: &[f32] = bytemuck::cast_slice(&x0_bytes);
+    let fin = effect.point_inputs();
+    assert!(x0[..n * 3 * fin].chunks(fin).all(|row| row[3] == 0.0));
+    let nonzero: Vec<&[f32]> = f
+        .effect
+        .chunks(4)
+        .filter(|p| p[..3] != [0.0; 3])
+        .take(4)
+        .collect();
+    assert!(nonzero.is_empty(), "GI without light is 0: {nonzero:?}");
+    assert_no_validation_errors();
+}
+
 /// The effect buffer equals the CPU network evaluated on the frame's own
 /// L0 points and pixels (positions, camera-facing normals as stored),
 /// for every effect and variant.

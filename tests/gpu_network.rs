@@ -647,7 +647,9 @@ fn setup(
         }
     }
     let x0 = storage_buffer(ctx, "test x0", &x0_gpu);
-    let scale = prepared.scale;
+    // Without light the scale is 0 and every output would be 0; the divisor
+    // (1 then) keeps the network's raw response to all-zero inputs compared.
+    let scale = deeplight::net::features::light_divisor(prepared.scale);
     let light_scale = storage_buffer(ctx, "test light scale", &[scale]);
 
     let query_position = image(
@@ -999,8 +1001,9 @@ fn extreme_radii_and_empty_receptive_fields() {
     assert_no_validation_errors();
 }
 
-/// Zero albedo and zero light: the inputs x0 are all zero (and the light
-/// scale falls back to 1): finite outputs that match the CPU.
+/// Zero albedo and zero light: the inputs x0 are all zero (the outputs are
+/// compared before the light scale, which is 0 then): finite outputs that
+/// match the CPU.
 #[test]
 fn zero_inputs_give_finite_outputs() {
     let ctx = context();

@@ -762,3 +762,53 @@ fn gi_scales_with_the_light_and_vanishes_without_it() {
     assert!(zero <= 1e-6, "GI without light: {zero}");
     assert_no_validation_errors();
 }
+
+/// A size or point count the device cannot hold: the allocation that would
+/// pass the memory budget fails with a message naming it and the budget,
+/// before the driver is asked; what was allocated on the way is freed, and
+/// the same context goes on rendering what fits.
+#[test]
+fn over_the_memory_budget_is_an_error_and_the_context_stays_usable() {
+    let _g = serial();
+    std::env::set_var("DEEPLIGHT_VALIDATION", "1");
+    let mut ctx = Context::headless().unwrap();
+    let budget = 96u64 << 20;
+    ctx.memory_budget = deeplight::gpu::MemoryBudget {
+        bytes: budget,
+        source: "test budget".into(),
+    };
+    let ctx = Arc::new(ctx);
+    let scene = scene("static.toml");
+    let before = ctx.allocated_bytes();
+    for (settings, size, needle) in [
+        (RenderSettings::default(), 2048, "g-buffer"),
+        (
+            learned(Effect::Gi, Variant::Ours, 0.03, 1_000_000),
+            16,
+            "'point",
+        ),
+    ] {
+        let o = options(settings, size, 0.0);
+        let err = match new_renderer(&ctx, &scene, &o) {
+            Ok(_) => panic!("{size}x{size} fits a 96 MiB budget"),
+            Err(e) => format!("{e:#}"),
+        };
+        assert!(err.contains("not enough GPU memory for"), "{err}");
+        assert!(err.contains(needle), "{err}");
+        assert!(
+            err.contains("the budget is 96.0 MiB (test budget)"),
+            "{err}"
+        );
+        assert_eq!(ctx.allocated_bytes(), before, "freed on the error path");
+    }
+    // What fits still renders, under the budget all the way.
+    let o = options(learned(Effect::Gi, Variant::Ours, 0.03, 6000), 32, 0.0);
+    let mut r = new_renderer(&ctx, &scene, &o).unwrap();
+    let f = render_with(&ctx, &mut r, &scene, &o).unwrap();
+    assert!(ctx.allocated_bytes() <= budget);
+    assert!(f.hdr.iter().all(|v| v.is_finite()));
+    drop(r);
+    assert_eq!(ctx.allocated_bytes(), before);
+    drop(ctx);
+    assert_no_validation_errors();
+}

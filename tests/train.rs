@@ -285,3 +285,33 @@ fn check_shipped(path: &std::path::Path, file: &str, effect: Effect, variant: Va
         );
     }
 }
+
+/// No light at the points: the light scale is 0 (as the GPU's
+/// `point_scale.comp`, so predictions times it are 0), while the light
+/// inputs and labels are divided by 1 and stay finite.
+#[test]
+fn unlit_objects_have_zero_light_scale_and_finite_inputs() {
+    use deeplight::net::features::{light_divisor, light_scale, prepare};
+    assert_eq!(light_scale(&[]), 0.0);
+    assert_eq!(light_scale(&[Vec3::ZERO; 4]), 0.0);
+    assert_eq!(light_scale(&[Vec3::splat(f32::NAN)]), 0.0);
+    assert_eq!(light_scale(&[Vec3::splat(f32::INFINITY)]), 0.0);
+    assert_eq!(light_scale(&[Vec3::splat(2.0)]), 2.0);
+    assert_eq!(light_divisor(0.0), 1.0);
+    assert_eq!(light_divisor(0.5), 0.5);
+    for effect in [Effect::Gi, Effect::Sss] {
+        let mut rec = synthetic_object(effect, 600, 9);
+        rec.direct.iter_mut().for_each(|d| *d = Vec3::ZERO);
+        rec.label.iter_mut().for_each(|l| *l = [0.0; 3]);
+        let config = NetConfig::new(effect, Variant::Ours);
+        let p = prepare(&config, &rec, 0.05, 200, 0.0, DType::F32).unwrap();
+        assert_eq!(p.scale, 0.0, "{effect:?}");
+        let x0: Vec<f32> = p.x0.flatten_all().unwrap().to_vec1().unwrap();
+        let fin = effect.point_inputs();
+        // The light column (after the normal) is 0 for every point row.
+        assert!(x0.chunks(fin).all(|row| row[3] == 0.0), "{effect:?}");
+        assert!(x0.iter().all(|v| v.is_finite()), "{effect:?}");
+        let target: Vec<f32> = p.target.flatten_all().unwrap().to_vec1().unwrap();
+        assert!(target.iter().all(|&v| v == 0.0), "{effect:?}");
+    }
+}

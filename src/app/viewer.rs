@@ -17,7 +17,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 use winit::application::ApplicationHandler;
-use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
+use winit::event::{ElementState, MouseButton, MouseScrollDelta, StartCause, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::window::{Window, WindowId};
 
@@ -70,6 +70,11 @@ fn stress_settings(settings: &mut RenderSettings, options: &ViewerOptions, i: u6
     settings.learned = learned;
     settings.screen_space = ss;
 }
+
+/// How often a paused (minimised) viewer looks whether it is back.
+const PAUSED_POLL: std::time::Duration = std::time::Duration::from_millis(100);
+/// How long the stress mode keeps its window minimised.
+const STRESS_MINIMISED: std::time::Duration = std::time::Duration::from_millis(400);
 
 /// Frames at the start of a capture that are marked as warm-up.
 const CAPTURE_WARMUP: u64 = 5;
@@ -188,6 +193,12 @@ struct ViewerState {
     needs_resize: bool,
     /// Draw calls so far (drawn or not), for the stress mode.
     stress_step: u64,
+    /// Minimised or zero-area: nothing is drawn, and the event loop sleeps
+    /// [`PAUSED_POLL`] between looks instead of spinning.
+    paused: bool,
+    /// When the window was seen minimised (its "paused" and "resumed"
+    /// lines; the stress mode restores it after [`STRESS_MINIMISED`]).
+    minimised_since: Option<Instant>,
     ctx: Arc<Context>,
     window: Arc<Window>,
 }
@@ -313,8 +324,20 @@ impl ApplicationHandler for ViewerApp {
         }
     }
 
-    fn about_to_wait(&mut self, _event_loop: &ActiveEventLoop) {
+    fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
         if let Some(state) = &self.state {
+            if state.paused {
+                // Sleep; `new_events` asks for the next look when it is due.
+                event_loop.set_control_flow(ControlFlow::WaitUntil(Instant::now() + PAUSED_POLL));
+            } else {
+                event_loop.set_control_flow(ControlFlow::Poll);
+                state.window.request_redraw();
+            }
+        }
+    }
+
+    fn new_events(&mut self, _event_loop: &ActiveEventLoop, cause: StartCause) {
+        if let (StartCause::ResumeTimeReached { .. }, Some(state)) = (cause, &self.state) {
             state.window.request_redraw();
         }
     }
@@ -403,6 +426,8 @@ impl ViewerState {
             records: Vec::new(),
             needs_resize: false,
             stress_step: 0,
+            paused: false,
+            minimised_since: None,
             ctx,
             window,
         })
@@ -411,6 +436,27 @@ impl ViewerState {
     /// Renders and presents one frame; false when nothing was drawn
     /// (minimised window, swapchain being recreated).
     fn draw(&mut self, options: &ViewerOptions, frame_index: u64) -> anyhow::Result<bool> {
+        self.paused = false;
+        // Minimised (a window manager's iconify; X11 keeps the window's size,
+        // so the swapchain would not notice): draw nothing, burn no CPU.
+        if self.window.is_minimized() == Some(true) {
+            let since = *self.minimised_since.get_or_insert_with(|| {
+                println!("window minimised: drawing paused");
+                Instant::now()
+            });
+            if options.stress && since.elapsed() >= STRESS_MINIMISED {
+                self.window.set_minimized(false);
+            }
+            self.paused = true;
+            return Ok(false);
+        }
+        if let Some(since) = self.minimised_since.take() {
+            println!(
+                "window restored after {:.1} s: drawing resumed",
+                since.elapsed().as_secs_f32()
+            );
+            self.needs_resize = true;
+        }
         let now = Instant::now();
         let dt = (now - self.last_frame).as_secs_f32();
         self.last_frame = now;
@@ -478,17 +524,23 @@ impl ViewerState {
                         .request_inner_size(winit::dpi::PhysicalSize::new(w, h));
                     self.needs_resize = true;
                 }
-                // A minimise: no images, nothing drawn this call.
+                // A zero-area window (how Windows and Wayland minimise; X11
+                // never reports one): no images, nothing drawn this call.
                 6 => {
                     self.swapchain.release_images();
+                    self.paused = true;
                     return Ok(false);
                 }
+                // A real minimise: takes effect where a window manager
+                // runs; the check above then pauses until it is restored.
+                7 if self.stress_step % 16 == 7 => self.window.set_minimized(true),
                 _ => {}
             }
         }
         if self.needs_resize || !self.swapchain.is_usable() {
             let size = self.window.inner_size();
             if !self.swapchain.recreate(size.width, size.height)? {
+                self.paused = true;
                 return Ok(false);
             }
             let e = self.swapchain.extent;

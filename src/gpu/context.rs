@@ -1,6 +1,7 @@
 //! Instance, physical-device choice, logical device with one queue, and the
 //! allocator. Created once; everything else borrows it.
 
+use super::budget::{self, MemoryBudget};
 use super::debug::messenger_callback;
 use super::{GpuError, GpuResult, VkContext};
 use ash::vk;
@@ -8,6 +9,7 @@ use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
 use raw_window_handle::{RawDisplayHandle, RawWindowHandle};
 use std::ffi::{c_char, CStr, CString};
 use std::mem::ManuallyDrop;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
@@ -56,6 +58,11 @@ pub struct Context {
     pub queue_family: u32,
     pub capabilities: Capabilities,
     pub allocator: ManuallyDrop<Arc<Mutex<Allocator>>>,
+    /// What [`Buffer`](super::Buffer) and [`Image`](super::Image) may
+    /// allocate in all; checked before each allocation.
+    pub memory_budget: MemoryBudget,
+    /// Bytes allocated through this context's buffers and images.
+    pub(crate) allocated: AtomicU64,
     /// Pool for one-shot uploads and the frame's command buffers.
     pub command_pool: vk::CommandPool,
 }
@@ -68,6 +75,8 @@ impl Context {
 
     /// `window`: the display and window handles when presenting to a window.
     pub fn new(window: Option<(RawDisplayHandle, RawWindowHandle)>) -> GpuResult<Context> {
+        // A bad limit is refused before anything is created.
+        let memory_limit = budget::limit_from_env().map_err(GpuError::Other)?;
         let entry = unsafe { ash::Entry::load() }.map_err(|e| GpuError::NoLoader(e.to_string()))?;
         let validation = validation_requested();
 
@@ -216,6 +225,13 @@ impl Context {
             .push_next(&mut features12);
         let device = unsafe { instance.create_device(physical_device, &device_info, None) }
             .vk("vkCreateDevice")?;
+        let memory_budget = budget::query(
+            &instance,
+            physical_device,
+            device_has(ash::ext::memory_budget::NAME),
+            props.device_type == vk::PhysicalDeviceType::CPU,
+            memory_limit,
+        );
         let queue = unsafe { device.get_device_queue(queue_family, 0) };
 
         let queue_props =
@@ -273,6 +289,8 @@ impl Context {
             queue_family,
             capabilities,
             allocator: ManuallyDrop::new(Arc::new(Mutex::new(allocator))),
+            memory_budget,
+            allocated: AtomicU64::new(0),
             command_pool,
         })
     }
@@ -295,6 +313,11 @@ impl Context {
         unsafe {
             let _ = self.device.device_wait_idle();
         }
+    }
+
+    /// Bytes allocated through this context's buffers and images now.
+    pub fn allocated_bytes(&self) -> u64 {
+        self.allocated.load(Ordering::SeqCst)
     }
 
     pub fn is_cpu_device(&self) -> bool {

@@ -22,6 +22,17 @@ fn allocate(
     location: MemoryLocation,
     linear: bool,
 ) -> GpuResult<Allocation> {
+    let allocated = ctx.allocated_bytes();
+    let budget = &ctx.memory_budget;
+    if allocated.saturating_add(requirements.size) > budget.bytes {
+        return Err(GpuError::OutOfMemory {
+            name: name.to_string(),
+            size: requirements.size,
+            allocated,
+            budget: budget.bytes,
+            budget_source: budget.source.clone(),
+        });
+    }
     let allocation = ctx
         .allocator
         .lock()
@@ -39,11 +50,13 @@ fn allocate(
             source,
         })?;
     LIVE_BYTES.fetch_add(allocation.size(), Ordering::SeqCst);
+    ctx.allocated.fetch_add(allocation.size(), Ordering::SeqCst);
     Ok(allocation)
 }
 
 fn free(ctx: &Context, allocation: Allocation) {
     LIVE_BYTES.fetch_sub(allocation.size(), Ordering::SeqCst);
+    ctx.allocated.fetch_sub(allocation.size(), Ordering::SeqCst);
     if let Ok(mut a) = ctx.allocator.lock() {
         let _ = a.free(allocation);
     }

@@ -3,6 +3,7 @@
 //! helpers and per-pass timestamp queries. Everything above this module talks
 //! to Vulkan through these types.
 
+mod budget;
 mod commands;
 mod context;
 mod debug;
@@ -10,6 +11,7 @@ mod memory;
 mod pipeline;
 mod timing;
 
+pub use budget::{format_bytes, parse_size, MemoryBudget, LIMIT_VAR as MEMORY_LIMIT_VAR};
 pub use commands::*;
 pub use context::*;
 pub use debug::{validation_error_count, validation_messages};
@@ -52,6 +54,20 @@ pub enum GpuError {
         size: u64,
         #[source]
         source: gpu_allocator::AllocationError,
+    },
+    #[error(
+        "not enough GPU memory for '{name}': it needs {}, {} are allocated already, and \
+         the budget is {} ({budget_source}). A smaller image, fewer point samples or a \
+         larger r0 need less",
+        budget::format_bytes(*size), budget::format_bytes(*allocated),
+        budget::format_bytes(*budget)
+    )]
+    OutOfMemory {
+        name: String,
+        size: u64,
+        allocated: u64,
+        budget: u64,
+        budget_source: String,
     },
     #[error("{0}")]
     Other(String),

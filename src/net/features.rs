@@ -13,21 +13,42 @@ use crate::points::poisson_disk;
 use candle_core::{DType, Device, Result, Tensor};
 use glam::{Quat, Vec3};
 
+/// The light scale predictions are multiplied by: the mean direct luminance
+/// over the points, or 0 when no light reaches them (as `point_scale.comp`):
+/// no direct light means no GI / SSS, whatever the network's response to
+/// all-zero light inputs (its biases).
 pub fn light_scale(direct: &[Vec3]) -> f32 {
     let lum = |v: &Vec3| 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
     let mean = direct.iter().map(lum).sum::<f32>() / direct.len().max(1) as f32;
     if mean.is_finite() && mean > 1e-12 {
         mean
     } else {
+        0.0
+    }
+}
+
+/// What light inputs and labels are divided by: the light scale, or 1 when
+/// it is 0 (the inputs are then all zero and stay finite).
+pub fn light_divisor(scale: f32) -> f32 {
+    if scale > 0.0 {
+        scale
+    } else {
         1.0
     }
 }
 
 /// Attribute rows for point `i`, channel `c` (see the module docs).
-fn point_row(rec: &ObjectRecord, i: usize, c: usize, normal: Vec3, scale: f32, out: &mut Vec<f32>) {
+fn point_row(
+    rec: &ObjectRecord,
+    i: usize,
+    c: usize,
+    normal: Vec3,
+    divisor: f32,
+    out: &mut Vec<f32>,
+) {
     out.extend_from_slice(&normal.to_array());
     if rec.effect != Effect::Ao {
-        out.push(rec.direct[i][c] / scale);
+        out.push(rec.direct[i][c] / divisor);
         out.push(rec.albedo[i][c]);
     }
     if rec.effect == Effect::Sss {
@@ -58,6 +79,7 @@ pub struct Prepared {
     pub target: Tensor,
     pub l0: Vec<u32>,
     pub queries: Vec<u32>,
+    /// The light scale (1 for AO); outputs times it are in the label's units.
     pub scale: f32,
 }
 
@@ -91,6 +113,7 @@ pub fn prepare(
     } else {
         light_scale(&rec.direct)
     };
+    let divisor = light_divisor(scale);
 
     let sub = |idx: &[u32], v: &[Vec3]| idx.iter().map(|&i| v[i as usize]).collect::<Vec<Vec3>>();
     let l0_pos = sub(&l0, &positions);
@@ -109,11 +132,11 @@ pub fn prepare(
     let mut target = Vec::new();
     for c in 0..channels {
         for (k, &i) in l0.iter().enumerate() {
-            point_row(rec, i as usize, c, l0_nrm[k], scale, &mut x0);
+            point_row(rec, i as usize, c, l0_nrm[k], divisor, &mut x0);
         }
         for (k, &i) in queries.iter().enumerate() {
             query_row(rec, i as usize, c, q_nrm[k], &mut q);
-            target.push(rec.label[i as usize][c] / scale);
+            target.push(rec.label[i as usize][c] / divisor);
         }
     }
     let dev = Device::Cpu;
