@@ -6,7 +6,8 @@
 // gather radius at the pixel's 3D position, + bias, the batch norm as a
 // per-channel affine, LeakyReLU, concatenated with the query attributes
 // (normal; SSS: the medium), Dense -> HID (LeakyReLU), Linear -> 1, per
-// colour channel; times the light scale.
+// colour channel; times the light scale. SSS: 0 where there is no medium
+// (the ground).
 //
 // query_position: xyz world position, w = id (0 nothing, 1 object, 2 ground);
 // query_normal: xyz unit normal. output: rgb = the effect (AO in r, g, b),
@@ -98,6 +99,12 @@ void main() {
         return;
     }
     bool object = pos.w < 1.5;
+    // SSS happens in the medium: none on the ground (the reference's 0 by
+    // construction; Network::forward's mask), so nothing to gather there.
+    if (FQ > 3u && !object) {
+        imageStore(result, p, vec4(0.0, 0.0, 0.0, 1.0));
+        return;
+    }
     vec3 x = pos.xyz;
     vec3 n = imageLoad(query_normal, p).xyz;
 

@@ -5,7 +5,8 @@
 // predictions splatted to each pixel with the normal-aware weights
 //   w_j = max(0, n_q . n_j)² (1 - |y_j - x| / r)²   (|y_j - x| < r),
 // normalised per pixel, times the light scale; a pixel with no usable
-// neighbour gets EMPTY_VALUE (Effect::empty_splat_value: AO 1, else 0).
+// neighbour gets EMPTY_VALUE (Effect::empty_splat_value: AO 1, else 0);
+// SSS is 0 on the ground (no medium there), which is not searched.
 // Images as in net_gather.comp. One thread per pixel.
 #include "points.glsl"
 #include "hash_grid.glsl"
@@ -15,6 +16,8 @@ layout(local_size_x = 8, local_size_y = 8) in;
 
 layout(constant_id = 0) const uint COL = 1;
 layout(constant_id = 1) const float EMPTY_VALUE = 0.0;
+// SSS: 0 on the ground, which has no medium (Network::forward's mask).
+layout(constant_id = 2) const bool ZERO_WITHOUT_MEDIUM = false;
 
 layout(set = 0, binding = 0, std430) readonly buffer L0Points { CloudPoint l0_points[]; };
 layout(set = 0, binding = 1, std430) readonly buffer L0Starts { uint l0_starts[]; };
@@ -38,6 +41,10 @@ void main() {
     vec4 pos = imageLoad(query_position, p);
     if (pos.w < 0.5) {
         imageStore(result, p, vec4(0.0));
+        return;
+    }
+    if (ZERO_WITHOUT_MEDIUM && pos.w > 1.5) {
+        imageStore(result, p, vec4(0.0, 0.0, 0.0, 1.0));
         return;
     }
     vec3 x = pos.xyz;

@@ -273,6 +273,16 @@ fn effect_buffer_matches_the_cpu_network_on_the_same_inputs() {
             let r0 = 0.03;
             let w = random_weights(effect, variant, &dir);
             let f = render(&ctx, &scene, effect, variant, r0, Some(w.clone()), size);
+            if effect == Effect::Sss {
+                // No medium on the ground: SSS there is exactly 0.
+                let ground: Vec<usize> = (0..f.position_id.len() / 4)
+                    .filter(|&i| f.position_id[i * 4 + 3] > 1.5)
+                    .collect();
+                assert!(ground.len() > 20, "{} ground pixels", ground.len());
+                for i in ground {
+                    assert_eq!(f.effect[i * 4..i * 4 + 3], [0.0; 3], "{variant:?} pixel {i}");
+                }
+            }
             let learned = f.renderer.learned().unwrap();
             let l0 = l0_points(&ctx, &f.renderer);
             let normal_bytes = {

@@ -407,8 +407,26 @@ impl Network {
 
     /// `x0`: [channels * N0, point_inputs] attributes of the L0 points
     /// (channel-major); `q`: [channels * Nq, query_inputs]. Returns
-    /// [channels * Nq, 1].
+    /// [channels * Nq, 1]. SSS is 0 at queries without a medium (the
+    /// ground: ior - 1 = -1 in their last column), where the reference is 0
+    /// by construction; the GPU's gather and splat skip those pixels.
     pub fn forward(&self, x0: &Tensor, q: &Tensor, g: &NetGeometry, train: bool) -> Result<Tensor> {
+        let out = self.forward_unmasked(x0, q, g, train)?;
+        if self.config.effect != Effect::Sss {
+            return Ok(out);
+        }
+        let fq = q.dim(1)?;
+        let has_medium = q.narrow(1, fq - 1, 1)?.gt(-0.5)?.to_dtype(out.dtype())?;
+        out * has_medium
+    }
+
+    fn forward_unmasked(
+        &self,
+        x0: &Tensor,
+        q: &Tensor,
+        g: &NetGeometry,
+        train: bool,
+    ) -> Result<Tensor> {
         match self.config.variant {
             Variant::ThreeDOnly => {
                 let latent = self.f3d.as_ref().unwrap().forward(x0, g, train)?;

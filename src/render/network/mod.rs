@@ -621,7 +621,11 @@ impl NetworkPass {
                 pool.layout,
                 std::mem::size_of::<SplatConstants>() as u32,
                 // Spec constants are raw 32-bit words: the float's bits.
-                &[colours, effect.empty_splat_value().to_bits()],
+                &[
+                    colours,
+                    effect.empty_splat_value().to_bits(),
+                    (effect == Effect::Sss) as u32,
+                ],
             )?;
             (pool, pipeline, set)
         } else {
