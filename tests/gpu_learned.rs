@@ -280,7 +280,11 @@ fn effect_buffer_matches_the_cpu_network_on_the_same_inputs() {
                     .collect();
                 assert!(ground.len() > 20, "{} ground pixels", ground.len());
                 for i in ground {
-                    assert_eq!(f.effect[i * 4..i * 4 + 3], [0.0; 3], "{variant:?} pixel {i}");
+                    assert_eq!(
+                        f.effect[i * 4..i * 4 + 3],
+                        [0.0; 3],
+                        "{variant:?} pixel {i}"
+                    );
                 }
             }
             let learned = f.renderer.learned().unwrap();
