@@ -262,7 +262,6 @@ fn without_light_the_scale_and_the_light_inputs_are_zero_as_on_the_cpu() {
 fn effect_buffer_matches_the_cpu_network_on_the_same_inputs() {
     let ctx = context();
     let dir = TempDir::new("learned-parity");
-    let size = 24;
     for (scene_file, effect) in [
         ("default.toml", Effect::Ao),
         ("default.toml", Effect::Gi),
@@ -270,159 +269,254 @@ fn effect_buffer_matches_the_cpu_network_on_the_same_inputs() {
     ] {
         let scene = scene(scene_file);
         for variant in [Variant::Ours, Variant::TwoDOnly, Variant::ThreeDOnly] {
-            let r0 = 0.03;
             let w = random_weights(effect, variant, &dir);
-            let f = render(&ctx, &scene, effect, variant, r0, Some(w.clone()), size);
-            if effect == Effect::Sss {
-                // No medium on the ground: SSS there is exactly 0.
-                let ground: Vec<usize> = (0..f.position_id.len() / 4)
-                    .filter(|&i| f.position_id[i * 4 + 3] > 1.5)
-                    .collect();
-                assert!(ground.len() > 20, "{} ground pixels", ground.len());
-                for i in ground {
-                    assert_eq!(
-                        f.effect[i * 4..i * 4 + 3],
-                        [0.0; 3],
-                        "{variant:?} pixel {i}"
-                    );
-                }
-            }
-            let learned = f.renderer.learned().unwrap();
-            let l0 = l0_points(&ctx, &f.renderer);
-            let normal_bytes = {
-                let img = f.renderer.gbuffer_normal();
-                let buf = Buffer::new(
-                    &ctx,
-                    "normal readback",
-                    (size * size * 8) as u64,
-                    vk::BufferUsageFlags::TRANSFER_DST,
-                    MemoryLocation::GpuToCpu,
-                )
-                .unwrap();
-                one_shot(&ctx, |cmd| {
-                    deeplight::app::headless::copy_to_buffer(&ctx, cmd, img, &buf);
-                    Ok(())
-                })
-                .unwrap();
-                buf.read_bytes().unwrap().to_vec()
-            };
-            let halves: &[u16] = bytemuck::cast_slice(&normal_bytes);
-            let mut q_pos = Vec::new();
-            let mut q_nrm = Vec::new();
-            let mut q_pixel = Vec::new();
-            let mut q_ground = Vec::new();
-            for px in 0..(size * size) as usize {
-                let id = f.position_id[px * 4 + 3].round() as u32;
-                if id == 0 {
-                    continue;
-                }
-                q_pos.push(Vec3::from_slice(&f.position_id[px * 4..px * 4 + 3]));
-                q_nrm.push(Vec3::new(
-                    f16_to_f32(halves[px * 4]),
-                    f16_to_f32(halves[px * 4 + 1]),
-                    f16_to_f32(halves[px * 4 + 2]),
-                ));
-                q_pixel.push(px);
-                q_ground.push(id == 2);
-            }
-            assert!(q_pos.len() > 100);
-            // CPU inputs from the GPU's own x0 (checked separately above).
-            let loaded = weights::load(&w, Some((effect, variant))).unwrap();
-            let config = loaded.net.config.clone();
-            let colours = effect.channels();
-            let fin = effect.point_inputs();
-            let x0_bytes = read_buffer(&ctx, &learned.light().x0);
-            let x0_gpu: &[f32] = bytemuck::cast_slice(&x0_bytes);
-            // GPU rows are point-major; the CPU network is channel-major.
-            let mut x0 = Vec::new();
-            for k in 0..colours {
-                for i in 0..l0.len() {
-                    let o = (i * colours + k) * fin;
-                    x0.extend_from_slice(&x0_gpu[o..o + fin]);
-                }
-            }
-            let medium = scene.material.medium;
-            let mut q = Vec::new();
-            for k in 0..colours {
-                for (n, &ground) in q_nrm.iter().zip(&q_ground) {
-                    q.extend_from_slice(&n.to_array());
-                    if effect == Effect::Sss {
-                        match (ground, medium) {
-                            (false, Some(m)) => q.extend([
-                                (1.0 + m.sigma_a[k]).ln(),
-                                (1.0 + m.sigma_s[k]).ln(),
-                                m.ior - 1.0,
-                            ]),
-                            _ => q.extend([0.0, 0.0, -1.0]),
-                        }
-                    }
-                }
-            }
-            let pos: Vec<Vec3> = l0
-                .iter()
-                .map(|p| Vec3::from_slice(&p.position[..3]))
-                .collect();
-            let nrm: Vec<Vec3> = l0
-                .iter()
-                .map(|p| Vec3::from_slice(&p.normal[..3]))
-                .collect();
-            let ids = deeplight::render::point_levels::ids_of(
-                &read_buffer(&ctx, &learned.hierarchy().levels().sets[1].ids),
-                l0.len(),
-            );
-            let geometry = NetGeometry::build(
-                &config,
-                &pos,
-                &nrm,
-                &ids,
-                r0,
-                &q_pos,
-                &q_nrm,
-                candle_core::DType::F32,
-            )
-            .unwrap();
-            let dev = candle_core::Device::Cpu;
-            let x0 = candle_core::Tensor::from_vec(x0, (colours * l0.len(), fin), &dev).unwrap();
-            let qt = candle_core::Tensor::from_vec(
-                q,
-                (colours * q_pos.len(), effect.query_inputs()),
-                &dev,
-            )
-            .unwrap();
-            let out: Vec<f32> = loaded
-                .net
-                .forward(&x0, &qt, &geometry, false)
-                .unwrap()
-                .flatten_all()
-                .unwrap()
-                .to_vec1()
-                .unwrap();
-            let scale_bytes = read_buffer(&ctx, &learned.light().light_scale);
-            let scale = f32::from_le_bytes(scale_bytes[..4].try_into().unwrap());
-            let n = q_pos.len();
-            let mut max_err = 0f32;
-            let (mut lo, mut hi) = (f32::MAX, f32::MIN);
-            for (j, &px) in q_pixel.iter().enumerate() {
-                for k in 0..3 {
-                    let cpu = out[(k % colours) * n + j] * scale;
-                    let gpu = f.effect[px * 4 + k];
-                    assert!(gpu.is_finite());
-                    max_err = max_err.max((gpu - cpu).abs());
-                    lo = lo.min(cpu);
-                    hi = hi.max(cpu);
-                }
-                assert_eq!(f.effect[px * 4 + 3], 1.0);
-            }
-            let range = (hi - lo).max(1e-6);
-            assert!(
-                max_err <= 1e-3 * range.max(scale),
-                "{} {}: max abs error {max_err} over range {range}",
-                effect.name(),
-                variant.name()
-            );
+            assert_matches_cpu_network(&ctx, &scene, effect, variant, 0.03, &w, 24, scene_file);
         }
     }
     assert_no_validation_errors();
+}
+
+/// The same parity at the extremes of the inputs (docs/robustness.md):
+/// albedo 0 and 1, light 0 and 1e6, sigma_a 1e-6 and 1e6 with ior 1 and 2,
+/// the camera inside the object, and r0 at both ends (0.002, raised to
+/// min_r0, and 0.2), for every variant.
+#[test]
+fn parity_holds_at_the_extremes() {
+    let ctx = context();
+    let dir = TempDir::new("learned-parity-extremes");
+    let default = scene("default.toml");
+    let sss = scene("sss.toml");
+    let with = |base: &Scene, edit: &dyn Fn(&mut Scene)| {
+        let mut s = base.clone();
+        edit(&mut s);
+        s
+    };
+    let light = |intensity: f32| {
+        move |s: &mut Scene| {
+            if let deeplight::scene::Light::Point { intensity: i, .. } = &mut s.light {
+                *i = Vec3::splat(intensity);
+            }
+        }
+    };
+    let medium = |sigma_a: f32, ior: f32| {
+        move |s: &mut Scene| {
+            let m = s.material.medium.as_mut().unwrap();
+            m.sigma_a = Vec3::splat(sigma_a);
+            m.ior = ior;
+        }
+    };
+    let inside = |s: &mut Scene| {
+        // The centroid of the pose's vertices lies inside the horse's body.
+        let frame = &s.keyframes[3 % s.keyframes.len()];
+        let c = frame.iter().copied().sum::<Vec3>() / frame.len() as f32;
+        s.camera.position = c;
+        s.camera.target = c + Vec3::new(1.0, -0.2, 0.3);
+    };
+    let cases: Vec<(&str, Scene, Effect, f32)> = vec![
+        (
+            "albedo 0",
+            with(&default, &|s| {
+                s.material.albedo = Vec3::ZERO;
+                s.ground.albedo = Vec3::ZERO
+            }),
+            Effect::Gi,
+            0.03,
+        ),
+        (
+            "albedo 1",
+            with(&default, &|s| {
+                s.material.albedo = Vec3::ONE;
+                s.ground.albedo = Vec3::ONE
+            }),
+            Effect::Gi,
+            0.03,
+        ),
+        ("light 0", with(&default, &light(0.0)), Effect::Gi, 0.03),
+        ("light 1e6", with(&default, &light(1e6)), Effect::Gi, 0.03),
+        (
+            "sigma_a 1e6, ior 2",
+            with(&sss, &medium(1e6, 2.0)),
+            Effect::Sss,
+            0.03,
+        ),
+        (
+            "sigma_a 1e-6, ior 1",
+            with(&sss, &medium(1e-6, 1.0)),
+            Effect::Sss,
+            0.03,
+        ),
+        ("camera inside", with(&default, &inside), Effect::Ao, 0.03),
+        ("r0 0.002", default.clone(), Effect::Ao, 0.002),
+        ("r0 0.2", default.clone(), Effect::Ao, 0.2),
+    ];
+    for (label, scene, effect, r0) in &cases {
+        for variant in [Variant::Ours, Variant::TwoDOnly, Variant::ThreeDOnly] {
+            let w = random_weights(*effect, variant, &dir);
+            assert_matches_cpu_network(&ctx, scene, *effect, variant, *r0, &w, 24, label);
+        }
+    }
+    assert_no_validation_errors();
+}
+
+/// Renders `scene` with the network `w` and checks the effect buffer
+/// against the CPU network on the frame's own L0 points and pixels.
+#[allow(clippy::too_many_arguments)]
+fn assert_matches_cpu_network(
+    ctx: &Arc<Context>,
+    scene: &Scene,
+    effect: Effect,
+    variant: Variant,
+    r0: f32,
+    w: &std::path::Path,
+    size: u32,
+    label: &str,
+) {
+    let f = render(ctx, scene, effect, variant, r0, Some(w.to_path_buf()), size);
+    // The renderer may raise r0 (min_r0); the CPU builds its geometry at the same.
+    let r0 = f.renderer.learned().unwrap().effective_r0();
+    if effect == Effect::Sss {
+        // No medium on the ground: SSS there is exactly 0.
+        let ground: Vec<usize> = (0..f.position_id.len() / 4)
+            .filter(|&i| f.position_id[i * 4 + 3] > 1.5)
+            .collect();
+        assert!(ground.len() > 20, "{} ground pixels", ground.len());
+        for i in ground {
+            assert_eq!(
+                f.effect[i * 4..i * 4 + 3],
+                [0.0; 3],
+                "{label}: {variant:?} pixel {i}"
+            );
+        }
+    }
+    let learned = f.renderer.learned().unwrap();
+    let l0 = l0_points(ctx, &f.renderer);
+    let normal_bytes = {
+        let img = f.renderer.gbuffer_normal();
+        let buf = Buffer::new(
+            ctx,
+            "normal readback",
+            (size * size * 8) as u64,
+            vk::BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::GpuToCpu,
+        )
+        .unwrap();
+        one_shot(ctx, |cmd| {
+            deeplight::app::headless::copy_to_buffer(ctx, cmd, img, &buf);
+            Ok(())
+        })
+        .unwrap();
+        buf.read_bytes().unwrap().to_vec()
+    };
+    let halves: &[u16] = bytemuck::cast_slice(&normal_bytes);
+    let mut q_pos = Vec::new();
+    let mut q_nrm = Vec::new();
+    let mut q_pixel = Vec::new();
+    let mut q_ground = Vec::new();
+    for px in 0..(size * size) as usize {
+        let id = f.position_id[px * 4 + 3].round() as u32;
+        if id == 0 {
+            continue;
+        }
+        q_pos.push(Vec3::from_slice(&f.position_id[px * 4..px * 4 + 3]));
+        q_nrm.push(Vec3::new(
+            f16_to_f32(halves[px * 4]),
+            f16_to_f32(halves[px * 4 + 1]),
+            f16_to_f32(halves[px * 4 + 2]),
+        ));
+        q_pixel.push(px);
+        q_ground.push(id == 2);
+    }
+    assert!(q_pos.len() > 100);
+    // CPU inputs from the GPU's own x0 (checked separately above).
+    let loaded = weights::load(&w, Some((effect, variant))).unwrap();
+    let config = loaded.net.config.clone();
+    let colours = effect.channels();
+    let fin = effect.point_inputs();
+    let x0_bytes = read_buffer(ctx, &learned.light().x0);
+    let x0_gpu: &[f32] = bytemuck::cast_slice(&x0_bytes);
+    // GPU rows are point-major; the CPU network is channel-major.
+    let mut x0 = Vec::new();
+    for k in 0..colours {
+        for i in 0..l0.len() {
+            let o = (i * colours + k) * fin;
+            x0.extend_from_slice(&x0_gpu[o..o + fin]);
+        }
+    }
+    let medium = scene.material.medium;
+    let mut q = Vec::new();
+    for k in 0..colours {
+        for (n, &ground) in q_nrm.iter().zip(&q_ground) {
+            q.extend_from_slice(&n.to_array());
+            if effect == Effect::Sss {
+                match (ground, medium) {
+                    (false, Some(m)) => q.extend([
+                        (1.0 + m.sigma_a[k]).ln(),
+                        (1.0 + m.sigma_s[k]).ln(),
+                        m.ior - 1.0,
+                    ]),
+                    _ => q.extend([0.0, 0.0, -1.0]),
+                }
+            }
+        }
+    }
+    let pos: Vec<Vec3> = l0
+        .iter()
+        .map(|p| Vec3::from_slice(&p.position[..3]))
+        .collect();
+    let nrm: Vec<Vec3> = l0
+        .iter()
+        .map(|p| Vec3::from_slice(&p.normal[..3]))
+        .collect();
+    let ids = deeplight::render::point_levels::ids_of(
+        &read_buffer(ctx, &learned.hierarchy().levels().sets[1].ids),
+        l0.len(),
+    );
+    let geometry = NetGeometry::build(
+        &config,
+        &pos,
+        &nrm,
+        &ids,
+        r0,
+        &q_pos,
+        &q_nrm,
+        candle_core::DType::F32,
+    )
+    .unwrap();
+    let dev = candle_core::Device::Cpu;
+    let x0 = candle_core::Tensor::from_vec(x0, (colours * l0.len(), fin), &dev).unwrap();
+    let qt = candle_core::Tensor::from_vec(q, (colours * q_pos.len(), effect.query_inputs()), &dev)
+        .unwrap();
+    let out: Vec<f32> = loaded
+        .net
+        .forward(&x0, &qt, &geometry, false)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1()
+        .unwrap();
+    let scale_bytes = read_buffer(ctx, &learned.light().light_scale);
+    let scale = f32::from_le_bytes(scale_bytes[..4].try_into().unwrap());
+    let n = q_pos.len();
+    let mut max_err = 0f32;
+    let (mut lo, mut hi) = (f32::MAX, f32::MIN);
+    for (j, &px) in q_pixel.iter().enumerate() {
+        for k in 0..3 {
+            let cpu = out[(k % colours) * n + j] * scale;
+            let gpu = f.effect[px * 4 + k];
+            assert!(gpu.is_finite());
+            max_err = max_err.max((gpu - cpu).abs());
+            lo = lo.min(cpu);
+            hi = hi.max(cpu);
+        }
+        assert_eq!(f.effect[px * 4 + 3], 1.0);
+    }
+    let range = (hi - lo).max(1e-6);
+    assert!(
+        max_err <= 1e-3 * range.max(scale),
+        "{label}: {} {}: max abs error {max_err} over range {range}",
+        effect.name(),
+        variant.name()
+    );
 }
 
 /// r0 is the speed/accuracy knob: a smaller radius gives more L0 points,
