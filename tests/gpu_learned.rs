@@ -428,7 +428,7 @@ fn assert_matches_cpu_network(
     }
     assert!(q_pos.len() > 100);
     // CPU inputs from the GPU's own x0 (checked separately above).
-    let loaded = weights::load(&w, Some((effect, variant))).unwrap();
+    let loaded = weights::load(w, Some((effect, variant))).unwrap();
     let config = loaded.net.config.clone();
     let colours = effect.channels();
     let fin = effect.point_inputs();
