@@ -121,6 +121,20 @@ fn l0_points(ctx: &Arc<Context>, r: &Renderer) -> Vec<CloudPoint> {
     pts[..counts[1] as usize].to_vec()
 }
 
+/// The medium columns of an SSS input row for colour `k` (as
+/// src/net/features.rs): ln(1 + sigma_a), ln(1 + sigma_s), ior - 1; the
+/// ground has no medium: 0, 0, -1.
+fn medium_columns(ground: bool, medium: Option<deeplight::scene::Medium>, k: usize) -> [f32; 3] {
+    match (ground, medium) {
+        (false, Some(m)) => [
+            (1.0 + m.sigma_a[k]).ln(),
+            (1.0 + m.sigma_s[k]).ln(),
+            m.ior - 1.0,
+        ],
+        _ => [0.0, 0.0, -1.0],
+    }
+}
+
 /// Direct light at the L0 points (shadow maps) agrees with the path
 /// tracer's exact E_direct except near shadow edges; the light scale and
 /// the input rows are exactly those of src/net/features.rs.
@@ -193,14 +207,7 @@ fn light_at_points_matches_the_path_tracer_and_the_cpu_inputs() {
                 want.push(direct[i][k] / scale);
                 want.push(albedo[k]);
                 if effect == Effect::Sss {
-                    match (ground, medium) {
-                        (false, Some(m)) => want.extend([
-                            (1.0 + m.sigma_a[k]).ln(),
-                            (1.0 + m.sigma_s[k]).ln(),
-                            m.ior - 1.0,
-                        ]),
-                        _ => want.extend([0.0, 0.0, -1.0]),
-                    }
+                    want.extend(medium_columns(ground, medium, k));
                 }
                 let row = &x0[(i * 3 + k) * fin..(i * 3 + k + 1) * fin];
                 for (g, w) in row.iter().zip(&want) {
@@ -448,14 +455,7 @@ fn assert_matches_cpu_network(
         for (n, &ground) in q_nrm.iter().zip(&q_ground) {
             q.extend_from_slice(&n.to_array());
             if effect == Effect::Sss {
-                match (ground, medium) {
-                    (false, Some(m)) => q.extend([
-                        (1.0 + m.sigma_a[k]).ln(),
-                        (1.0 + m.sigma_s[k]).ln(),
-                        m.ior - 1.0,
-                    ]),
-                    _ => q.extend([0.0, 0.0, -1.0]),
-                }
+                q.extend(medium_columns(ground, medium, k));
             }
         }
     }
