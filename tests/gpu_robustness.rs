@@ -766,7 +766,8 @@ fn gi_scales_with_the_light_and_vanishes_without_it() {
 /// A size or point count the device cannot hold: the allocation that would
 /// pass the memory budget fails with a message naming it and the budget,
 /// before the driver is asked; what was allocated on the way is freed, and
-/// the same context goes on rendering what fits.
+/// the same context goes on rendering what fits. A renderer resized past
+/// the budget keeps its size (`resize_or_keep`, the viewer's window resize).
 #[test]
 fn over_the_memory_budget_is_an_error_and_the_context_stays_usable() {
     let _g = serial();
@@ -807,6 +808,33 @@ fn over_the_memory_budget_is_an_error_and_the_context_stays_usable() {
     let f = render_with(&ctx, &mut r, &scene, &o).unwrap();
     assert!(ctx.allocated_bytes() <= budget);
     assert!(f.hdr.iter().all(|v| v.is_finite()));
+    // A window resized past the budget (the viewer's path): the renderer
+    // keeps its size and renders on; a size that fits is taken.
+    // The sizes fail at different allocations (the g-buffer, the composite,
+    // the learned passes' per-pixel targets), after some were replaced.
+    let held = ctx.allocated_bytes();
+    let mut failed_at = std::collections::BTreeSet::new();
+    for size in (640..=2048).rev().step_by(32) {
+        let Some(err) = r.resize_or_keep(size, size).unwrap() else {
+            // The largest that fits: the renderer took it.
+            assert_eq!((r.extent().width, r.extent().height), (size, size));
+            break;
+        };
+        let text = err.to_string();
+        assert!(text.contains("not enough GPU memory"), "{text}");
+        failed_at.insert(text.split('\'').nth(1).unwrap().to_string());
+        assert_eq!((r.extent().width, r.extent().height), (32, 32));
+        assert_eq!(ctx.allocated_bytes(), held, "{size}: {text}");
+        let again = render_with(&ctx, &mut r, &scene, &o).unwrap();
+        assert_eq!(
+            again.hdr, f.hdr,
+            "{size}: the kept renderer renders the same frame"
+        );
+    }
+    eprintln!("failed at {failed_at:?}");
+    assert!(failed_at.len() >= 2, "{failed_at:?}");
+    assert!(r.resize_or_keep(48, 40).unwrap().is_none());
+    assert_eq!((r.extent().width, r.extent().height), (48, 40));
     drop(r);
     assert_eq!(ctx.allocated_bytes(), before);
     drop(ctx);

@@ -189,6 +189,8 @@ struct ViewerState {
     last_settings: RenderSettings,
     /// Why the last switch of the learned effect failed (shown in the panel).
     learned_error: Option<String>,
+    /// Why the renderer stayed smaller than the window (memory budget).
+    size_error: Option<String>,
     records: Vec<super::timings::FrameRecord>,
     needs_resize: bool,
     /// Draw calls so far (drawn or not), for the stress mode.
@@ -423,6 +425,7 @@ impl ViewerState {
             level_counts: None,
             last_settings: options.settings,
             learned_error: None,
+            size_error: None,
             records: Vec::new(),
             needs_resize: false,
             stress_step: 0,
@@ -544,7 +547,21 @@ impl ViewerState {
                 return Ok(false);
             }
             let e = self.swapchain.extent;
-            self.renderer.resize(e.width, e.height)?;
+            // Over the GPU memory budget: keep the last size that fitted,
+            // scaled to the window by the blit, and say so in the panel.
+            self.size_error = self
+                .renderer
+                .resize_or_keep(e.width, e.height)
+                .context("resizing the renderer")?
+                .map(|err| {
+                    let kept = self.renderer.extent();
+                    let text = format!(
+                        "{}x{}: {err}; rendering at {}x{}, scaled",
+                        e.width, e.height, kept.width, kept.height
+                    );
+                    eprintln!("warning: {text}");
+                    text
+                });
             self.needs_resize = false;
         }
 
@@ -579,6 +596,7 @@ impl ViewerState {
             history: &self.history,
             level_counts: self.level_counts,
             learned_error: self.learned_error.as_deref(),
+            size_error: self.size_error.as_deref(),
         };
         let mut orbit = self.orbit;
         let home = Orbit::from_camera(&scene.camera);
@@ -885,6 +903,7 @@ struct PanelState<'a> {
     history: &'a std::collections::VecDeque<(f32, f32)>,
     level_counts: Option<([u32; 5], bool)>,
     learned_error: Option<&'a str>,
+    size_error: Option<&'a str>,
 }
 
 fn panel(
@@ -905,6 +924,9 @@ fn panel(
                 "{} - {}x{}",
                 s.device, s.extent.width, s.extent.height
             ));
+            if let Some(err) = s.size_error {
+                ui.colored_label(egui::Color32::YELLOW, err);
+            }
             ui.label(format!(
                 "frame {:.1} ms ({:.0} fps), {} triangles",
                 s.frame_ms,

@@ -265,6 +265,23 @@ impl Renderer {
         Ok(())
     }
 
+    /// [`Self::resize`], but a size over the GPU memory budget keeps the
+    /// renderer at its current size (the caller scales the image to its
+    /// target) and returns the budget error as `Ok(Some(error))`. Other
+    /// errors, or one restoring the current size, are returned as errors.
+    pub fn resize_or_keep(&mut self, width: u32, height: u32) -> GpuResult<Option<GpuError>> {
+        let current = self.extent();
+        match self.resize(width, height) {
+            Ok(()) => Ok(None),
+            Err(e @ GpuError::OutOfMemory { .. }) => {
+                // resize may have replaced some targets before it failed.
+                self.resize(current.width, current.height)?;
+                Ok(Some(e))
+            }
+            Err(e) => Err(e),
+        }
+    }
+
     /// Switches the learned effect, method, sample count or r0. A change of
     /// anything but r0 rebuilds the learned passes: the caller makes sure the
     /// GPU no longer uses them (the previous frame has retired).
