@@ -269,12 +269,22 @@ impl Renderer {
     /// renderer at its current size (the caller scales the image to its
     /// target) and returns the budget error as `Ok(Some(error))`. Other
     /// errors, or one restoring the current size, are returned as errors.
+    ///
+    /// It goes through a tiny size, so that the old targets are freed
+    /// before the new ones are made: the peak is the larger of the two sizes'
+    /// targets, not their sum, and the current size, which fitted, fits again.
     pub fn resize_or_keep(&mut self, width: u32, height: u32) -> GpuResult<Option<GpuError>> {
+        const STEP: u32 = 16;
         let current = self.extent();
+        if (width, height) == (current.width, current.height) {
+            return Ok(None);
+        }
+        self.resize(STEP, STEP)?;
         match self.resize(width, height) {
             Ok(()) => Ok(None),
             Err(e @ GpuError::OutOfMemory { .. }) => {
-                // resize may have replaced some targets before it failed.
+                // The failed resize may have replaced some targets already.
+                self.resize(STEP, STEP)?;
                 self.resize(current.width, current.height)?;
                 Ok(Some(e))
             }
