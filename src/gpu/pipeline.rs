@@ -257,23 +257,19 @@ impl ComputePipeline {
         constants: &T,
         groups: [u32; 3],
     ) {
-        let d = &self.ctx.device;
+        bind_compute(
+            &self.ctx.device,
+            cmd,
+            self.pipeline,
+            self.layout,
+            set,
+            constants,
+        );
         unsafe {
-            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, self.pipeline);
-            d.cmd_bind_descriptor_sets(
-                cmd,
-                vk::PipelineBindPoint::COMPUTE,
-                self.layout,
-                0,
-                &[set],
-                &[],
-            );
-            let bytes: &[u8] = bytemuck::bytes_of(constants);
-            if !bytes.is_empty() {
-                d.cmd_push_constants(cmd, self.layout, vk::ShaderStageFlags::COMPUTE, 0, bytes);
-            }
-            d.cmd_dispatch(cmd, groups[0], groups[1], groups[2]);
-        }
+            self.ctx
+                .device
+                .cmd_dispatch(cmd, groups[0], groups[1], groups[2])
+        };
     }
 
     /// Like [`ComputePipeline::dispatch`], with the group counts read on the
@@ -287,22 +283,51 @@ impl ComputePipeline {
         args: &super::Buffer,
         offset: u64,
     ) {
-        let d = &self.ctx.device;
+        bind_compute(
+            &self.ctx.device,
+            cmd,
+            self.pipeline,
+            self.layout,
+            set,
+            constants,
+        );
         unsafe {
-            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, self.pipeline);
-            d.cmd_bind_descriptor_sets(
-                cmd,
-                vk::PipelineBindPoint::COMPUTE,
-                self.layout,
-                0,
-                &[set],
-                &[],
-            );
-            let bytes: &[u8] = bytemuck::bytes_of(constants);
-            if !bytes.is_empty() {
-                d.cmd_push_constants(cmd, self.layout, vk::ShaderStageFlags::COMPUTE, 0, bytes);
-            }
-            d.cmd_dispatch_indirect(cmd, args.buffer, offset);
+            self.ctx
+                .device
+                .cmd_dispatch_indirect(cmd, args.buffer, offset)
+        };
+    }
+}
+
+/// The bindings of a compute set with `buffers` storage buffers (bindings
+/// 0..buffers) followed by `images` storage images.
+pub fn compute_bindings(
+    buffers: u32,
+    images: u32,
+) -> Vec<(u32, vk::DescriptorType, vk::ShaderStageFlags)> {
+    let compute = vk::ShaderStageFlags::COMPUTE;
+    (0..buffers)
+        .map(|i| (i, vk::DescriptorType::STORAGE_BUFFER, compute))
+        .chain((buffers..buffers + images).map(|i| (i, vk::DescriptorType::STORAGE_IMAGE, compute)))
+        .collect()
+}
+
+/// Binds a compute `pipeline` and its descriptor `set`, and pushes
+/// `constants` (nothing for a zero-sized type): what every dispatch does first.
+pub fn bind_compute<T: bytemuck::Pod>(
+    d: &ash::Device,
+    cmd: vk::CommandBuffer,
+    pipeline: vk::Pipeline,
+    layout: vk::PipelineLayout,
+    set: vk::DescriptorSet,
+    constants: &T,
+) {
+    unsafe {
+        d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipeline);
+        d.cmd_bind_descriptor_sets(cmd, vk::PipelineBindPoint::COMPUTE, layout, 0, &[set], &[]);
+        let bytes: &[u8] = bytemuck::bytes_of(constants);
+        if !bytes.is_empty() {
+            d.cmd_push_constants(cmd, layout, vk::ShaderStageFlags::COMPUTE, 0, bytes);
         }
     }
 }

@@ -25,8 +25,8 @@ use self::pipeline::NetPipeline;
 use self::weights::GpuWeights;
 use super::point_levels::{GridParams, PointLevels, POINT_SETS};
 use crate::gpu::{
-    memory_barrier, Buffer, Context, DescriptorSets, DescriptorWriter, GpuError, GpuResult,
-    GpuTimer,
+    compute_bindings, memory_barrier, Buffer, Context, DescriptorSets, DescriptorWriter, GpuError,
+    GpuResult, GpuTimer,
 };
 use crate::net::pairs::kernel_width;
 use crate::net::weights::LoadedWeights;
@@ -235,7 +235,6 @@ pub struct NetworkPass {
 const FULL_GROUP: u32 = 4;
 
 const STORAGE: vk::DescriptorType = vk::DescriptorType::STORAGE_BUFFER;
-const COMPUTE: vk::ShaderStageFlags = vk::ShaderStageFlags::COMPUTE;
 
 impl NetworkPass {
     /// Builds the passes for `weights` over `levels`. `x0`: float[capacity *
@@ -333,12 +332,7 @@ impl NetworkPass {
         )?;
 
         // Density: one descriptor set per level.
-        let density_pool = DescriptorSets::new(
-            ctx,
-            "network density",
-            &(0..5).map(|i| (i, STORAGE, COMPUTE)).collect::<Vec<_>>(),
-            4,
-        )?;
+        let density_pool = DescriptorSets::new(ctx, "network density", &compute_bindings(5, 0), 4)?;
         let mut density_sets = [vk::DescriptorSet::null(); 4];
         for (l, set) in density_sets.iter_mut().enumerate() {
             *set = density_pool.allocate()?;
@@ -364,13 +358,13 @@ impl NetworkPass {
         let conv_pool = DescriptorSets::new(
             ctx,
             "network f3D conv",
-            &(0..10).map(|i| (i, STORAGE, COMPUTE)).collect::<Vec<_>>(),
+            &compute_bindings(10, 0),
             n_convs.max(1) as u32,
         )?;
         let dense_pool = DescriptorSets::new(
             ctx,
             "network f3D dense",
-            &(0..4).map(|i| (i, STORAGE, COMPUTE)).collect::<Vec<_>>(),
+            &compute_bindings(4, 0),
             (steps.len() - n_convs).max(1) as u32,
         )?;
         let buffer_of = |f: Features| -> &Buffer {
@@ -515,12 +509,8 @@ impl NetworkPass {
         }
 
         // Per-L0-point heads.
-        let point_pool = DescriptorSets::new(
-            ctx,
-            "network point head",
-            &(0..5).map(|i| (i, STORAGE, COMPUTE)).collect::<Vec<_>>(),
-            1,
-        )?;
+        let point_pool =
+            DescriptorSets::new(ctx, "network point head", &compute_bindings(5, 0), 1)?;
         let point = match variant {
             Variant::Ours => None,
             Variant::TwoDOnly | Variant::ThreeDOnly => {
@@ -588,24 +578,9 @@ impl NetworkPass {
         };
 
         // The per-pixel pass.
-        let image = vk::DescriptorType::STORAGE_IMAGE;
         let l0 = &levels.sets[set_of(0)];
         let (pixel_pool, pixel_pipeline, pixel_set) = if variant == Variant::ThreeDOnly {
-            let pool = DescriptorSets::new(
-                ctx,
-                "network f2D splat",
-                &[
-                    (0, STORAGE, COMPUTE),
-                    (1, STORAGE, COMPUTE),
-                    (2, STORAGE, COMPUTE),
-                    (3, STORAGE, COMPUTE),
-                    (4, STORAGE, COMPUTE),
-                    (5, image, COMPUTE),
-                    (6, image, COMPUTE),
-                    (7, image, COMPUTE),
-                ],
-                1,
-            )?;
+            let pool = DescriptorSets::new(ctx, "network f2D splat", &compute_bindings(5, 3), 1)?;
             let set = pool.allocate()?;
             DescriptorWriter::default()
                 .buffer(0, STORAGE, &l0.points)
@@ -629,23 +604,7 @@ impl NetworkPass {
             )?;
             (pool, pipeline, set)
         } else {
-            let pool = DescriptorSets::new(
-                ctx,
-                "network f2D gather",
-                &[
-                    (0, STORAGE, COMPUTE),
-                    (1, STORAGE, COMPUTE),
-                    (2, STORAGE, COMPUTE),
-                    (3, STORAGE, COMPUTE),
-                    (4, STORAGE, COMPUTE),
-                    (5, STORAGE, COMPUTE),
-                    (6, STORAGE, COMPUTE),
-                    (7, image, COMPUTE),
-                    (8, image, COMPUTE),
-                    (9, image, COMPUTE),
-                ],
-                1,
-            )?;
+            let pool = DescriptorSets::new(ctx, "network f2D gather", &compute_bindings(7, 3), 1)?;
             let set = pool.allocate()?;
             DescriptorWriter::default()
                 .buffer(0, STORAGE, &l0.points)

@@ -3,7 +3,7 @@
 //! weight offsets, so the channel loops unroll and the accumulators stay in
 //! registers), and its direct and indirect dispatch.
 
-use crate::gpu::{pipeline_layout, shader_module, Context, GpuResult, VkContext};
+use crate::gpu::{bind_compute, pipeline_layout, shader_module, Context, GpuResult, VkContext};
 use ash::vk;
 use std::sync::Arc;
 
@@ -84,22 +84,14 @@ impl NetPipeline {
         set: vk::DescriptorSet,
         constants: &T,
     ) {
-        let d = &self.ctx.device;
-        unsafe {
-            d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, self.pipeline);
-            d.cmd_bind_descriptor_sets(
-                cmd,
-                vk::PipelineBindPoint::COMPUTE,
-                self.layout,
-                0,
-                &[set],
-                &[],
-            );
-            let bytes: &[u8] = bytemuck::bytes_of(constants);
-            if !bytes.is_empty() {
-                d.cmd_push_constants(cmd, self.layout, vk::ShaderStageFlags::COMPUTE, 0, bytes);
-            }
-        }
+        bind_compute(
+            &self.ctx.device,
+            cmd,
+            self.pipeline,
+            self.layout,
+            set,
+            constants,
+        );
     }
 
     pub fn dispatch<T: bytemuck::Pod>(
