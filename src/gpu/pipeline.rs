@@ -249,13 +249,11 @@ impl ComputePipeline {
         })
     }
 
-    /// Binds the pipeline and `set`, pushes `constants`, dispatches `groups`.
-    pub fn dispatch<T: bytemuck::Pod>(
+    fn bind<T: bytemuck::Pod>(
         &self,
         cmd: vk::CommandBuffer,
         set: vk::DescriptorSet,
         constants: &T,
-        groups: [u32; 3],
     ) {
         bind_compute(
             &self.ctx.device,
@@ -265,6 +263,17 @@ impl ComputePipeline {
             set,
             constants,
         );
+    }
+
+    /// Binds the pipeline and `set`, pushes `constants`, dispatches `groups`.
+    pub fn dispatch<T: bytemuck::Pod>(
+        &self,
+        cmd: vk::CommandBuffer,
+        set: vk::DescriptorSet,
+        constants: &T,
+        groups: [u32; 3],
+    ) {
+        self.bind(cmd, set, constants);
         unsafe {
             self.ctx
                 .device
@@ -283,14 +292,7 @@ impl ComputePipeline {
         args: &super::Buffer,
         offset: u64,
     ) {
-        bind_compute(
-            &self.ctx.device,
-            cmd,
-            self.pipeline,
-            self.layout,
-            set,
-            constants,
-        );
+        self.bind(cmd, set, constants);
         unsafe {
             self.ctx
                 .device
