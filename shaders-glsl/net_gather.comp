@@ -39,6 +39,17 @@ layout(constant_id = 15) const uint DW = 0;   // [C + FQ, HID]
 layout(constant_id = 16) const uint DB = 0;
 layout(constant_id = 17) const uint OW = 0;   // [HID, 1]
 layout(constant_id = 18) const uint OB = 0;
+// NetConfig::gather_window: the kernel times (1 - |off|²)², so a point's
+// term fades to 0 at the radius (f2D continuous in the pixel's position).
+layout(constant_id = 19) const bool WINDOW = false;
+// NetConfig::output_activation: 0 linear, 1 sigmoid (AO), 2 softplus (GI, SSS).
+layout(constant_id = 20) const uint OUTPUT = 0;
+
+float net_output(float y) {
+    if (OUTPUT == 1u) return 1.0 / (1.0 + exp(-y));
+    if (OUTPUT == 2u) return max(y, 0.0) + log(1.0 + exp(-abs(y)));
+    return y;
+}
 
 const uint N_MLP = NB * B;
 
@@ -75,6 +86,10 @@ float acc[C * COL];
 void add_pair(uint j, vec3 x) {
     vec3 off = (l0_points[j].position.xyz - x) / pc.radius;
     float w = 1.0 / max(density[pc.density_offset + j] * pc.area, 1e-12);
+    if (WINDOW) {
+        float t = max(1.0 - dot(off, off), 0.0);
+        w *= t * t;
+    }
     uint row = j * COL;
     [[unroll]] for (uint b = 0u; b < NB; ++b) {
         float g[B];
@@ -152,7 +167,7 @@ void main() {
         float s = 0.0;
         [[unroll]] for (uint o = 0u; o < HID; ++o)
             s += net_lrelu(h[o * COL + k] + wt[DB + o]) * wt[OW + o];
-        rgb[k] = (s + wt[OB]) * light_scale;
+        rgb[k] = net_output(s + wt[OB]) * light_scale;
     }
     if (COL == 1u) rgb = vec3(rgb.x);
     imageStore(result, p, vec4(rgb, 1.0));

@@ -18,6 +18,15 @@ layout(constant_id = 6) const uint DW = 0;     // [NA + NX, D_OUT]
 layout(constant_id = 7) const uint DB = 0;
 layout(constant_id = 8) const uint LW = 0;     // [D_OUT, 1]
 layout(constant_id = 9) const uint LB = 0;
+// The 3D-only head's output activation (NetConfig::output_activation: 0
+// linear, 1 sigmoid, 2 softplus), as net_gather.comp.
+layout(constant_id = 10) const uint OUTPUT = 0;
+
+float net_output(float y) {
+    if (OUTPUT == 1u) return 1.0 / (1.0 + exp(-y));
+    if (OUTPUT == 2u) return max(y, 0.0) + log(1.0 + exp(-abs(y)));
+    return y;
+}
 
 layout(set = 0, binding = 0, std430) readonly buffer Counts { SetCounts counts; };
 layout(set = 0, binding = 1, std430) readonly buffer A { float a_in[]; };  // NA floats per row
@@ -55,7 +64,7 @@ void main() {
             float s = 0.0;
             [[unroll]] for (uint o = 0u; o < D_OUT; ++o)
                 s += net_lrelu(d[o] + wt[DB + o]) * wt[LW + o];
-            out_rows[row * OUT_STRIDE] = s + wt[LB];
+            out_rows[row * OUT_STRIDE] = net_output(s + wt[LB]);
         } else {
             [[unroll]] for (uint o = 0u; o < D_OUT; ++o)
                 out_rows[row * OUT_STRIDE + o] = net_lrelu(d[o] + wt[DB + o]);

@@ -4,8 +4,9 @@
 // f2D of the 3D-only ablation (src/net/model.rs, splat_pairs): the per-L0-point
 // predictions splatted to each pixel with the normal-aware weights
 //   w_j = max(0, n_q . n_j)² (1 - |y_j - x| / r)²   (|y_j - x| < r),
-// normalised per pixel, times the light scale; a pixel with no usable
-// neighbour gets EMPTY_VALUE (Effect::empty_splat_value: AO 1, else 0);
+// averaged with EMPTY_VALUE (Effect::empty_splat_value: AO 1, else 0) at
+// weight FALLBACK_WEIGHT (SPLAT_FALLBACK_WEIGHT: continuous where the last
+// point leaves the radius), the points' values times the light scale;
 // SSS is 0 on the ground (no medium there), which is not searched.
 // Images as in net_gather.comp. One thread per pixel.
 #include "points.glsl"
@@ -18,6 +19,7 @@ layout(constant_id = 0) const uint COL = 1;
 layout(constant_id = 1) const float EMPTY_VALUE = 0.0;
 // SSS: 0 on the ground, which has no medium (Network::forward's mask).
 layout(constant_id = 2) const bool ZERO_WITHOUT_MEDIUM = false;
+layout(constant_id = 3) const float FALLBACK_WEIGHT = 1e-3;
 
 layout(set = 0, binding = 0, std430) readonly buffer L0Points { CloudPoint l0_points[]; };
 layout(set = 0, binding = 1, std430) readonly buffer L0Starts { uint l0_starts[]; };
@@ -61,7 +63,7 @@ void main() {
             [[unroll]] for (uint k = 0u; k < COL; ++k) sum[k] += w * values[j * COL + k];
         }
     })
-    vec3 rgb = total > 0.0 ? sum / total * light_scale : vec3(EMPTY_VALUE);
+    vec3 rgb = (sum * light_scale + FALLBACK_WEIGHT * EMPTY_VALUE) / (total + FALLBACK_WEIGHT);
     if (COL == 1u) rgb = vec3(rgb.x);
     imageStore(result, p, vec4(rgb, 1.0));
 }

@@ -70,6 +70,25 @@ enum BenchCommand {
     Frame(BenchFrameArgs),
     /// CPU path tracer: incoherent AO and GI rays per second, variance per spp.
     Trace(BenchTraceArgs),
+    /// Training steps per second on a baked dataset, and where a step's time goes.
+    Train(deeplight::app::train_bench::BenchTrainArgs),
+    /// GI on the object and next to it against the ground's size (path tracer).
+    GroundReach(BenchReachArgs),
+}
+
+#[derive(Args)]
+struct BenchReachArgs {
+    #[command(flatten)]
+    scene: SceneArg,
+    /// Ground square sides to compare (comma-separated).
+    #[arg(long, default_value = "1,1.5,2,3,4,6,8,16", value_delimiter = ',')]
+    sizes: Vec<f32>,
+    /// Points on the object (and half as many on the ground next to it).
+    #[arg(long, default_value_t = 2000)]
+    points: usize,
+    /// GI paths per point.
+    #[arg(long, default_value_t = 256)]
+    spp: u32,
 }
 
 #[derive(Args)]
@@ -428,6 +447,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Scene(SceneCommand::Export(a))) => export(a),
         Some(Command::Bench(BenchCommand::Frame(a))) => bench_frame(a),
         Some(Command::Bench(BenchCommand::Trace(a))) => bench_trace(a),
+        Some(Command::Bench(BenchCommand::GroundReach(a))) => bench_ground_reach(a),
+        Some(Command::Bench(BenchCommand::Train(a))) => {
+            deeplight::app::train_bench::run_bench_train(a)
+        }
         Some(Command::Reference(a)) => reference(a),
         Some(Command::Bake(a)) => deeplight::app::learn::run_bake(a),
         Some(Command::Dataset(DatasetCommand::Stats(a))) => {
@@ -650,6 +673,30 @@ fn reference(args: ReferenceArgs) -> anyhow::Result<()> {
         start.elapsed().as_secs_f64(),
         trace.stats()
     );
+    Ok(())
+}
+
+fn bench_ground_reach(a: BenchReachArgs) -> anyhow::Result<()> {
+    if a.points == 0 || a.spp == 0 {
+        bail!("--points and --spp must be at least 1");
+    }
+    let scene = a.scene.load()?;
+    let rows = deeplight::bake::reach::ground_reach(&scene, &a.sizes, a.points, a.spp, 1)?;
+    let last = rows
+        .last()
+        .copied()
+        .context("--sizes: give at least one size")?;
+    println!("ground side | E_indirect on the object | vs the largest | on the ground next to it | vs the largest");
+    for r in &rows {
+        println!(
+            "{:>11} | {:>24.4} | {:>13.1}% | {:>24.4} | {:>13.1}%",
+            r.size,
+            r.object,
+            100.0 * r.object / last.object.max(1e-12),
+            r.ground_near,
+            100.0 * r.ground_near / last.ground_near.max(1e-12)
+        );
+    }
     Ok(())
 }
 

@@ -24,7 +24,8 @@ fn options(effect: Effect, out: &Path, seed: u64) -> BakeOptions {
         split: [0.5, 0.5, 0.0],
         envmaps: vec![Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/envmaps/studio.exr")],
         point_light_probability: 0.5,
-        ground_size: 2.0,
+        ground_sizes: [2.0, 2.0],
+        ground_patch: 2.0,
         ao_radius: 0.1,
         max_meshes: 0,
     }

@@ -243,7 +243,7 @@ fn assert_matches_cpu(label: &str, gpu: &Built, samples: &[CloudPoint], r0: f32,
 /// The default scene's samples evaluated on the CPU at rest.
 fn default_scene_points(scene: &Scene, n: usize, seed: u64) -> Vec<CloudPoint> {
     let g = scene.geometry_at(0.0);
-    scene_samples(scene, n, seed)
+    scene_samples(scene, n, seed, deeplight::points::LEGACY_GROUND_PATCH)
         .iter()
         .map(|s| {
             let (p, normal) = if s.part == PART_OBJECT {

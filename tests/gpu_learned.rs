@@ -12,9 +12,11 @@ use common::*;
 use deeplight::app::headless::{new_renderer, render_with, HeadlessOptions};
 use deeplight::gpu::{one_shot, Buffer, Context};
 use deeplight::net::{weights, Effect, NetConfig, NetGeometry, Network, Params, Variant};
+use deeplight::points::{Level, PointHierarchy};
 use deeplight::reference::{SurfacePoint, TraceParams, TraceScene};
 use deeplight::render::learned::LearnedSettings;
 use deeplight::render::point_layouts::CloudPoint;
+use deeplight::render::point_levels::ids_of;
 use deeplight::render::{RenderSettings, Renderer};
 use deeplight::scene::Scene;
 use glam::Vec3;
@@ -119,6 +121,30 @@ fn l0_points(ctx: &Arc<Context>, r: &Renderer) -> Vec<CloudPoint> {
     let bytes = read_buffer(ctx, &learned.hierarchy().levels().sets[1].points);
     let pts: &[CloudPoint] = bytemuck::cast_slice(&bytes);
     pts[..counts[1] as usize].to_vec()
+}
+
+/// The levels L0..L3 the GPU selected, as indices into L0 (the CPU
+/// oracle's input: `NetGeometry::from_hierarchy`).
+fn gpu_selection(ctx: &Arc<Context>, r: &Renderer) -> PointHierarchy {
+    let learned = r.learned().unwrap();
+    let (counts, _) = learned.level_counts();
+    let sets = &learned.hierarchy().levels().sets;
+    let ids = |s: usize| ids_of(&read_buffer(ctx, &sets[s].ids), counts[s] as usize);
+    let l0 = ids(1);
+    let index: std::collections::HashMap<u32, u32> = l0
+        .iter()
+        .enumerate()
+        .map(|(k, &id)| (id, k as u32))
+        .collect();
+    let radii = [0.0, 0.05, 0.15, 0.5];
+    PointHierarchy {
+        levels: (1..5)
+            .map(|s| Level {
+                radius: radii[s - 1],
+                indices: ids(s).iter().map(|id| index[id]).collect(),
+            })
+            .collect(),
+    }
 }
 
 /// The medium columns of an SSS input row for colour `k` (as
@@ -467,15 +493,13 @@ fn assert_matches_cpu_network(
         .iter()
         .map(|p| Vec3::from_slice(&p.normal[..3]))
         .collect();
-    let ids = deeplight::render::point_levels::ids_of(
-        &read_buffer(ctx, &learned.hierarchy().levels().sets[1].ids),
-        l0.len(),
-    );
-    let geometry = NetGeometry::build(
+    // The GPU's selection (made on the rest pose, kept by sample id while
+    // the horse deforms): each level as indices into L0.
+    let geometry = NetGeometry::from_hierarchy(
         &config,
+        &gpu_selection(ctx, &f.renderer),
         &pos,
         &nrm,
-        &ids,
         r0,
         &q_pos,
         &q_nrm,
@@ -542,5 +566,127 @@ fn r0_changes_the_point_counts_and_both_ends_work() {
         assert!(c.windows(2).all(|l| l[0] >= l[1] && l[1] > 0), "{counts:?}");
     }
     assert_eq!(counts[0][0], 6000);
+    assert_no_validation_errors();
+}
+
+/// The sample ids and counts of L0..L3 of the renderer's last frame.
+fn selection_ids(ctx: &Arc<Context>, r: &Renderer) -> Vec<Vec<u32>> {
+    let learned = r.learned().unwrap();
+    let (counts, _) = learned.level_counts();
+    let sets = &learned.hierarchy().levels().sets;
+    (1..5)
+        .map(|s| ids_of(&read_buffer(ctx, &sets[s].ids), counts[s] as usize))
+        .collect()
+}
+
+fn options_at(
+    effect: Effect,
+    r0: f32,
+    time: f32,
+    weights: Option<PathBuf>,
+    size: u32,
+) -> HeadlessOptions {
+    HeadlessOptions {
+        width: size,
+        height: size,
+        time,
+        settings: RenderSettings {
+            learned: Some(LearnedSettings {
+                effect,
+                variant: Variant::Ours,
+                r0,
+                samples: 6000,
+            }),
+            ..Default::default()
+        },
+        camera: None,
+        weights,
+    }
+}
+
+/// The stable selection: L0..L3 are chosen once on the rest pose and keep
+/// their sample ids on every frame of the gallop at a fixed r0, while the
+/// points move with the horse; a new r0 selects anew.
+#[test]
+fn the_levels_keep_their_samples_while_the_animal_moves() {
+    let ctx = context();
+    let scene = scene("default.toml");
+    let o = options_at(Effect::Ao, 0.04, 0.0, None, 24);
+    let mut r = new_renderer(&ctx, &scene, &o).unwrap();
+    let mut first: Option<Vec<Vec<u32>>> = None;
+    let mut l0_positions = Vec::new();
+    for frame in 0..6 {
+        let o = options_at(Effect::Ao, 0.04, scene.time_of_frame(frame), None, 24);
+        let f = render_with(&ctx, &mut r, &scene, &o).unwrap();
+        assert!(f.effect.iter().all(|v| v.is_finite()));
+        let ids = selection_ids(&ctx, &r);
+        assert!(ids.iter().all(|l| !l.is_empty()));
+        match &first {
+            None => first = Some(ids),
+            Some(f0) => assert_eq!(&ids, f0, "frame {frame}: the selection changed"),
+        }
+        l0_positions.push(l0_points(&ctx, &r));
+    }
+    // The same samples, at this frame's positions: the object's L0 points move.
+    let moved = l0_positions[0]
+        .iter()
+        .zip(&l0_positions[3])
+        .filter(|(a, b)| a.position != b.position)
+        .count();
+    assert!(
+        moved > 50,
+        "only {moved} L0 points moved between frames 0 and 3"
+    );
+    // A new r0 (the slider) selects anew: other counts and members.
+    let o = options_at(Effect::Ao, 0.06, scene.time_of_frame(2), None, 24);
+    r.set_learned(&scene, o.settings.learned, None).unwrap();
+    render_with(&ctx, &mut r, &scene, &o).unwrap();
+    let other = selection_ids(&ctx, &r);
+    let f0 = first.unwrap();
+    assert!(
+        other[0].len() < f0[0].len(),
+        "{} vs {}",
+        other[0].len(),
+        f0[0].len()
+    );
+    // ... and going back to the first r0 gives the first selection again
+    // (it is made on the rest pose, whatever frame asks for it).
+    let o = options_at(Effect::Ao, 0.04, scene.time_of_frame(4), None, 24);
+    r.set_learned(&scene, o.settings.learned, None).unwrap();
+    render_with(&ctx, &mut r, &scene, &o).unwrap();
+    assert_eq!(selection_ids(&ctx, &r), f0);
+    assert_no_validation_errors();
+}
+
+/// Flicker without a reference: static camera and light, only the
+/// animation time advances by eps keyframes; the learned output's mean
+/// change must shrink with eps (no pops left when the motion is small).
+#[test]
+fn the_learned_output_changes_smoothly_with_time() {
+    let ctx = context();
+    let dir = TempDir::new("learned-eps-flicker");
+    let scene = scene("default.toml");
+    let w = random_weights(Effect::Ao, Variant::Ours, &dir);
+    let t0 = scene.time_of_frame(2);
+    let keyframe = scene.time_of_frame(1) - scene.time_of_frame(0);
+    let o = options_at(Effect::Ao, 0.04, t0, Some(w.clone()), 48);
+    let mut r = new_renderer(&ctx, &scene, &o).unwrap();
+    r.set_latent_reuse(false);
+    let base = render_with(&ctx, &mut r, &scene, &o).unwrap().effect;
+    let mut changes = Vec::new();
+    for eps in [0.5f32, 0.05, 0.005] {
+        let o = options_at(Effect::Ao, 0.04, t0 + eps * keyframe, Some(w.clone()), 48);
+        let e = render_with(&ctx, &mut r, &scene, &o).unwrap().effect;
+        let n = (e.len() / 4) as f64;
+        let mean: f64 = (0..e.len() / 4)
+            .map(|i| (e[i * 4] - base[i * 4]).abs() as f64)
+            .sum::<f64>()
+            / n;
+        changes.push(mean);
+    }
+    assert!(
+        changes.windows(2).all(|w| w[1] < w[0]) && changes[2] < 0.2 * changes[0],
+        "mean |change| at eps 0.5 / 0.05 / 0.005 keyframes: {changes:?}"
+    );
     assert_no_validation_errors();
 }

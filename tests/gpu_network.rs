@@ -1100,7 +1100,7 @@ fn network_timings() {
     let mut positions = Vec::new();
     let mut normals = Vec::new();
     let mut on_object = Vec::new();
-    for s in scene_samples(&scene, samples, 1) {
+    for s in scene_samples(&scene, samples, 1, deeplight::points::LEGACY_GROUND_PATCH) {
         let (p, n) = if s.part == PART_OBJECT {
             deeplight::points::SurfaceSample {
                 triangle: s.triangle,

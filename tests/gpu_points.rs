@@ -6,7 +6,8 @@ use ash::vk;
 use common::*;
 use deeplight::gpu::{one_shot, Buffer};
 use deeplight::points::SurfaceSample as CpuSample;
-use deeplight::render::point_cloud::{scene_samples, PointCloudPass, GROUND_PATCH};
+use deeplight::points::LEGACY_GROUND_PATCH;
+use deeplight::render::point_cloud::{scene_samples, PointCloudPass};
 use deeplight::render::point_layouts::{CloudPoint, PART_GROUND, PART_OBJECT};
 use deeplight::render::scene_geometry::SceneGeometry;
 use gpu_allocator::MemoryLocation;
@@ -17,7 +18,7 @@ use gpu_allocator::MemoryLocation;
 fn point_cloud_matches_cpu_evaluation() {
     let scene = scene("default.toml");
     let ctx = context();
-    let samples = scene_samples(&scene, 5000, 3);
+    let samples = scene_samples(&scene, 5000, 3, LEGACY_GROUND_PATCH);
     assert_eq!(samples.len(), 5000);
     let n_ground = samples.iter().filter(|s| s.part == PART_GROUND).count();
     assert!(
@@ -76,7 +77,10 @@ fn point_cloud_matches_cpu_evaluation() {
                 }
                 .evaluate(&g.object)
             } else {
-                assert!(s.u.abs() <= GROUND_PATCH * 0.5 && s.v.abs() <= GROUND_PATCH * 0.5);
+                assert!(
+                    s.u.abs() <= LEGACY_GROUND_PATCH * 0.5
+                        && s.v.abs() <= LEGACY_GROUND_PATCH * 0.5
+                );
                 (glam::Vec3::new(s.u, 0.0, s.v), glam::Vec3::Y)
             };
             worst_p = worst_p.max(

@@ -387,3 +387,163 @@ fn gather_weights_are_independent_of_r0() {
         "sums drift with r0: {sums:?}"
     );
 }
+
+/// The fused convolution (forward and every gradient) equals candle's
+/// composed ops, for depthwise and full kernels, shared colour channels and
+/// a rotated pair list.
+#[test]
+fn fused_conv_sum_matches_the_composed_ops() {
+    for (full, channels) in [(false, 1), (true, 1), (false, 3), (true, 3)] {
+        let dt = DType::F64;
+        let pts = plane_points(300, 7, 0.3);
+        let outs = plane_points(90, 8, 0.3);
+        let r = 0.05;
+        let density = normalised_density(&pts, r, 0.25 * r);
+        let list = PairList::build(&pts, &density, &outs, r);
+        let mut pairs = Pairs::new(&list, channels, dt, &Device::Cpu).unwrap();
+        if channels == 3 {
+            // The training augmentation's rotation about +Y (cos, sin).
+            pairs.rotation = [0.6, 0.8];
+        }
+        let mut p = Params::new(dt, 9);
+        let conv = if full {
+            McConv::full(&mut p, "c", 3, 5, 4).unwrap()
+        } else {
+            McConv::depthwise(&mut p, "c", 6, 4).unwrap()
+        };
+        let features =
+            Var::from_tensor(&random_tensor(channels * pts.len(), conv.c_in, 4, dt)).unwrap();
+        let weights = random_tensor(channels * outs.len(), conv.c_out, 5, dt);
+        let run = |composed: bool| {
+            let out = if composed {
+                conv.forward_composed(features.as_tensor(), &pairs)
+            } else {
+                conv.forward(features.as_tensor(), &pairs)
+            }
+            .unwrap();
+            let grads = (&out * &weights)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            let mut all: Vec<Vec<f64>> = vec![out.flatten_all().unwrap().to_vec1().unwrap()];
+            for (_, v) in p.named() {
+                all.push(
+                    grads
+                        .get(v.as_tensor())
+                        .unwrap()
+                        .flatten_all()
+                        .unwrap()
+                        .to_vec1()
+                        .unwrap(),
+                );
+            }
+            all.push(
+                grads
+                    .get(features.as_tensor())
+                    .unwrap()
+                    .flatten_all()
+                    .unwrap()
+                    .to_vec1()
+                    .unwrap(),
+            );
+            all
+        };
+        let (fused, composed) = (run(false), run(true));
+        for (k, (a, b)) in fused.iter().zip(&composed).enumerate() {
+            assert_eq!(a.len(), b.len());
+            let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs())).max(1e-9);
+            let worst = a
+                .iter()
+                .zip(b)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            assert!(
+                worst <= 1e-12 * scale.max(1.0),
+                "full {full} channels {channels}: tensor {k} differs by {worst} (scale {scale})"
+            );
+        }
+    }
+}
+
+/// The largest |output change| / step over queries moving along a line in
+/// steps of `step`, for a random network of `variant` (AO) with or without
+/// the gather window.
+fn max_slope(variant: Variant, window: bool, step: f32) -> f32 {
+    let mut r = Pcg32::new(5, 5);
+    let mut pos = Vec::new();
+    let mut nrm = Vec::new();
+    for _ in 0..6000 {
+        pos.push(Vec3::new(r.next_f32() - 0.5, 0.0, r.next_f32() - 0.5) * 0.6);
+        nrm.push(Vec3::Y);
+    }
+    let ids: Vec<u32> = (0..pos.len() as u32).collect();
+    // From inside the patch to beyond its edge (x = 0.3 + the radius):
+    // every L0 point near the line enters or leaves the radius on the way.
+    let n = (0.3 / step) as usize;
+    let queries: Vec<Vec3> = (0..n)
+        .map(|i| Vec3::new(0.1 + step * i as f32, 0.0, 0.013))
+        .collect();
+    let qn = vec![Vec3::Y; n];
+    let mut config = NetConfig::new(Effect::Ao, variant);
+    config.gather_window = window;
+    let mut p = Params::new(DType::F64, 4);
+    let net = Network::new(config.clone(), &mut p).unwrap();
+    // Positive biases everywhere: no block dead at init.
+    for (i, (_, var)) in p.named().enumerate() {
+        let shape = var.as_tensor().shape().clone();
+        let t = random_tensor(shape.elem_count(), 1, 300 + i as u64, DType::F64)
+            .reshape(shape)
+            .unwrap();
+        var.set(&t).unwrap();
+    }
+    let g = NetGeometry::build(&config, &pos, &nrm, &ids, 0.03, &queries, &qn, DType::F64).unwrap();
+    let x0 = random_tensor(g.level_sizes[0], 3, 1, DType::F64);
+    let q = Tensor::from_vec(
+        qn.iter()
+            .flat_map(|v| [v.x as f64, v.y as f64, v.z as f64])
+            .collect::<Vec<f64>>(),
+        (n, 3),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let v: Vec<f64> = net
+        .forward(&x0, &q, &g, false)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1()
+        .unwrap();
+    v.windows(2)
+        .map(|w| ((w[1] - w[0]).abs() / step as f64) as f32)
+        .fold(0.0, f32::max)
+}
+
+/// f2D with the window is a continuous function of the query's position:
+/// the steepest slope along a line stays put when the step shrinks 10x (it
+/// is a Lipschitz bound, not a jump over the step). Without the window a
+/// point crossing the radius is a jump, so the slope grows with 1 / step;
+/// the 3D-only splat (its fallback blended in) is continuous too.
+#[test]
+fn the_gather_is_continuous_in_the_query_position() {
+    for variant in [Variant::Ours, Variant::TwoDOnly, Variant::ThreeDOnly] {
+        let (coarse, fine) = (
+            max_slope(variant, true, 1e-4),
+            max_slope(variant, true, 1e-5),
+        );
+        assert!(
+            fine < 1.5 * coarse && fine.is_finite(),
+            "{variant:?} with the window: slope {coarse} at step 1e-4, {fine} at 1e-5"
+        );
+    }
+    for variant in [Variant::Ours, Variant::TwoDOnly] {
+        let (coarse, fine) = (
+            max_slope(variant, false, 1e-4),
+            max_slope(variant, false, 1e-5),
+        );
+        assert!(
+            fine > 5.0 * coarse,
+            "{variant:?} without the window should jump: slope {coarse} at 1e-4, {fine} at 1e-5"
+        );
+    }
+}

@@ -62,6 +62,26 @@ pub struct BakeArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// Side of the ground square: MIN,MAX drawn log-uniformly per object,
+    /// or one value for all.
+    #[arg(long, default_value = "1,8", value_parser = parse_range)]
+    pub ground_size: [f32; 2],
+    /// Side of the ground square around the object that gets points.
+    #[arg(long, default_value_t = crate::points::GROUND_PATCH)]
+    pub ground_patch: f32,
+}
+
+fn parse_range(s: &str) -> Result<[f32; 2], String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("'{s}': expected MIN,MAX or one number, e.g. 1,8"))?;
+    match v[..] {
+        [x] => Ok([x, x]),
+        [a, b] => Ok([a, b]),
+        _ => Err(format!("'{s}': expected MIN,MAX or one number, e.g. 1,8")),
+    }
 }
 
 /// Ctrl-C sets the flag; long jobs poll it and stop cleanly.
@@ -105,7 +125,8 @@ pub fn run_bake(a: BakeArgs) -> anyhow::Result<()> {
         split: a.split,
         envmaps,
         point_light_probability: a.point_light_probability,
-        ground_size: 2.0,
+        ground_sizes: a.ground_size,
+        ground_patch: a.ground_patch,
         ao_radius: 0.1,
         max_meshes: a.max_meshes,
     };
@@ -204,8 +225,24 @@ pub fn run_dataset_stats(a: DatasetStatsArgs) -> anyhow::Result<()> {
     let mut counts: BTreeMap<String, (usize, usize)> = BTreeMap::new();
     let mut max_label = 0.0f32;
     let mut labels = Vec::new();
+    // Per-object draws (absent in bakes before they were recorded).
+    let mut draws: BTreeMap<&str, Vec<f32>> = BTreeMap::new();
+    let mut sources: BTreeMap<&str, usize> = BTreeMap::new();
     for o in &m.objects {
         let r = read_object(&a.data, &a.data.join(&o.file))?;
+        for key in ["ground_size", "light_irradiance", "envmap_scale"] {
+            if let Some(v) = r.metadata.get(key).and_then(|v| v.parse::<f32>().ok()) {
+                draws.entry(key).or_default().push(v);
+            }
+        }
+        let kind = match &o.source {
+            crate::bake::baker::Source::Procedural(_) => "procedural",
+            crate::bake::baker::Source::Mesh(p) if p.to_string_lossy().contains("animals") => {
+                "animal pose"
+            }
+            crate::bake::baker::Source::Mesh(_) => "mesh",
+        };
+        *sources.entry(kind).or_default() += 1;
         let e = counts.entry(o.split.clone()).or_default();
         e.0 += 1;
         e.1 += r.len();
@@ -231,6 +268,37 @@ pub fn run_dataset_stats(a: DatasetStatsArgs) -> anyhow::Result<()> {
         println!("  {split:<5} {objects:>5} objects {points:>9} points");
     }
     println!("  label max {max_label:.4}; histogram (10 bins of max/10): {hist:?}");
+    println!(
+        "  sources: {}",
+        sources
+            .iter()
+            .map(|(k, n)| format!("{n} {k}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    for (key, what) in [
+        ("ground_size", "ground side (units)"),
+        ("light_irradiance", "point light at the object (W/m^2)"),
+        ("envmap_scale", "environment map scale"),
+    ] {
+        // AO ignores the light its bake drew.
+        if m.effect == "ao" && key != "ground_size" {
+            continue;
+        }
+        if let Some(v) = draws.get_mut(key) {
+            v.sort_by(f32::total_cmp);
+            let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+            println!(
+                "  {what:<34} {:>4} objects: min {:.3}, 10% {:.3}, median {:.3}, 90% {:.3}, max {:.3}",
+                v.len(),
+                q(0.0),
+                q(0.1),
+                q(0.5),
+                q(0.9),
+                q(1.0)
+            );
+        }
+    }
     println!("  all files valid: finite values, unit normals, labels in range");
     Ok(())
 }
@@ -266,9 +334,34 @@ pub struct TrainArgs {
     /// Continue from a checkpoint written by an earlier run (`<out>.ckpt`).
     #[arg(long)]
     pub resume: Option<PathBuf>,
+    /// Latent channels of the network (the capacity knob; f2D's cost grows with it).
+    #[arg(long, default_value_t = 8)]
+    pub latent: usize,
+    /// Save `<out>.ckpt` at least this often within an epoch (minutes).
+    #[arg(long, default_value_t = 10.0)]
+    pub checkpoint_minutes: f64,
+    /// Stop once the validation loss improved by less than this fraction
+    /// over the last quarter of the epochs (--epochs is then the most).
+    #[arg(long)]
+    pub plateau: Option<f32>,
+    /// Epochs run before the plateau rule may stop training.
+    #[arg(long, default_value_t = 12)]
+    pub min_epochs: usize,
+    /// Each object's geometry (its r0 draw, hierarchy and pair lists)
+    /// serves this many consecutive epochs, at a new rotation each time.
+    #[arg(long, default_value_t = 2)]
+    pub geometry_reuse: usize,
+    /// Memory the cached geometries may hold (GiB); objects past it are
+    /// rebuilt at every visit.
+    #[arg(long, default_value_t = 6.0)]
+    pub geometry_cache_gib: f64,
 }
 
-fn load_split(data: &Path, m: &Manifest, split: &str) -> anyhow::Result<Vec<ObjectRecord>> {
+pub(crate) fn load_split(
+    data: &Path,
+    m: &Manifest,
+    split: &str,
+) -> anyhow::Result<Vec<ObjectRecord>> {
     m.files(data, split)
         .iter()
         .map(|f| read_object(data, f))
@@ -288,7 +381,7 @@ fn read_object(data: &Path, file: &Path) -> anyhow::Result<ObjectRecord> {
     ObjectRecord::read(file)
 }
 
-fn effect_of(m: &Manifest, data: &Path) -> anyhow::Result<Effect> {
+pub(crate) fn effect_of(m: &Manifest, data: &Path) -> anyhow::Result<Effect> {
     Ok(match m.effect.as_str() {
         "ao" => Effect::Ao,
         "gi" => Effect::Gi,
@@ -298,6 +391,54 @@ fn effect_of(m: &Manifest, data: &Path) -> anyhow::Result<Effect> {
             data.display()
         ),
     })
+}
+
+/// The smallest r0 the dataset's sampling supports (as `min_r0` for the
+/// renderer's samples), estimated on up to 8 objects: the surface area from
+/// a saturated Poisson set at a coarse radius, then 0.45 area / points.
+fn dataset_min_r0(records: &[ObjectRecord]) -> f32 {
+    use crate::points::poisson_disk;
+    const COARSE: f32 = 0.05;
+    records
+        .iter()
+        .take(8)
+        .map(|r| {
+            let ids: Vec<u32> = (0..r.len() as u32).collect();
+            let coarse = poisson_disk(&r.positions, &ids, COARSE).len() as f32;
+            let area = coarse * COARSE * COARSE / 0.45;
+            (0.45 * area / r.len().max(1) as f32).sqrt()
+        })
+        .fold(0.0, f32::max)
+}
+
+/// Mid-epoch position of a run, kept in its checkpoint.
+#[derive(serde::Serialize, serde::Deserialize, Default)]
+struct Progress {
+    epoch: usize,
+    /// Steps of `epoch` already taken.
+    step: usize,
+    loss_sum: f32,
+    /// (epoch, mean validation loss) of the best epoch so far.
+    best: Option<(usize, f32)>,
+}
+
+/// The plateau rule: over the last quarter of the epochs (at least
+/// `min_epochs` run) the best validation score improved by less than
+/// `threshold` (relative) on the best before it.
+pub fn reached_plateau(scores: &[f32], threshold: f32, min_epochs: usize) -> bool {
+    let n = scores.len();
+    if n < min_epochs.max(4) {
+        return false;
+    }
+    let split = n - n / 4;
+    let best = |v: &[f32]| {
+        v.iter()
+            .copied()
+            .filter(|x| x.is_finite())
+            .fold(f32::INFINITY, f32::min)
+    };
+    let (before, all) = (best(&scores[..split]), best(scores));
+    before.is_finite() && (before - all) < threshold * before
 }
 
 pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
@@ -310,13 +451,54 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
             a.effect.name()
         );
     }
-    if !(a.r0_min > 0.0 && a.r0_max >= a.r0_min) {
-        bail!("--r0-min/--r0-max: need 0 < min <= max");
+    if !(a.r0_min > 0.0 && a.r0_max >= a.r0_min && a.r0_max <= 1.0) {
+        bail!(
+            "--r0-min {} / --r0-max {}: need 0 < min <= max <= 1",
+            a.r0_min,
+            a.r0_max
+        );
+    }
+    if !(1..=64).contains(&a.latent) {
+        bail!("--latent {}: between 1 and 64 channels", a.latent);
+    }
+    if !(a.lr.is_finite() && a.lr > 0.0 && a.lr_decay > 0.0 && a.lr_decay <= 1.0) {
+        bail!(
+            "--lr {} / --lr-decay {}: need lr > 0 and 0 < decay <= 1",
+            a.lr,
+            a.lr_decay
+        );
+    }
+    if a.geometry_reuse == 0 || !(a.geometry_cache_gib.is_finite() && a.geometry_cache_gib >= 0.0) {
+        bail!(
+            "--geometry-reuse {} / --geometry-cache-gib {}: need reuse >= 1 and a cache >= 0",
+            a.geometry_reuse,
+            a.geometry_cache_gib
+        );
+    }
+    if !(a.checkpoint_minutes.is_finite() && a.checkpoint_minutes > 0.0) {
+        bail!(
+            "--checkpoint-minutes {}: must be positive",
+            a.checkpoint_minutes
+        );
+    }
+    if a.out.extension().and_then(|e| e.to_str()) != Some("safetensors") {
+        bail!(
+            "--out {}: the weights file must end in .safetensors",
+            a.out.display()
+        );
     }
     let train = load_split(&a.data, &m, "train")?;
     let val = load_split(&a.data, &m, "val")?;
     if train.is_empty() {
         bail!("{}: the dataset has no training objects", a.data.display());
+    }
+    let supported = dataset_min_r0(&train);
+    if a.r0_min < supported {
+        bail!(
+            "--r0-min {}: the objects of {} are sampled too sparsely for it (they support r0 >= {supported:.4}); raise --r0-min or bake with more --points",
+            a.r0_min,
+            a.data.display()
+        );
     }
     let options = TrainOptions {
         epochs: a.epochs,
@@ -326,58 +508,102 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
         r0_range: (a.r0_min, a.r0_max),
         max_queries: a.max_queries,
         seed: a.seed,
+        geometry_reuse: a.geometry_reuse,
+        geometry_cache_bytes: (a.geometry_cache_gib * (1u64 << 30) as f64) as usize,
     };
-    let mut t = Trainer::new(NetConfig::new(a.effect, a.variant), options, DType::F32)?;
+    let mut config = NetConfig::new(a.effect, a.variant);
+    config.latent = a.latent;
+    config.ground_patch = m.ground_patch.unwrap_or(crate::points::LEGACY_GROUND_PATCH);
+    let mut t = Trainer::new(config, options, DType::F32)?;
     let ckpt = a.out.with_extension("ckpt");
-    let mut first_epoch = 0;
+    let mut progress = Progress::default();
     let mut curve: Vec<(usize, f32, f32, f32, f32, f64)> = Vec::new();
     if let Some(resume) = &a.resume {
         let meta = load_checkpoint(&t.net, &t.params, resume)?;
-        first_epoch = meta
-            .get("epoch")
-            .and_then(|e| e.parse::<usize>().ok())
-            .map_or(0, |e| e + 1);
+        progress = match meta.get("progress") {
+            Some(p) => serde_json::from_str(p)
+                .with_context(|| format!("{}: unreadable progress", resume.display()))?,
+            // Checkpoints of the per-epoch format: the epoch after theirs.
+            None => Progress {
+                epoch: meta
+                    .get("epoch")
+                    .and_then(|e| e.parse::<usize>().ok())
+                    .map_or(0, |e| e + 1),
+                ..Progress::default()
+            },
+        };
         if let Some(c) = meta.get("curve") {
             curve = serde_json::from_str(c).unwrap_or_default();
         }
+        eprintln!(
+            "resuming {} at epoch {} step {}",
+            resume.display(),
+            progress.epoch,
+            progress.step
+        );
     }
     let cancel = cancel_flag();
     let r0_eval = 0.5 * (a.r0_min + a.r0_max);
     let best_ckpt = a.out.with_extension("best.ckpt");
-    // (epoch, mean validation loss) of the best epoch so far (this run).
-    let mut best: Option<(usize, f32)> = None;
+    // Seconds of earlier runs (the curve's clock goes on across resumes).
+    let earlier = curve.last().map_or(0.0, |c| c.5);
     let start = Instant::now();
-    let steps = (a.epochs.saturating_sub(first_epoch) * train.len()) as u64;
+    let mut last_save = Instant::now();
+    let every = std::time::Duration::from_secs_f64(a.checkpoint_minutes * 60.0);
+    let steps = (a.epochs.saturating_sub(progress.epoch) * train.len()) as u64;
     let bar = indicatif::ProgressBar::new(steps).with_style(
         indicatif::ProgressStyle::with_template(
             "train {bar:40} {pos}/{len} steps, eta {eta} {msg}",
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let mut order: Vec<usize> = (0..train.len()).collect();
-    let mut rng = Pcg32::new(a.seed, 5);
-    for epoch in first_epoch..a.epochs {
+    bar.inc(progress.step as u64);
+    let save = |t: &Trainer,
+                path: &Path,
+                progress: &Progress,
+                curve: &[(usize, f32, f32, f32, f32, f64)]|
+     -> anyhow::Result<()> {
+        let mut meta = BTreeMap::new();
+        meta.insert("epoch".to_string(), progress.epoch.to_string());
+        meta.insert("progress".to_string(), serde_json::to_string(progress)?);
+        meta.insert("curve".to_string(), serde_json::to_string(curve)?);
+        save_checkpoint(&t.net, &t.params, path, &meta)
+    };
+    while progress.epoch < a.epochs {
+        let epoch = progress.epoch;
         t.set_epoch(epoch);
+        // The order of an epoch depends on the seed and the epoch alone, so
+        // a resumed run takes the same steps as one never stopped.
+        let mut order: Vec<usize> = (0..train.len()).collect();
+        let mut rng = Pcg32::new(a.seed, 5 + epoch as u64);
         for i in (1..order.len()).rev() {
             order.swap(i, rng.next_u32() as usize % (i + 1));
         }
-        let mut sum = 0.0;
-        for &k in &order {
+        while progress.step < order.len() {
             if cancel.load(Ordering::Relaxed) {
+                save(&t, &ckpt, &progress, &curve)?;
                 bail!(
-                    "interrupted: the last checkpoint is {}; resume with --resume",
+                    "interrupted: saved {} at epoch {epoch} step {}; resume with --resume {}",
+                    ckpt.display(),
+                    progress.step,
                     ckpt.display()
                 );
             }
-            let loss = t.step(&train[k])?;
+            let k = order[progress.step];
+            let loss = t.step_timed(k, &train[k])?.loss;
             if !loss.is_finite() {
                 bail!("training diverged (loss {loss}) at epoch {epoch}: lower --lr");
             }
-            sum += loss;
+            progress.loss_sum += loss;
+            progress.step += 1;
             bar.inc(1);
             bar.set_message(format!("epoch {epoch} loss {loss:.5}"));
+            if last_save.elapsed() >= every && progress.step < order.len() {
+                save(&t, &ckpt, &progress, &curve)?;
+                last_save = Instant::now();
+            }
         }
-        let train_loss = sum / train.len() as f32;
+        let train_loss = progress.loss_sum / train.len() as f32;
         // Validation at the middle and at both ends of the r0 range: one
         // model serves the whole slider, so it must hold at the ends too.
         let eval = |r0: f32| -> anyhow::Result<f32> {
@@ -389,31 +615,33 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
         };
         let val_loss = eval(r0_eval)?;
         let (val_lo, val_hi) = (eval(a.r0_min)?, eval(a.r0_max)?);
-        curve.push((
-            epoch,
-            train_loss,
-            val_loss,
-            val_lo,
-            val_hi,
-            start.elapsed().as_secs_f64(),
-        ));
-        let mut meta = BTreeMap::new();
-        meta.insert("epoch".to_string(), epoch.to_string());
-        meta.insert("curve".to_string(), serde_json::to_string(&curve)?);
-        save_checkpoint(&t.net, &t.params, &ckpt, &meta)?;
+        let seconds = earlier + start.elapsed().as_secs_f64();
+        curve.push((epoch, train_loss, val_loss, val_lo, val_hi, seconds));
         // The exported model is the epoch with the lowest validation loss
         // averaged over the r0 range (small validation sets are noisy from
         // epoch to epoch); its checkpoint is kept next to the last one.
         let score = (val_loss + val_lo + val_hi) / 3.0;
-        if score.is_finite() && best.is_none_or(|(_, b)| score < b) {
-            best = Some((epoch, score));
-            save_checkpoint(&t.net, &t.params, &best_ckpt, &meta)?;
+        let improved = score.is_finite() && progress.best.is_none_or(|(_, b)| score < b);
+        if improved {
+            progress.best = Some((epoch, score));
+        }
+        progress = Progress {
+            epoch: epoch + 1,
+            step: 0,
+            loss_sum: 0.0,
+            best: progress.best,
+        };
+        save(&t, &ckpt, &progress, &curve)?;
+        last_save = Instant::now();
+        if improved {
+            std::fs::copy(&ckpt, &best_ckpt).with_context(|| {
+                format!("copying the best checkpoint to {}", best_ckpt.display())
+            })?;
         }
         let line = format!(
-            "epoch {epoch:>3}: train {train_loss:.5}  val {val_loss:.5} (r0 {}: {val_lo:.5}, r0 {}: {val_hi:.5})  ({:.0} s)",
+            "epoch {epoch:>3}: train {train_loss:.5}  val {val_loss:.5} (r0 {}: {val_lo:.5}, r0 {}: {val_hi:.5})  ({seconds:.0} s)",
             a.r0_min,
             a.r0_max,
-            start.elapsed().as_secs_f64()
         );
         // Without a terminal (logs, CI) the bar draws nothing: print plainly.
         if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
@@ -421,7 +649,19 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
         } else {
             eprintln!("{line}");
         }
+        if let Some(threshold) = a.plateau {
+            let scores: Vec<f32> = curve.iter().map(|c| (c.2 + c.3 + c.4) / 3.0).collect();
+            if reached_plateau(&scores, threshold, a.min_epochs) {
+                eprintln!(
+                    "validation improved by less than {:.1}% over the last quarter of {} epochs: stopping",
+                    100.0 * threshold,
+                    scores.len()
+                );
+                break;
+            }
+        }
     }
+    let best = progress.best;
     bar.finish_and_clear();
     // Loss curve: CSV and plot next to the weights.
     let mut csv =
@@ -462,6 +702,7 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
         if curve.last().is_some_and(|c| c.0 != epoch) {
             load_checkpoint(&t.net, &t.params, &best_ckpt)?;
         }
+        meta.insert("epochs_run".into(), curve.len().to_string());
         meta.insert("selected_epoch".into(), epoch.to_string());
         meta.insert("selected_val_loss_mean".into(), score.to_string());
         eprintln!("exporting epoch {epoch} (lowest mean validation loss {score:.5})");
@@ -482,7 +723,7 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
     }
     meta.insert(
         "training_seconds".into(),
-        format!("{:.0}", start.elapsed().as_secs_f64()),
+        format!("{:.0}", curve.last().map_or(0.0, |c| c.5)),
     );
     export(&t.net, &t.params, &a.out, &meta)?;
     println!(

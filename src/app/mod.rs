@@ -7,4 +7,5 @@ pub mod headless;
 pub mod learn;
 pub mod swapchain;
 pub mod timings;
+pub mod train_bench;
 pub mod viewer;

@@ -41,8 +41,12 @@ pub struct BakeOptions {
     pub envmaps: Vec<PathBuf>,
     /// Probability of a point light instead of an environment map (GI, SSS).
     pub point_light_probability: f32,
-    /// Side of the square ground patch under each object (world units).
-    pub ground_size: f32,
+    /// Range of the side of the square ground under each object (world
+    /// units), drawn log-uniformly per object; the points cover at most the
+    /// `ground_patch` around the object, as in the renderer.
+    pub ground_sizes: [f32; 2],
+    /// Side of the ground square that gets points (at most the ground).
+    pub ground_patch: f32,
     pub ao_radius: f32,
     /// Take at most this many meshes from the pool (sorted by path), 0 = all.
     pub max_meshes: usize,
@@ -73,7 +77,16 @@ pub struct Manifest {
     pub spp: u32,
     pub seed: u64,
     pub split: [f32; 3],
+    /// The largest ground side of the bake (kept for older readers).
     pub ground_size: f32,
+    /// The range ground sides were drawn from (absent in bakes before it:
+    /// then every ground was `ground_size`).
+    #[serde(default)]
+    pub ground_sizes: Option<[f32; 2]>,
+    /// The side of the sampled ground square (absent in bakes before it:
+    /// `LEGACY_GROUND_PATCH`).
+    #[serde(default)]
+    pub ground_patch: Option<f32>,
     pub ao_radius: f32,
     pub objects: Vec<ManifestObject>,
     pub skipped: Vec<(String, String)>,
@@ -175,6 +188,17 @@ fn area(mesh: &TriMesh) -> f64 {
         .sum()
 }
 
+/// Log-uniform in [lo, hi] (lo = hi: that value).
+fn log_uniform(r: &mut Pcg32, lo: f32, hi: f32) -> f32 {
+    (lo.ln() + (hi.ln() - lo.ln()) * r.next_f32()).exp()
+}
+
+/// Point lights' irradiance at the object's centre (W/m²), drawn
+/// log-uniformly: the shipped scenes give 1.8-2.4, typical ones up to 30.
+pub const POINT_IRRADIANCE: [f32; 2] = [0.3, 30.0];
+/// Environment maps' scale, drawn log-uniformly.
+pub const ENVMAP_SCALE: [f32; 2] = [0.3, 3.0];
+
 fn uniform3(r: &mut Pcg32, lo: f32, hi: f32) -> Vec3 {
     Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()) * (hi - lo) + Vec3::splat(lo)
 }
@@ -204,23 +228,25 @@ fn draw_setup(
         }
     });
     let ground = Ground {
-        size: opts.ground_size,
+        size: log_uniform(&mut r, opts.ground_sizes[0], opts.ground_sizes[1]),
         albedo: Vec3::splat(0.2 + 0.6 * r.next_f32()),
     };
+    meta.insert("ground_size".into(), ground.size.to_string());
     let use_point = opts.effect == Effect::Ao
         || envmaps.is_empty()
         || r.next_f32() < opts.point_light_probability;
     let light = if use_point {
-        let elevation = (20.0 + 50.0 * r.next_f32()).to_radians();
+        let elevation = (10.0 + 75.0 * r.next_f32()).to_radians();
         let azimuth = r.next_f32() * std::f32::consts::TAU;
-        let distance = 1.5 + 1.5 * r.next_f32();
+        let distance = 1.2 + 3.8 * r.next_f32();
         let dir = Vec3::new(
             elevation.cos() * azimuth.cos(),
             elevation.sin(),
             elevation.cos() * azimuth.sin(),
         );
-        // 2-10 W/m^2 at the object's centre.
-        let intensity = Vec3::splat((2.0 + 8.0 * r.next_f32()) * distance * distance);
+        let irradiance = log_uniform(&mut r, POINT_IRRADIANCE[0], POINT_IRRADIANCE[1]);
+        let intensity = Vec3::splat(irradiance * distance * distance);
+        meta.insert("light_irradiance".into(), irradiance.to_string());
         meta.insert(
             "light".into(),
             format!(
@@ -236,15 +262,20 @@ fn draw_setup(
     } else {
         let k = (r.next_u32() as usize) % envmaps.len();
         let rotation_deg = 360.0 * r.next_f32();
+        let scale = log_uniform(&mut r, ENVMAP_SCALE[0], ENVMAP_SCALE[1]);
+        meta.insert("envmap_scale".into(), scale.to_string());
         let path = opts.envmaps[k].clone();
         meta.insert(
             "light".into(),
-            format!("envmap {} rotation {rotation_deg:.1}", path.display()),
+            format!(
+                "envmap {} rotation {rotation_deg:.1} scale {scale:.3}",
+                path.display()
+            ),
         );
         Light::EnvMap {
             map: envmaps[k].clone(),
             path,
-            scale: 1.0,
+            scale,
             rotation_deg,
         }
     };
@@ -278,7 +309,14 @@ fn bake_one(
     let (name, object) = load_source(source, opts.seed)?;
     let (material, ground, light, mut meta) = draw_setup(opts, index, envmaps);
     let ground_mesh = ground.mesh();
-    let (a_obj, a_gnd) = (area(&object), area(&ground_mesh));
+    // Points on the patch around the object that the renderer samples;
+    // the path tracer sees the whole ground.
+    let patch_mesh = Ground {
+        size: ground.size.min(opts.ground_patch),
+        albedo: ground.albedo,
+    }
+    .mesh();
+    let (a_obj, a_gnd) = (area(&object), area(&patch_mesh));
     if a_obj <= 0.0 {
         return Err("no surface area".into());
     }
@@ -286,7 +324,7 @@ fn bake_one(
     let n_gnd = opts.points.saturating_sub(n_obj);
     let mut r = Pcg32::new(opts.seed ^ 0x9015, index);
     let mut points = Vec::with_capacity(opts.points);
-    for (mesh, count, on_object) in [(&object, n_obj, true), (&ground_mesh, n_gnd, false)] {
+    for (mesh, count, on_object) in [(&object, n_obj, true), (&patch_mesh, n_gnd, false)] {
         for s in sample_surface(mesh, count, r.next_u32() as u64) {
             let (position, normal) = s.evaluate(mesh);
             points.push(SurfacePoint {
@@ -429,6 +467,16 @@ pub fn bake(opts: &BakeOptions, cancel: &AtomicBool) -> anyhow::Result<BakeSumma
     if opts.points == 0 || opts.spp == 0 {
         bail!("--points and --spp must be at least 1");
     }
+    let [g_lo, g_hi] = opts.ground_sizes;
+    if !(g_lo.is_finite() && g_hi.is_finite() && g_lo > 0.0 && g_hi >= g_lo && g_hi <= 1000.0) {
+        bail!("--ground-size {g_lo},{g_hi}: need 0 < min <= max <= 1000 (world units; e.g. 1,8)");
+    }
+    if !(opts.ground_patch.is_finite() && opts.ground_patch > 0.0) {
+        bail!(
+            "--ground-patch {}: must be a positive side length",
+            opts.ground_patch
+        );
+    }
     if opts.split.iter().any(|f| !f.is_finite() || *f < 0.0)
         || opts.split.iter().sum::<f32>() <= 0.0
     {
@@ -559,7 +607,9 @@ pub fn bake(opts: &BakeOptions, cancel: &AtomicBool) -> anyhow::Result<BakeSumma
         spp: opts.spp,
         seed: opts.seed,
         split: opts.split,
-        ground_size: opts.ground_size,
+        ground_size: opts.ground_sizes[1],
+        ground_sizes: Some(opts.ground_sizes),
+        ground_patch: Some(opts.ground_patch),
         ao_radius: opts.ao_radius,
         objects,
         skipped: summary.skipped.clone(),

@@ -2,3 +2,4 @@
 
 pub mod baker;
 pub mod procedural;
+pub mod reach;

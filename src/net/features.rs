@@ -9,6 +9,7 @@
 
 use super::dataset::ObjectRecord;
 use super::model::{Effect, NetConfig, NetGeometry};
+use super::pairs::Pairs;
 use crate::points::poisson_disk;
 use candle_core::{DType, Device, Result, Tensor};
 use glam::{Quat, Vec3};
@@ -70,6 +71,22 @@ fn query_row(rec: &ObjectRecord, i: usize, c: usize, normal: Vec3, out: &mut Vec
     }
 }
 
+/// The rotation-independent part of a prepared forward pass: the L0 /
+/// query split, the hierarchy and every pair list of one (object, r0).
+/// Distances, the Poisson-disk choice and the densities do not change
+/// under a rotation about +Y, so one geometry serves every rotation of the
+/// training augmentation ([`PreparedGeometry::rotated`]).
+pub struct PreparedGeometry {
+    pub geometry: NetGeometry,
+    /// Normalised labels [channels * Nq, 1] (channel-major).
+    pub target: Tensor,
+    pub l0: Vec<u32>,
+    pub queries: Vec<u32>,
+    /// The light scale (1 for AO); outputs times it are in the label's units.
+    pub scale: f32,
+    pub r0: f32,
+}
+
 /// One prepared forward pass over an object.
 pub struct Prepared {
     pub geometry: NetGeometry,
@@ -94,11 +111,21 @@ pub fn prepare(
     rotation: f32,
     dtype: DType,
 ) -> Result<Prepared> {
-    let q_rot = Quat::from_rotation_y(rotation);
-    let positions: Vec<Vec3> = rec.positions.iter().map(|p| q_rot * *p).collect();
-    let normals: Vec<Vec3> = rec.normals.iter().map(|n| q_rot * *n).collect();
+    prepare_geometry(config, rec, r0, max_queries, dtype)?.rotated(rec, rotation, dtype)
+}
+
+/// The geometry of [`prepare`], unrotated.
+pub fn prepare_geometry(
+    config: &NetConfig,
+    rec: &ObjectRecord,
+    r0: f32,
+    max_queries: usize,
+    dtype: DType,
+) -> Result<PreparedGeometry> {
+    let positions = &rec.positions;
+    let normals = &rec.normals;
     let ids: Vec<u32> = (0..rec.len() as u32).collect();
-    let l0 = poisson_disk(&positions, &ids, r0);
+    let l0 = poisson_disk(positions, &ids, r0);
     let mut in_l0 = vec![false; rec.len()];
     for &i in &l0 {
         in_l0[i as usize] = true;
@@ -116,39 +143,77 @@ pub fn prepare(
     let divisor = light_divisor(scale);
 
     let sub = |idx: &[u32], v: &[Vec3]| idx.iter().map(|&i| v[i as usize]).collect::<Vec<Vec3>>();
-    let l0_pos = sub(&l0, &positions);
-    let l0_nrm = sub(&l0, &normals);
-    let q_pos = sub(&queries, &positions);
-    let q_nrm = sub(&queries, &normals);
-    let l0_ids: Vec<u32> = l0.clone();
-    let geometry =
-        NetGeometry::build(config, &l0_pos, &l0_nrm, &l0_ids, r0, &q_pos, &q_nrm, dtype)?;
-
-    let channels = rec.effect.channels();
+    let l0_pos = sub(&l0, positions);
+    let l0_nrm = sub(&l0, normals);
+    let q_pos = sub(&queries, positions);
+    let q_nrm = sub(&queries, normals);
     // The hierarchy's L0 is the whole prepared L0 (Poisson at r0 of a
     // Poisson set at r0 is itself), in the same order.
-    let mut x0 = Vec::new();
-    let mut q = Vec::new();
-    let mut target = Vec::new();
+    let geometry =
+        NetGeometry::build_on_l0(config, &l0_pos, &l0_nrm, &l0, r0, &q_pos, &q_nrm, dtype)?;
+    let channels = rec.effect.channels();
+    let mut target = Vec::with_capacity(channels * queries.len());
     for c in 0..channels {
-        for (k, &i) in l0.iter().enumerate() {
-            point_row(rec, i as usize, c, l0_nrm[k], divisor, &mut x0);
-        }
-        for (k, &i) in queries.iter().enumerate() {
-            query_row(rec, i as usize, c, q_nrm[k], &mut q);
+        for &i in &queries {
             target.push(rec.label[i as usize][c] / divisor);
         }
     }
-    let dev = Device::Cpu;
-    let fin = rec.effect.point_inputs();
-    let fq = rec.effect.query_inputs();
-    Ok(Prepared {
-        x0: Tensor::from_vec(x0, (channels * l0.len(), fin), &dev)?.to_dtype(dtype)?,
-        q: Tensor::from_vec(q, (channels * queries.len(), fq), &dev)?.to_dtype(dtype)?,
-        target: Tensor::from_vec(target, (channels * queries.len(), 1), &dev)?.to_dtype(dtype)?,
+    Ok(PreparedGeometry {
+        target: Tensor::from_vec(target, (channels * queries.len(), 1), &Device::Cpu)?
+            .to_dtype(dtype)?,
         geometry,
         l0,
         queries,
         scale,
+        r0,
     })
+}
+
+impl PreparedGeometry {
+    /// The forward pass's inputs with the object rotated by `rotation`
+    /// (radians about +Y): the normals in the attribute rows and, through
+    /// the pairs, the offsets the kernels see.
+    pub fn rotated(&self, rec: &ObjectRecord, rotation: f32, dtype: DType) -> Result<Prepared> {
+        let q_rot = Quat::from_rotation_y(rotation);
+        let (s, c) = rotation.sin_cos();
+        let turn = |p: &Pairs| {
+            let mut p = p.clone();
+            p.rotation = [c, s];
+            p
+        };
+        let mut geometry = self.geometry.clone_shallow();
+        geometry.convs = geometry.convs.iter().map(turn).collect();
+        geometry.gather = turn(&geometry.gather);
+        let divisor = light_divisor(self.scale);
+        let channels = rec.effect.channels();
+        let mut x0 = Vec::new();
+        let mut q = Vec::new();
+        for ch in 0..channels {
+            for &i in &self.l0 {
+                let n = q_rot * rec.normals[i as usize];
+                point_row(rec, i as usize, ch, n, divisor, &mut x0);
+            }
+            for &i in &self.queries {
+                let n = q_rot * rec.normals[i as usize];
+                query_row(rec, i as usize, ch, n, &mut q);
+            }
+        }
+        let dev = Device::Cpu;
+        let fin = rec.effect.point_inputs();
+        let fq = rec.effect.query_inputs();
+        Ok(Prepared {
+            x0: Tensor::from_vec(x0, (channels * self.l0.len(), fin), &dev)?.to_dtype(dtype)?,
+            q: Tensor::from_vec(q, (channels * self.queries.len(), fq), &dev)?.to_dtype(dtype)?,
+            target: self.target.clone(),
+            geometry,
+            l0: self.l0.clone(),
+            queries: self.queries.clone(),
+            scale: self.scale,
+        })
+    }
+
+    /// Bytes the geometry holds (the trainer's cache budget counts them).
+    pub fn bytes(&self) -> usize {
+        self.geometry.bytes() + 4 * (self.l0.len() + self.queries.len() + self.target.elem_count())
+    }
 }

@@ -1,15 +1,18 @@
 //! 1x1 layers (per-point linear maps) with batch norm, and LeakyReLU.
 
+use super::fused::{column_stats, BatchNormTrain};
 use super::params::Params;
-use candle_core::{Result, Tensor};
+use candle_core::{DType, Result, Tensor};
 use std::cell::{Cell, RefCell};
+use std::sync::Arc;
 
 pub const LEAKY_SLOPE: f64 = 0.2;
 pub const BN_EPS: f64 = 1e-5;
 const BN_MOMENTUM: f64 = 0.1;
 
 pub fn lrelu(x: &Tensor) -> Result<Tensor> {
-    candle_nn::ops::leaky_relu(x, LEAKY_SLOPE)
+    x.contiguous()?
+        .apply_op1(super::fused::LeakyRelu { slope: LEAKY_SLOPE })
 }
 
 pub struct Linear {
@@ -63,6 +66,30 @@ impl BatchNorm {
         if self.folded.get() {
             return x.broadcast_mul(&self.gamma)?.broadcast_add(&self.beta);
         }
+        if !(train && x.dim(0)? > 1) {
+            return self.forward_composed(x, false);
+        }
+        // Training: the batch statistics, then one fused op (the composed
+        // version's column reductions were a large share of a step).
+        let c = x.dim(1)?;
+        let data: Vec<f64> = x.to_dtype(DType::F64)?.flatten_all()?.to_vec1()?;
+        let (mean, var) = column_stats(&data, c);
+        let m = BN_MOMENTUM;
+        let stat = |v: &[f64]| Tensor::from_slice(v, c, x.device())?.to_dtype(x.dtype());
+        let new_mean = ((self.running_mean.borrow().clone() * (1.0 - m))? + (stat(&mean)? * m)?)?;
+        let new_var = ((self.running_var.borrow().clone() * (1.0 - m))? + (stat(&var)? * m)?)?;
+        *self.running_mean.borrow_mut() = new_mean;
+        *self.running_var.borrow_mut() = new_var;
+        let op = BatchNormTrain {
+            mean: Arc::new(mean),
+            inv_std: Arc::new(var.iter().map(|v| 1.0 / (v + BN_EPS).sqrt()).collect()),
+        };
+        x.contiguous()?
+            .apply_op3(&self.gamma.contiguous()?, &self.beta.contiguous()?, op)
+    }
+
+    /// [`BatchNorm::forward`] of candle's own ops (the fused op's oracle).
+    pub fn forward_composed(&self, x: &Tensor, train: bool) -> Result<Tensor> {
         let (mean, var) = if train && x.dim(0)? > 1 {
             let mean = x.mean(0)?;
             let centred = x.broadcast_sub(&mean)?;

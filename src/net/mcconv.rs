@@ -12,6 +12,7 @@
 //! per channel (C_out = C_in). Full mode: C_in * C_out kernel outputs. An
 //! empty neighbourhood gives exactly 0 (plus the bias).
 
+use super::fused::FusedConv;
 use super::pairs::Pairs;
 use super::params::Params;
 use candle_core::{Result, Tensor, D};
@@ -104,12 +105,65 @@ impl McConv {
             ConvMode::Depthwise => self.c_in,
             ConvMode::Full => self.c_in * self.c_out,
         };
-        let g = self.mlp.forward(&pairs.offset)?.narrow(1, 0, k)?;
+        let offset = if pairs.rotation == [1.0, 0.0] {
+            pairs.offset.clone()
+        } else {
+            // Row vectors times M: x' = c x + s z, y' = y, z' = c z - s x.
+            let [c, s] = pairs.rotation;
+            let m = Tensor::from_vec(
+                vec![c, 0.0, -s, 0.0, 1.0, 0.0, s, 0.0, c],
+                (3, 3),
+                pairs.offset.device(),
+            )?
+            .to_dtype(pairs.offset.dtype())?;
+            pairs.offset.matmul(&m)?
+        };
+        let g = self.mlp.forward(&offset)?.narrow(1, 0, k)?;
         g.broadcast_mul(&pairs.weight)
     }
 
-    /// `features`: [channels * n_in, c_in] -> [channels * n_out, c_out].
+    /// `features`: [channels * n_in, c_in] -> [channels * n_out, c_out]:
+    /// the kernel MLP and the sum in one fused op ([`FusedConv`]).
     pub fn forward(&self, features: &Tensor, pairs: &Pairs) -> Result<Tensor> {
+        self.forward_with(features, pairs, false)
+    }
+
+    /// [`McConv::forward`]; `train` keeps the pairs' activations for the
+    /// backward pass (memory for speed).
+    pub fn forward_with(&self, features: &Tensor, pairs: &Pairs, train: bool) -> Result<Tensor> {
+        if pairs.pairs == 0 {
+            let rows_out = pairs.channels * pairs.n_out;
+            let zeros = Tensor::zeros((rows_out, self.c_out), features.dtype(), features.device())?;
+            return zeros.broadcast_add(&self.bias);
+        }
+        let m = &self.mlp;
+        let parameters = Tensor::cat(
+            &[&m.w1, &m.b1, &m.w2, &m.b2, &m.w3, &m.b3]
+                .map(|t| t.flatten_all())
+                .into_iter()
+                .collect::<Result<Vec<_>>>()?,
+            0,
+        )?;
+        let op = FusedConv {
+            index: pairs.index.clone(),
+            geometry: pairs.geometry.clone(),
+            channels: pairs.channels,
+            c_in: self.c_in,
+            c_out: self.c_out,
+            mode: self.mode,
+            blocks: m.blocks,
+            block: m.block,
+            rotation: pairs.rotation,
+            simd: FusedConv::simd_available(),
+            keep_activations: train,
+            saved: Default::default(),
+        };
+        op.apply(features, &parameters)?.broadcast_add(&self.bias)
+    }
+
+    /// [`McConv::forward`] composed of candle's own ops (index_select, the
+    /// per-pair product, index_add): the fused op's oracle.
+    pub fn forward_composed(&self, features: &Tensor, pairs: &Pairs) -> Result<Tensor> {
         let rows_out = pairs.channels * pairs.n_out;
         let zeros = Tensor::zeros((rows_out, self.c_out), features.dtype(), features.device())?;
         if pairs.pairs == 0 {

@@ -1,7 +1,8 @@
 //! The network of DESIGN.md section 4 in candle: Monte Carlo convolution,
-//! the f3D encoder-decoder, the f2D gather, the ablations, parameters and
-//! (later) training and the weights file.
+//! the f3D encoder-decoder, the f2D gather, the ablations, parameters,
+//! training and the weights file.
 
+pub mod fused;
 pub mod layers;
 pub mod mcconv;
 pub mod model;
@@ -15,5 +16,5 @@ pub mod features;
 pub mod train;
 
 pub use dataset::ObjectRecord;
-pub use train::{TrainOptions, Trainer};
+pub use train::{StepTimes, TrainOptions, Trainer};
 pub mod weights;

@@ -7,9 +7,10 @@ use super::layers::{lrelu, BatchNorm, Dense, Linear};
 use super::mcconv::McConv;
 use super::pairs::{kernel_width, normalised_density, PairList, Pairs};
 use super::params::Params;
-use crate::points::PointHierarchy;
+use crate::points::{kde_density, PointHierarchy};
 use candle_core::{DType, Device, Result, Tensor};
 use glam::Vec3;
+use rayon::prelude::*;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Effect {
@@ -76,6 +77,52 @@ impl Effect {
     }
 }
 
+/// The output layer's activation (`NetConfig::bounded_output`); the GPU's
+/// net_gather.comp and net_point.comp mirror it (their `OUTPUT` constant).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutputActivation {
+    Linear = 0,
+    Sigmoid = 1,
+    Softplus = 2,
+}
+
+impl OutputActivation {
+    pub fn name(self) -> &'static str {
+        match self {
+            OutputActivation::Linear => "linear",
+            OutputActivation::Sigmoid => "sigmoid",
+            OutputActivation::Softplus => "softplus",
+        }
+    }
+
+    pub fn apply(self, y: &Tensor) -> Result<Tensor> {
+        match self {
+            OutputActivation::Linear => Ok(y.clone()),
+            OutputActivation::Sigmoid => candle_nn::ops::sigmoid(y),
+            // max(y, 0) + ln(1 + e^-|y|): no overflow for large |y|.
+            OutputActivation::Softplus => y.relu()? + (y.abs()?.neg()?.exp()? + 1.0)?.log()?,
+        }
+    }
+}
+
+impl NetConfig {
+    /// The activation a bounded output of this effect uses.
+    pub fn output_activation_when_bounded(&self) -> OutputActivation {
+        match self.effect {
+            Effect::Ao => OutputActivation::Sigmoid,
+            _ => OutputActivation::Softplus,
+        }
+    }
+
+    pub fn output_activation(&self) -> OutputActivation {
+        match (self.bounded_output, self.effect) {
+            (false, _) => OutputActivation::Linear,
+            (true, Effect::Ao) => OutputActivation::Sigmoid,
+            (true, _) => OutputActivation::Softplus,
+        }
+    }
+}
+
 impl Variant {
     pub fn name(self) -> &'static str {
         match self {
@@ -107,6 +154,19 @@ pub struct NetConfig {
     pub conv_radii: [f32; 9],
     /// Receptive radius of the gather f2D (and of the 3D-only splat).
     pub gather_radius: f32,
+    /// The gather's kernel is multiplied by (1 - |d|²)² (d: the offset over
+    /// the radius), so a point's term fades to 0 as it reaches the radius
+    /// and f2D is a continuous function of the pixel's position. Weights
+    /// trained before the window existed have none (false).
+    pub gather_window: bool,
+    /// Side of the ground square the training points covered: the renderer
+    /// samples the same patch ([`crate::points::GROUND_PATCH`]).
+    pub ground_patch: f32,
+    /// The output layer keeps the effect physically valid: AO through a
+    /// sigmoid (in (0, 1)), GI and SSS through a softplus (>= 0), so
+    /// training sees the bound instead of a clamp hiding the error after
+    /// it. Weights from before it have a linear output (false).
+    pub bounded_output: bool,
 }
 
 impl NetConfig {
@@ -122,6 +182,9 @@ impl NetConfig {
             conv0_factor: 2.5,
             conv_radii: [0.05, 0.1, 0.2, 0.2, 0.4, 1.0, 0.4, 0.2, 0.1],
             gather_radius: 0.05,
+            gather_window: true,
+            ground_patch: crate::points::GROUND_PATCH,
+            bounded_output: true,
         }
     }
 }
@@ -136,9 +199,39 @@ pub struct NetGeometry {
     /// L0 -> queries (the gather, or the 3D-only splat).
     pub gather: Pairs,
     pub pair_lists: Vec<PairList>,
+    /// 3D-only: the weight of the no-geometry value at each query
+    /// ([`SPLAT_FALLBACK_WEIGHT`] over the query's total), per channel row;
+    /// empty for the other variants.
+    pub splat_fallback: Vec<f32>,
 }
 
 impl NetGeometry {
+    /// A copy sharing the tensors and indices (cheap), without the CPU pair
+    /// lists (kept for tests and counts, not needed to run the network).
+    pub fn clone_shallow(&self) -> NetGeometry {
+        NetGeometry {
+            level_sizes: self.level_sizes.clone(),
+            queries: self.queries,
+            convs: self.convs.clone(),
+            gather: self.gather.clone(),
+            pair_lists: Vec::new(),
+            splat_fallback: self.splat_fallback.clone(),
+        }
+    }
+
+    /// Pairs over every convolution and the gather.
+    pub fn pair_count(&self) -> usize {
+        self.convs.iter().map(|p| p.pairs).sum::<usize>() + self.gather.pairs
+    }
+
+    /// Approximate bytes held: per pair the tensors (indices per channel,
+    /// offset, weight), the fused op's index and geometry, and the CPU list.
+    pub fn bytes(&self) -> usize {
+        let per = |p: &Pairs| p.pairs * (8 * p.channels + 16 + 16 + 16);
+        let lists: usize = self.pair_lists.iter().map(|l| 24 * l.len()).sum();
+        self.convs.iter().map(per).sum::<usize>() + per(&self.gather) + lists
+    }
+
     /// `points`: positions and normals of the samples; `l0` the Poisson radius
     /// of level 0; `queries`: positions and normals of the query points.
     #[allow(clippy::too_many_arguments)]
@@ -159,6 +252,74 @@ impl NetGeometry {
             config.level_radii[2],
         ];
         let hierarchy = PointHierarchy::build(positions, ids, &radii, 0);
+        Self::from_hierarchy(
+            config,
+            &hierarchy,
+            positions,
+            normals,
+            r0,
+            query_positions,
+            query_normals,
+            dtype,
+        )
+    }
+
+    /// [`NetGeometry::build`] for `positions` that already are a
+    /// Poisson-disk set at `r0` (training's L0): level 0 is all of them (a
+    /// Poisson set at r0 of such a set is itself), so only L1..L3 are drawn.
+    #[allow(clippy::too_many_arguments)]
+    pub fn build_on_l0(
+        config: &NetConfig,
+        positions: &[Vec3],
+        normals: &[Vec3],
+        ids: &[u32],
+        r0: f32,
+        query_positions: &[Vec3],
+        query_normals: &[Vec3],
+        dtype: DType,
+    ) -> Result<NetGeometry> {
+        let above = PointHierarchy::build(positions, ids, &config.level_radii, 0);
+        let mut hierarchy = PointHierarchy {
+            levels: vec![crate::points::Level {
+                radius: r0,
+                indices: (0..positions.len() as u32).collect(),
+            }],
+        };
+        hierarchy.levels.extend(above.levels);
+        Self::from_hierarchy(
+            config,
+            &hierarchy,
+            positions,
+            normals,
+            r0,
+            query_positions,
+            query_normals,
+            dtype,
+        )
+    }
+
+    /// The geometry for a given selection of the levels (`hierarchy`:
+    /// indices into `positions`, level 0 first), on these positions: the
+    /// CPU oracle of the renderer's stable selection, whose levels are
+    /// chosen once on the rest pose and keep their members while the
+    /// object deforms.
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_hierarchy(
+        config: &NetConfig,
+        hierarchy: &PointHierarchy,
+        positions: &[Vec3],
+        normals: &[Vec3],
+        r0: f32,
+        query_positions: &[Vec3],
+        query_normals: &[Vec3],
+        dtype: DType,
+    ) -> Result<NetGeometry> {
+        let radii = [
+            r0,
+            config.level_radii[0],
+            config.level_radii[1],
+            config.level_radii[2],
+        ];
         let mut levels: Vec<Vec<Vec3>> = hierarchy
             .levels
             .iter()
@@ -189,27 +350,65 @@ impl NetGeometry {
         ];
         let channels = config.effect.channels();
         let device = Device::Cpu;
-        let mut convs = Vec::new();
-        let mut pair_lists = Vec::new();
-        for (i, o, r) in specs {
-            let sigma = kernel_width(r, config.h3d, radii[i]);
-            let density = normalised_density(&levels[i], r, sigma);
-            let list = PairList::build(&levels[i], &density, &levels[o], r);
-            convs.push(Pairs::new(&list, channels, dtype, &device)?);
-            pair_lists.push(list);
-        }
+        // Convolutions on one level mostly share their kernel width (it is
+        // clamped to the level's spacing): one density estimate per
+        // distinct (level, width), then the pair lists, all in parallel.
+        let sigmas: Vec<(usize, f32)> = specs
+            .iter()
+            .map(|&(i, _, r)| (i, kernel_width(r, config.h3d, radii[i])))
+            .collect();
+        let mut distinct = sigmas.clone();
+        distinct.sort_by(|a, b| (a.0, a.1).partial_cmp(&(b.0, b.1)).unwrap());
+        distinct.dedup();
+        let densities: Vec<Vec<f32>> = distinct
+            .par_iter()
+            .map(|&(i, sigma)| kde_density(&levels[i], sigma))
+            .collect();
+        let density_of =
+            |key: (usize, f32)| &densities[distinct.iter().position(|&d| d == key).unwrap()];
+        let built: Vec<(Pairs, PairList)> = specs
+            .par_iter()
+            .zip(&sigmas)
+            .map(|(&(i, o, r), &key)| {
+                // normalised_density: the KDE times the disc area pi r².
+                let area = std::f32::consts::PI * r * r;
+                let density: Vec<f32> = density_of(key).iter().map(|d| d * area).collect();
+                let list = PairList::build(&levels[i], &density, &levels[o], r);
+                Ok((Pairs::new(&list, channels, dtype, &device)?, list))
+            })
+            .collect::<Result<_>>()?;
+        let (convs, mut pair_lists): (Vec<Pairs>, Vec<PairList>) = built.into_iter().unzip();
+        let mut splat_fallback = Vec::new();
         let gather_list = match config.variant {
-            Variant::ThreeDOnly => splat_pairs(
-                &levels[0],
-                &l0_normals,
-                query_positions,
-                query_normals,
-                config.gather_radius,
-            ),
+            Variant::ThreeDOnly => {
+                let (list, fallback) = splat_pairs(
+                    &levels[0],
+                    &l0_normals,
+                    query_positions,
+                    query_normals,
+                    config.gather_radius,
+                );
+                for _ in 0..channels {
+                    splat_fallback.extend_from_slice(&fallback);
+                }
+                list
+            }
             _ => {
                 let sigma = kernel_width(config.gather_radius, config.h2d, r0);
-                let density = normalised_density(&levels[0], config.gather_radius, sigma);
-                PairList::build(&levels[0], &density, query_positions, config.gather_radius)
+                let r = config.gather_radius;
+                let density = match distinct.iter().position(|&d| d == (0, sigma)) {
+                    Some(k) => {
+                        let area = std::f32::consts::PI * r * r;
+                        densities[k].iter().map(|d| d * area).collect()
+                    }
+                    None => normalised_density(&levels[0], r, sigma),
+                };
+                let mut list =
+                    PairList::build(&levels[0], &density, query_positions, config.gather_radius);
+                if config.gather_window {
+                    list.apply_window();
+                }
+                list
             }
         };
         let gather = Pairs::new(&gather_list, channels, dtype, &device)?;
@@ -220,21 +419,30 @@ impl NetGeometry {
             convs,
             gather,
             pair_lists,
+            splat_fallback,
         })
     }
 }
 
+/// The weight of the no-geometry value (`Effect::empty_splat_value`) in
+/// the 3D-only splat's average, against point weights of at most 1: small
+/// enough to be invisible where L0 points are in reach (a splat's total is
+/// of order 1), and it makes the splat continuous where the last point
+/// leaves the radius (a switch to the fallback would jump).
+pub const SPLAT_FALLBACK_WEIGHT: f32 = 1e-3;
+
 /// The 3D-only splat: normal-aware weighted average of the L0 values within
-/// `r`: w = max(0, n_q . n_j)² (1 - d / r)², normalised per query; a query
-/// with no usable neighbour gets `Effect::empty_splat_value` (in
-/// `Network::forward`).
+/// `r`: w = max(0, n_q . n_j)² (1 - d / r)², averaged together with the
+/// no-geometry value at weight [`SPLAT_FALLBACK_WEIGHT`] (in
+/// `Network::forward`). Returns the pairs, their weights divided by the
+/// query's total, and per query the fallback's share of that total.
 pub fn splat_pairs(
     l0: &[Vec3],
     l0_normals: &[Vec3],
     queries: &[Vec3],
     query_normals: &[Vec3],
     r: f32,
-) -> PairList {
+) -> (PairList, Vec<f32>) {
     let grid = crate::points::HashGrid::build(l0, r);
     let mut list = PairList {
         n_in: l0.len(),
@@ -242,6 +450,7 @@ pub fn splat_pairs(
         ..Default::default()
     };
     let mut found: Vec<(u32, f32)> = Vec::new();
+    let mut fallback = Vec::with_capacity(queries.len());
     for (q, (&x, &n)) in queries.iter().zip(query_normals).enumerate() {
         found.clear();
         grid.for_each_within(l0, x, r, |j, d2| {
@@ -252,15 +461,16 @@ pub fn splat_pairs(
             }
         });
         found.sort_unstable_by_key(|f| f.0);
-        let total: f32 = found.iter().map(|f| f.1).sum();
+        let total: f32 = found.iter().map(|f| f.1).sum::<f32>() + SPLAT_FALLBACK_WEIGHT;
         for &(j, w) in &found {
             list.centre.push(q as u32);
             list.neighbour.push(j);
             list.offset.push(((l0[j as usize] - x) / r).to_array());
             list.weight.push(w / total);
         }
+        fallback.push(SPLAT_FALLBACK_WEIGHT / total);
     }
-    list
+    (list, fallback)
 }
 
 /// The trainable network for one effect and variant.
@@ -321,21 +531,33 @@ impl Encoder {
 
     fn forward(&self, x0: &Tensor, g: &NetGeometry, train: bool) -> Result<Tensor> {
         let c = &g.convs;
-        let c0 = lrelu(&self.conv0.forward(x0, &c[0])?)?;
+        let c0 = lrelu(&self.conv0.forward_with(x0, &c[0], train)?)?;
         let e0 = self.d0.forward(&c0, train)?; // L0, 16
-        let p1 = lrelu(&self.pool01.forward(&e0, &c[1])?)?;
-        let c1 = lrelu(&self.conv1.forward(&self.d1.forward(&p1, train)?, &c[2])?)?;
+        let p1 = lrelu(&self.pool01.forward_with(&e0, &c[1], train)?)?;
+        let c1 = lrelu(
+            &self
+                .conv1
+                .forward_with(&self.d1.forward(&p1, train)?, &c[2], train)?,
+        )?;
         let e1 = Tensor::cat(&[&p1, &c1], 1)?; // L1, 32
-        let p2 = lrelu(&self.pool12.forward(&e1, &c[3])?)?;
-        let c2 = lrelu(&self.conv2.forward(&self.d2.forward(&p2, train)?, &c[4])?)?;
+        let p2 = lrelu(&self.pool12.forward_with(&e1, &c[3], train)?)?;
+        let c2 = lrelu(
+            &self
+                .conv2
+                .forward_with(&self.d2.forward(&p2, train)?, &c[4], train)?,
+        )?;
         let e2 = Tensor::cat(&[&p2, &c2], 1)?; // L2, 64
-        let p3 = lrelu(&self.pool23.forward(&e2, &c[5])?)?;
-        let e3 = lrelu(&self.conv3.forward(&self.d3.forward(&p3, train)?, &c[6])?)?; // L3, 64
-        let u2 = lrelu(&self.up32.forward(&e3, &c[7])?)?;
+        let p3 = lrelu(&self.pool23.forward_with(&e2, &c[5], train)?)?;
+        let e3 = lrelu(
+            &self
+                .conv3
+                .forward_with(&self.d3.forward(&p3, train)?, &c[6], train)?,
+        )?; // L3, 64
+        let u2 = lrelu(&self.up32.forward_with(&e3, &c[7], train)?)?;
         let m2 = self.m2.forward(&Tensor::cat(&[&u2, &e2], 1)?, train)?; // L2, 32
-        let u1 = lrelu(&self.up21.forward(&m2, &c[8])?)?;
+        let u1 = lrelu(&self.up21.forward_with(&m2, &c[8], train)?)?;
         let m1 = self.m1.forward(&Tensor::cat(&[&u1, &e1], 1)?, train)?; // L1, 16
-        let u0 = lrelu(&self.up10.forward(&m1, &c[9])?)?;
+        let u0 = lrelu(&self.up10.forward_with(&m1, &c[9], train)?)?;
         self.m0.forward(&Tensor::cat(&[&u0, &e0], 1)?, train) // L0, latent
     }
 }
@@ -432,6 +654,7 @@ impl Network {
                 let latent = self.f3d.as_ref().unwrap().forward(x0, g, train)?;
                 let (d, out) = self.point_head.as_ref().unwrap();
                 let v = out.forward(&d.forward(&Tensor::cat(&[&latent, x0], 1)?, train)?)?;
+                let v = self.config.output_activation().apply(&v)?;
                 // Fixed, normalised splat weights: a weighted average.
                 let vals = v.index_select(&g.gather.neighbour, 0)?;
                 let w = if g.gather.channels > 1 {
@@ -449,21 +672,27 @@ impl Network {
                 if fallback == 0.0 {
                     return Ok(splat);
                 }
-                // Queries without a usable neighbour get the effect's value
-                // with no geometry nearby.
-                let hits = zeros.index_add(&g.gather.centre, &w.ones_like()?, 0)?;
-                let empty = hits.eq(0.0)?.to_dtype(v.dtype())?;
-                splat + (empty * fallback as f64)?
+                // The effect's value with no geometry nearby, at its small
+                // weight in the average (all of it without a usable point).
+                let share =
+                    Tensor::from_slice(&g.splat_fallback, (g.splat_fallback.len(), 1), v.device())?
+                        .to_dtype(v.dtype())?;
+                splat + (share * fallback as f64)?
             }
             _ => {
                 let latent = match &self.f3d {
                     Some(f3d) => f3d.forward(x0, g, train)?,
                     None => self.lift.as_ref().unwrap().forward(x0, train)?,
                 };
-                let gathered = self.gather.as_ref().unwrap().forward(&latent, &g.gather)?;
+                let gathered = self
+                    .gather
+                    .as_ref()
+                    .unwrap()
+                    .forward_with(&latent, &g.gather, train)?;
                 let gathered = lrelu(&self.gather_bn.as_ref().unwrap().forward(&gathered, train)?)?;
                 let (d, out) = self.head.as_ref().unwrap();
-                out.forward(&d.forward(&Tensor::cat(&[&gathered, q], 1)?, train)?)
+                let y = out.forward(&d.forward(&Tensor::cat(&[&gathered, q], 1)?, train)?)?;
+                self.config.output_activation().apply(&y)
             }
         }
     }

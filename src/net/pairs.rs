@@ -4,7 +4,9 @@
 //! count at y_j's sampling density). No gradient flows
 //! through positions or densities.
 
+use super::fused::{PairGeometry, PairIndex};
 use crate::points::{kde_density, HashGrid};
+use std::sync::Arc;
 
 use candle_core::{DType, Device, Result, Tensor};
 use glam::Vec3;
@@ -27,6 +29,13 @@ pub fn normalised_density(positions: &[Vec3], r: f32, sigma: f32) -> Vec<f32> {
 /// the level's point spacing (else the estimate sees no neighbours).
 pub fn kernel_width(r: f32, h: f32, level_radius: f32) -> f32 {
     (h * r).max(level_radius)
+}
+
+/// The gather's kernel window at squared relative distance `d2` (mirrored
+/// by net_gather.comp).
+pub fn gather_window(d2: f32) -> f32 {
+    let t = (1.0 - d2).max(0.0);
+    t * t
 }
 
 /// CPU-side pairs (also what the GPU port is checked against).
@@ -68,6 +77,15 @@ impl PairList {
         list
     }
 
+    /// Multiplies every pair's weight by the window (1 - |d|²)², d the
+    /// offset over the radius: 1 at the centre, 0 with zero slope at the
+    /// radius, so the convolution is continuous in the output's position.
+    pub fn apply_window(&mut self) {
+        for (w, o) in self.weight.iter_mut().zip(&self.offset) {
+            *w *= gather_window(Vec3::from(*o).length_squared());
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.centre.len()
     }
@@ -91,6 +109,13 @@ pub struct Pairs {
     pub n_out: usize,
     pub pairs: usize,
     pub channels: usize,
+    /// The same pairs grouped for the fused convolution, and their offsets
+    /// and weights as it reads them.
+    pub index: Arc<PairIndex>,
+    pub geometry: Arc<PairGeometry>,
+    /// (cos, sin) of a rotation about +Y the fused convolution applies to
+    /// the offsets (the `offset` tensor is not rotated); (1, 0) for none.
+    pub rotation: [f32; 2],
 }
 
 impl Pairs {
@@ -112,6 +137,17 @@ impl Pairs {
             n_out: list.n_out,
             pairs: p,
             channels,
+            index: Arc::new(PairIndex::new(
+                &list.centre,
+                &list.neighbour,
+                list.n_in,
+                list.n_out,
+            )),
+            geometry: Arc::new(PairGeometry {
+                offset: list.offset.clone(),
+                weight: list.weight.clone(),
+            }),
+            rotation: [1.0, 0.0],
         })
     }
 }

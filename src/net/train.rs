@@ -3,12 +3,14 @@
 //! them; Adam; random rotation about +Y (positions and normals together).
 
 use super::dataset::ObjectRecord;
-use super::features::{prepare, Prepared};
+use super::features::{prepare, prepare_geometry, PreparedGeometry};
 use super::model::{NetConfig, Network};
 use super::params::Params;
 use crate::util::rng::Pcg32;
 use candle_core::{DType, Result, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use std::sync::Arc;
+use std::time::Instant;
 
 #[derive(Debug, Clone)]
 pub struct TrainOptions {
@@ -21,6 +23,13 @@ pub struct TrainOptions {
     pub r0_range: (f32, f32),
     pub max_queries: usize,
     pub seed: u64,
+    /// A geometry (object, r0 draw) serves this many consecutive epochs,
+    /// each visit at a new rotation, before a new r0 is drawn (1: every
+    /// step draws anew).
+    pub geometry_reuse: usize,
+    /// Bytes the cached geometries may hold; objects past it are rebuilt
+    /// at every visit.
+    pub geometry_cache_bytes: usize,
 }
 
 impl Default for TrainOptions {
@@ -33,8 +42,25 @@ impl Default for TrainOptions {
             r0_range: (0.01, 0.02),
             max_queries: 4000,
             seed: 1,
+            geometry_reuse: 1,
+            geometry_cache_bytes: 0,
         }
     }
+}
+
+/// What one training step did and where its time went (seconds).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StepTimes {
+    pub loss: f32,
+    pub queries: usize,
+    /// (centre, neighbour) pairs over every convolution and the gather.
+    pub pairs: usize,
+    /// Poisson levels, densities and pair lists (CPU geometry).
+    pub prepare: f64,
+    pub forward: f64,
+    pub backward: f64,
+    /// The optimiser's update.
+    pub update: f64,
 }
 
 pub struct Trainer {
@@ -44,6 +70,10 @@ pub struct Trainer {
     rng: Pcg32,
     pub options: TrainOptions,
     pub steps: usize,
+    /// Per object key: the epoch its geometry was built in, and the geometry.
+    cache: std::collections::HashMap<usize, (usize, Arc<PreparedGeometry>)>,
+    cache_bytes: usize,
+    epoch: usize,
 }
 
 /// Mean squared error of the normalised prediction.
@@ -70,34 +100,97 @@ impl Trainer {
             rng: Pcg32::new(options.seed, 77),
             options,
             steps: 0,
+            cache: Default::default(),
+            cache_bytes: 0,
+            epoch: 0,
         })
     }
 
-    fn random_prepare(&mut self, rec: &ObjectRecord) -> Result<Prepared> {
+    fn draw_r0(&mut self) -> f32 {
         let (lo, hi) = self.options.r0_range;
-        let r0 = lo + (hi - lo) * self.rng.next_f32();
-        let rotation = self.rng.next_f32() * std::f32::consts::TAU;
-        prepare(
+        lo + (hi - lo) * self.rng.next_f32()
+    }
+
+    /// The geometry of object `key` for this epoch: the cached one while it
+    /// is younger than `geometry_reuse` epochs, else a new r0 draw.
+    fn geometry_for(&mut self, key: usize, rec: &ObjectRecord) -> Result<Arc<PreparedGeometry>> {
+        let reuse = self.options.geometry_reuse.max(1);
+        if let Some((built, g)) = self.cache.get(&key) {
+            if self.epoch < built + reuse && self.epoch >= *built {
+                return Ok(g.clone());
+            }
+        }
+        let r0 = self.draw_r0();
+        let g = Arc::new(prepare_geometry(
             &self.net.config,
             rec,
             r0,
             self.options.max_queries,
-            rotation,
             self.params.dtype,
-        )
+        )?);
+        if reuse > 1 {
+            if let Some((_, old)) = self.cache.remove(&key) {
+                self.cache_bytes -= old.bytes();
+            }
+            if self.cache_bytes + g.bytes() <= self.options.geometry_cache_bytes {
+                self.cache_bytes += g.bytes();
+                self.cache.insert(key, (self.epoch, g.clone()));
+            }
+        }
+        Ok(g)
     }
 
     /// One optimisation step on `rec`; returns the loss before the step.
     pub fn step(&mut self, rec: &ObjectRecord) -> Result<f32> {
-        let p = self.random_prepare(rec)?;
+        Ok(self.step_timed(usize::MAX, rec)?.loss)
+    }
+
+    /// One optimisation step on object `key` (its index in the training
+    /// set: the geometry cache's key; `usize::MAX` caches nothing), with the
+    /// wall time of each of its stages.
+    pub fn step_timed(&mut self, key: usize, rec: &ObjectRecord) -> Result<StepTimes> {
+        let t0 = Instant::now();
+        let geometry = if key == usize::MAX {
+            let r0 = self.draw_r0();
+            Arc::new(prepare_geometry(
+                &self.net.config,
+                rec,
+                r0,
+                self.options.max_queries,
+                self.params.dtype,
+            )?)
+        } else {
+            self.geometry_for(key, rec)?
+        };
+        let rotation = self.rng.next_f32() * std::f32::consts::TAU;
+        let p = geometry.rotated(rec, rotation, self.params.dtype)?;
+        let t1 = Instant::now();
         let pred = self.net.forward(&p.x0, &p.q, &p.geometry, true)?;
         let loss = mse(&pred, &p.target)?;
-        self.opt.backward_step(&loss)?;
+        let t2 = Instant::now();
+        let grads = loss.backward()?;
+        let t3 = Instant::now();
+        self.opt.step(&grads)?;
         self.steps += 1;
-        loss.to_dtype(DType::F32)?.to_scalar::<f32>()
+        let t4 = Instant::now();
+        Ok(StepTimes {
+            loss: loss.to_dtype(DType::F32)?.to_scalar::<f32>()?,
+            queries: p.queries.len(),
+            pairs: p.geometry.pair_count(),
+            prepare: (t1 - t0).as_secs_f64(),
+            forward: (t2 - t1).as_secs_f64(),
+            backward: (t3 - t2).as_secs_f64(),
+            update: (t4 - t3).as_secs_f64(),
+        })
+    }
+
+    /// Bytes held by cached geometries.
+    pub fn cache_bytes(&self) -> usize {
+        self.cache_bytes
     }
 
     pub fn set_epoch(&mut self, epoch: usize) {
+        self.epoch = epoch;
         let k = (epoch / self.options.decay_every.max(1)) as i32;
         self.opt
             .set_learning_rate(self.options.lr * self.options.lr_decay.powi(k));

@@ -92,6 +92,12 @@ fn config_metadata(c: &NetConfig) -> BTreeMap<String, String> {
     m.insert("conv0_factor".into(), c.conv0_factor.to_string());
     m.insert("conv_radii".into(), list(&c.conv_radii));
     m.insert("gather_radius".into(), c.gather_radius.to_string());
+    m.insert("ground_patch".into(), c.ground_patch.to_string());
+    m.insert("output".into(), c.output_activation().name().into());
+    m.insert(
+        "gather_window".into(),
+        if c.gather_window { "quartic" } else { "none" }.into(),
+    );
     m.insert(
         "input_normalisation".into(),
         "GI/SSS: direct irradiance and labels divided by the object's mean direct luminance; medium: ln(1+sigma_a), ln(1+sigma_s), ior-1".into(),
@@ -197,6 +203,30 @@ pub fn load(path: &Path, expect: Option<(Effect, Variant)>) -> anyhow::Result<Lo
     config.conv_radii = nums("conv_radii")?
         .try_into()
         .map_err(|_| anyhow!("{p}: conv_radii needs 9 values"))?;
+    config.ground_patch = match metadata.get("ground_patch") {
+        None => crate::points::LEGACY_GROUND_PATCH,
+        Some(v) => v
+            .parse::<f32>()
+            .ok()
+            .filter(|x| x.is_finite() && *x > 0.0)
+            .ok_or_else(|| anyhow!("{p}: metadata 'ground_patch' is not a positive number"))?,
+    };
+    // Files from before the bounded output have no such key: linear.
+    config.bounded_output = match metadata.get("output").map(String::as_str) {
+        None | Some("linear") => false,
+        Some(o) if o == config.output_activation_when_bounded().name() => true,
+        Some(other) => bail!(
+            "{p}: output {other:?} does not fit a {} network (linear or {})",
+            effect.name(),
+            config.output_activation_when_bounded().name()
+        ),
+    };
+    // Files from before the window have no such key: no window.
+    config.gather_window = match metadata.get("gather_window").map(String::as_str) {
+        None | Some("none") => false,
+        Some("quartic") => true,
+        Some(other) => bail!("{p}: unknown gather_window {other:?} (quartic or none)"),
+    };
     if config.block == 0 || config.latent == 0 {
         bail!("{p}: block and latent must be positive");
     }
@@ -286,12 +316,25 @@ pub fn load_checkpoint(
     if meta.get("format").map(String::as_str) != Some("deeplight-checkpoint") {
         bail!("{p}: not a deeplight checkpoint");
     }
-    for key in ["architecture_version", "effect", "variant"] {
+    for key in [
+        "architecture_version",
+        "effect",
+        "variant",
+        "latent",
+        "gather_window",
+        "output",
+    ] {
         let want = config_metadata(&net.config)[key].clone();
-        if meta.get(key) != Some(&want) {
+        // A checkpoint from before the window was recorded had none.
+        let have = match (key, meta.get(key)) {
+            ("gather_window", None) => Some("none".to_string()),
+            ("output", None) => Some("linear".to_string()),
+            (_, v) => v.cloned(),
+        };
+        if have.as_ref() != Some(&want) {
             bail!(
-                "{p}: checkpoint {key} is {:?}, this run needs {want}",
-                meta.get(key)
+                "{p}: checkpoint {key} is {}, this run needs {want}: resume with the options it was trained with, or start anew",
+                have.as_deref().unwrap_or("missing")
             );
         }
     }

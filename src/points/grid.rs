@@ -4,13 +4,43 @@
 
 use glam::{IVec3, Vec3};
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A multiply-rotate hasher for cell keys (FxHash's mix): the std SipHash
+/// was a tenth of a training step, and cell keys need no DoS resistance.
+#[derive(Default)]
+pub struct CellHasher(u64);
+
+impl Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for chunk in bytes.chunks(4) {
+            let mut word = [0u8; 4];
+            word[..chunk.len()].copy_from_slice(chunk);
+            self.write_u32(u32::from_le_bytes(word));
+        }
+    }
+
+    fn write_u32(&mut self, i: u32) {
+        self.0 = (self.0.rotate_left(5) ^ i as u64).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+
+    fn write_i32(&mut self, i: i32) {
+        self.write_u32(i as u32);
+    }
+}
+
+type CellMap = HashMap<IVec3, (u32, u32), BuildHasherDefault<CellHasher>>;
 
 pub struct HashGrid {
     cell_size: f32,
     /// Point indices sorted by cell.
     order: Vec<u32>,
     /// Occupied cell -> range in `order`.
-    cells: HashMap<IVec3, (u32, u32)>,
+    cells: CellMap,
 }
 
 impl HashGrid {
@@ -29,7 +59,7 @@ impl HashGrid {
             .map(|(i, p)| (cell_of(*p), i as u32))
             .collect();
         keyed.sort_unstable_by_key(|(c, i)| (c.x, c.y, c.z, *i));
-        let mut cells = HashMap::with_capacity(keyed.len() / 2 + 1);
+        let mut cells = CellMap::with_capacity_and_hasher(keyed.len() / 2 + 1, Default::default());
         let mut start = 0usize;
         while start < keyed.len() {
             let cell = keyed[start].0;
@@ -54,6 +84,37 @@ impl HashGrid {
     /// Number of occupied cells (what the grid's memory scales with).
     pub fn occupied_cells(&self) -> usize {
         self.cells.len()
+    }
+
+    /// Whether some point with |p - query| < radius satisfies `pred`
+    /// (stops at the first).
+    pub fn any_within(
+        &self,
+        positions: &[Vec3],
+        query: Vec3,
+        radius: f32,
+        mut pred: impl FnMut(u32) -> bool,
+    ) -> bool {
+        if !query.is_finite() || radius <= 0.0 {
+            return false;
+        }
+        let r2 = radius * radius;
+        let lo = ((query - radius) / self.cell_size).floor().as_ivec3();
+        let hi = ((query + radius) / self.cell_size).floor().as_ivec3();
+        for z in lo.z..=hi.z {
+            for y in lo.y..=hi.y {
+                for x in lo.x..=hi.x {
+                    if let Some(&(s, e)) = self.cells.get(&IVec3::new(x, y, z)) {
+                        for &i in &self.order[s as usize..e as usize] {
+                            if positions[i as usize].distance_squared(query) < r2 && pred(i) {
+                                return true;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        false
     }
 
     /// Calls `visit(index, distance²)` for every point with |p - query| < radius.

@@ -33,9 +33,7 @@ pub fn poisson_disk(positions: &[Vec3], ids: &[u32], r: f32) -> Vec<u32> {
     let mut kept = vec![false; positions.len()];
     for &i in &order {
         let p = positions[i as usize];
-        let mut blocked = false;
-        grid.for_each_within(positions, p, r, |j, _| blocked |= kept[j as usize]);
-        if !blocked {
+        if !grid.any_within(positions, p, r, |j| kept[j as usize]) {
             kept[i as usize] = true;
         }
     }

@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// The names of the passes in the order they run (timing output uses them).
-pub const PASS_ORDER: [&str; 11] = [
+pub const PASS_ORDER: [&str; 12] = [
     ShadowMapPass::NAME,
     GBufferPass::NAME,
     ScreenSpacePass::PASSES[0],
@@ -38,6 +38,7 @@ pub const PASS_ORDER: [&str; 11] = [
     LearnedShading::PASSES[2],
     LearnedShading::PASSES[3],
     LearnedShading::PASSES[4],
+    LearnedShading::PASSES[5],
     CompositePass::NAME,
 ];
 

@@ -8,7 +8,7 @@
 use super::composite::CompositePass;
 use super::gbuffer::GBuffer;
 use super::network::{NetworkPass, QueryMedium};
-use super::point_cloud::{min_r0, sampled_areas, scene_samples, PointCloudPass};
+use super::point_cloud::{min_r0, rest_cloud, sampled_areas, scene_samples, PointCloudPass};
 use super::point_hierarchy::PointHierarchyPass;
 use super::point_levels::{SetCounts, POINT_SETS};
 use super::point_light::PointLightPass;
@@ -61,6 +61,13 @@ pub struct LearnedShading {
     light: PointLightPass,
     hierarchy: PointHierarchyPass,
     point_cloud: PointCloudPass,
+    /// The samples on the rest pose, where the levels are selected.
+    rest_cloud: Buffer,
+    /// The r0 (bits) of the current selection of L0..L3; None: select at
+    /// the next frame. The selection is kept while the object deforms and
+    /// redone only when r0 changes (a new sample set or object makes a new
+    /// `LearnedShading`).
+    selected: Option<u32>,
     config: NetConfig,
     /// Host copy of the point-set counts, written at the end of each frame.
     counts_readback: Buffer,
@@ -75,8 +82,9 @@ pub struct LearnedShading {
 }
 
 impl LearnedShading {
-    pub const PASSES: [&'static str; 5] = [
+    pub const PASSES: [&'static str; 6] = [
         PointCloudPass::NAME,
+        PointHierarchyPass::SELECT_NAME,
         PointHierarchyPass::NAME,
         PointLightPass::NAME,
         "f3D",
@@ -105,8 +113,16 @@ impl LearnedShading {
             .unwrap_or_else(|| weights_path(settings.effect, settings.variant));
         let loaded = weights::load(&path, Some((settings.effect, settings.variant)))
             .map_err(|e| GpuError::Other(format!("{e:#}")))?;
-        let samples = scene_samples(scene, settings.samples.max(1) as usize, SAMPLE_SEED);
+        // The ground patch the weights were trained on.
+        let patch = loaded.net.config.ground_patch;
+        let samples = scene_samples(scene, settings.samples.max(1) as usize, SAMPLE_SEED, patch);
         let point_cloud = PointCloudPass::create(ctx, geometry, &samples)?;
+        let rest_cloud = Buffer::with_data(
+            ctx,
+            "point cloud rest pose",
+            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
+            &rest_cloud(scene, &samples),
+        )?;
         let hierarchy = PointHierarchyPass::create(ctx, point_cloud.count)?;
         let light =
             PointLightPass::create(ctx, uniforms, shadow, hierarchy.levels(), settings.effect)?;
@@ -133,13 +149,15 @@ impl LearnedShading {
             last_inputs: None,
             reused: false,
             min_r0: {
-                let (object, ground) = sampled_areas(scene);
+                let (object, ground) = sampled_areas(scene, patch);
                 min_r0(object + ground, samples.len())
             },
             network,
             light,
             hierarchy,
             point_cloud,
+            rest_cloud,
+            selected: None,
             config: loaded.net.config.clone(),
             settings,
             weights_file: path,
@@ -194,14 +212,21 @@ impl LearnedShading {
         }
         timer.begin(cmd, PointCloudPass::NAME);
         self.point_cloud.cmd_dispatch(cmd);
+        if self.selected != Some(r0.to_bits()) {
+            // L0..L3 chosen once on the rest pose, by sample id.
+            timer.begin(cmd, PointHierarchyPass::SELECT_NAME);
+            self.hierarchy.cmd_build(
+                cmd,
+                &self.rest_cloud,
+                self.point_cloud.count,
+                r0,
+                &self.config,
+            );
+            self.selected = Some(r0.to_bits());
+        }
         timer.begin(cmd, PointHierarchyPass::NAME);
-        self.hierarchy.cmd_build(
-            cmd,
-            &self.point_cloud.points,
-            self.point_cloud.count,
-            r0,
-            &self.config,
-        );
+        self.hierarchy
+            .cmd_refresh(cmd, &self.point_cloud.points, self.point_cloud.count);
         timer.begin(cmd, PointLightPass::NAME);
         self.light
             .cmd_dispatch(cmd, self.hierarchy.levels(), scene.material.medium.as_ref());

@@ -15,12 +15,11 @@ use ash::vk;
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
-/// Side of the ground square that gets points (the bake's ground patch).
-pub const GROUND_PATCH: f32 = 2.0;
+pub use crate::points::GROUND_PATCH;
 
-/// Areas of the object (rest pose) and of the ground patch that the
-/// samples cover.
-pub fn sampled_areas(scene: &Scene) -> (f64, f64) {
+/// Areas of the object (rest pose) and of the ground patch of side `patch`
+/// (at most the ground) that the samples cover.
+pub fn sampled_areas(scene: &Scene, patch: f32) -> (f64, f64) {
     let rest = scene.geometry_at(0.0).object;
     let object_area: f64 = rest
         .indices
@@ -31,7 +30,7 @@ pub fn sampled_areas(scene: &Scene) -> (f64, f64) {
         })
         .filter(|a| a.is_finite())
         .sum();
-    let patch = GROUND_PATCH.min(scene.ground.size) as f64;
+    let patch = patch.min(scene.ground.size) as f64;
     (object_area, patch * patch)
 }
 
@@ -49,10 +48,11 @@ pub fn min_r0(area: f64, count: usize) -> f32 {
 }
 
 /// `count` samples split between the object (rest pose) and the ground
-/// patch in proportion to their areas; deterministic in `seed`.
-pub fn scene_samples(scene: &Scene, count: usize, seed: u64) -> Vec<SurfaceSample> {
+/// patch of side `patch` in proportion to their areas; deterministic in
+/// `seed`.
+pub fn scene_samples(scene: &Scene, count: usize, seed: u64, patch: f32) -> Vec<SurfaceSample> {
     let rest = scene.geometry_at(0.0).object;
-    let (object_area, ground_area) = sampled_areas(scene);
+    let (object_area, ground_area) = sampled_areas(scene, patch);
     let patch = ground_area.sqrt();
     let n_object = ((count as f64) * object_area / (object_area + ground_area)).round() as usize;
     let mut out: Vec<SurfaceSample> = sample_surface(&rest, n_object, seed)
@@ -75,6 +75,34 @@ pub fn scene_samples(scene: &Scene, count: usize, seed: u64) -> Vec<SurfaceSampl
         });
     }
     out
+}
+
+/// The samples evaluated on the rest pose (t = 0) on the CPU, as
+/// point_cloud.comp evaluates them on a frame: the points the stable
+/// selection of the levels is drawn on (`PointHierarchyPass::cmd_build`).
+pub fn rest_cloud(scene: &Scene, samples: &[SurfaceSample]) -> Vec<CloudPoint> {
+    let rest = scene.geometry_at(0.0).object;
+    samples
+        .iter()
+        .map(|s| {
+            if s.part == PART_GROUND {
+                return CloudPoint {
+                    position: [s.u, 0.0, s.v, PART_GROUND as f32],
+                    normal: [0.0, 1.0, 0.0, 0.0],
+                };
+            }
+            let (p, n) = crate::points::SurfaceSample {
+                triangle: s.triangle,
+                u: s.u,
+                v: s.v,
+            }
+            .evaluate(&rest);
+            CloudPoint {
+                position: [p.x, p.y, p.z, s.part as f32],
+                normal: [n.x, n.y, n.z, 0.0],
+            }
+        })
+        .collect()
 }
 
 #[repr(C)]

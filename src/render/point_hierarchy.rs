@@ -101,6 +101,7 @@ struct Pipelines {
     poisson_reject: ComputePipeline,
     poisson_finish: ComputePipeline,
     compact_scatter: ComputePipeline,
+    refresh: ComputePipeline,
 }
 
 pub struct PointHierarchyPass {
@@ -111,6 +112,8 @@ pub struct PointHierarchyPass {
     grid_sets: Vec<vk::DescriptorSet>,
     /// Per level l (input set l, output set l + 1): scans run over `accepted`.
     poisson_sets: Vec<vk::DescriptorSet>,
+    /// Per level l (input set 0, output set l + 1): the refresh by ids.
+    refresh_sets: Vec<vk::DescriptorSet>,
     /// uvec4[args_len()]: scan dispatch per set, the round slots, the stat slots.
     args: Buffer,
     _accepted: Buffer,
@@ -140,6 +143,8 @@ fn supports_subgroup_ops(ctx: &Context) -> bool {
 
 impl PointHierarchyPass {
     pub const NAME: &'static str = "point hierarchy";
+    /// The selection of L0..L3 on the rest pose (frames where r0 changed).
+    pub const SELECT_NAME: &'static str = "point selection";
 
     /// Levels and scratch for up to `capacity` samples.
     pub fn create(ctx: &Arc<Context>, capacity: u32) -> GpuResult<PointHierarchyPass> {
@@ -202,40 +207,46 @@ impl PointHierarchyPass {
             ctx,
             Self::NAME,
             &bindings,
-            (POINT_SETS + POISSON_LEVELS) as u32,
+            (POINT_SETS + 2 * POISSON_LEVELS) as u32,
         )?;
-        let write = |set: usize, scan_data: &Buffer| -> GpuResult<vk::DescriptorSet> {
-            let d = sets.allocate()?;
-            let input = &levels.sets[set];
-            // The last set has no output: bind set 0's (never accessed).
-            let output = &levels.sets[(set + 1) % POINT_SETS];
-            DescriptorWriter::default()
-                .buffer(0, s, &levels.counts)
-                .buffer(1, s, &args)
-                .buffer(2, s, &input.points)
-                .buffer(3, s, &input.ids)
-                .buffer(4, s, &input.grid_starts)
-                .buffer(5, s, &input.grid_entries)
-                .buffer(6, s, &output.points)
-                .buffer(7, s, &output.ids)
-                .buffer(8, s, &accepted)
-                .buffer(9, s, &rejected_e)
-                .buffer(10, s, &grid_slots)
-                .buffer(11, s, &grid_temp)
-                .buffer(12, s, &block_sums)
-                .buffer(13, s, scan_data)
-                .buffer(14, s, &accepted_e)
-                .buffer(15, s, &sorted_pos)
-                .buffer(16, s, &sorted_rank)
-                .buffer(17, s, &blocker_e)
-                .write(ctx, d);
-            Ok(d)
-        };
+        let write_io =
+            |set: usize, out_set: usize, scan_data: &Buffer| -> GpuResult<vk::DescriptorSet> {
+                let d = sets.allocate()?;
+                let input = &levels.sets[set];
+                let output = &levels.sets[out_set];
+                DescriptorWriter::default()
+                    .buffer(0, s, &levels.counts)
+                    .buffer(1, s, &args)
+                    .buffer(2, s, &input.points)
+                    .buffer(3, s, &input.ids)
+                    .buffer(4, s, &input.grid_starts)
+                    .buffer(5, s, &input.grid_entries)
+                    .buffer(6, s, &output.points)
+                    .buffer(7, s, &output.ids)
+                    .buffer(8, s, &accepted)
+                    .buffer(9, s, &rejected_e)
+                    .buffer(10, s, &grid_slots)
+                    .buffer(11, s, &grid_temp)
+                    .buffer(12, s, &block_sums)
+                    .buffer(13, s, scan_data)
+                    .buffer(14, s, &accepted_e)
+                    .buffer(15, s, &sorted_pos)
+                    .buffer(16, s, &sorted_rank)
+                    .buffer(17, s, &blocker_e)
+                    .write(ctx, d);
+                Ok(d)
+            };
+        // The last set has no output: bind set 0's (never accessed).
+        let write =
+            |set: usize, scan_data: &Buffer| write_io(set, (set + 1) % POINT_SETS, scan_data);
         let grid_sets = (0..POINT_SETS)
             .map(|set| write(set, &levels.sets[set].grid_starts))
             .collect::<GpuResult<Vec<_>>>()?;
         let poisson_sets = (0..POISSON_LEVELS)
             .map(|set| write(set, &accepted))
+            .collect::<GpuResult<Vec<_>>>()?;
+        let refresh_sets = (0..POISSON_LEVELS)
+            .map(|l| write_io(0, l + 1, &accepted))
             .collect::<GpuResult<Vec<_>>>()?;
 
         let push = std::mem::size_of::<Constants>() as u32;
@@ -261,6 +272,7 @@ impl PointHierarchyPass {
             poisson_reject: pipeline("poisson reject", shaders::POISSON_REJECT_COMP)?,
             poisson_finish: pipeline("poisson finish", shaders::POISSON_FINISH_COMP)?,
             compact_scatter: pipeline("compact scatter", shaders::COMPACT_SCATTER_COMP)?,
+            refresh: pipeline("refresh", shaders::LEVEL_REFRESH_COMP)?,
         };
         Ok(PointHierarchyPass {
             levels,
@@ -268,6 +280,7 @@ impl PointHierarchyPass {
             _sets: sets,
             grid_sets,
             poisson_sets,
+            refresh_sets,
             args,
             _accepted: accepted,
             _poisson_state: [rejected_e, accepted_e, blocker_e],
@@ -381,6 +394,87 @@ impl PointHierarchyPass {
             if let Some(&radius) = radii.get(s) {
                 self.cmd_poisson(cmd, s, radius);
             }
+        }
+        memory_barrier(
+            &self.ctx.device,
+            cmd,
+            vk::PipelineStageFlags2::COMPUTE_SHADER,
+            vk::AccessFlags2::SHADER_STORAGE_WRITE,
+            vk::PipelineStageFlags2::COMPUTE_SHADER
+                | vk::PipelineStageFlags2::DRAW_INDIRECT
+                | vk::PipelineStageFlags2::TRANSFER,
+            vk::AccessFlags2::SHADER_STORAGE_READ
+                | vk::AccessFlags2::SHADER_STORAGE_WRITE
+                | vk::AccessFlags2::INDIRECT_COMMAND_READ
+                | vk::AccessFlags2::TRANSFER_READ,
+        );
+    }
+
+    /// Records this frame's hierarchy for the selection of the last
+    /// [`Self::cmd_build`]: set 0 = this frame's `samples` (the same sample
+    /// set the selection ran on, moved), each level keeps its sample ids and
+    /// takes their positions and normals from set 0, and every set's hash
+    /// grid is rebuilt from the moved points. No Poisson rounds: the levels'
+    /// membership and counts stay fixed while the object deforms.
+    pub fn cmd_refresh(&mut self, cmd: vk::CommandBuffer, samples: &Buffer, sample_count: u32) {
+        assert!(sample_count <= self.levels.capacity);
+        assert!(samples.size >= sample_count as u64 * std::mem::size_of::<CloudPoint>() as u64);
+        let d = &self.ctx.device;
+        memory_barrier(
+            d,
+            cmd,
+            vk::PipelineStageFlags2::COMPUTE_SHADER
+                | vk::PipelineStageFlags2::DRAW_INDIRECT
+                | vk::PipelineStageFlags2::TRANSFER,
+            vk::AccessFlags2::SHADER_STORAGE_WRITE
+                | vk::AccessFlags2::SHADER_STORAGE_READ
+                | vk::AccessFlags2::TRANSFER_WRITE,
+            vk::PipelineStageFlags2::TRANSFER,
+            vk::AccessFlags2::TRANSFER_READ | vk::AccessFlags2::TRANSFER_WRITE,
+        );
+        unsafe {
+            if sample_count > 0 {
+                d.cmd_copy_buffer(
+                    cmd,
+                    samples.buffer,
+                    self.levels.sets[0].points.buffer,
+                    &[vk::BufferCopy {
+                        src_offset: 0,
+                        dst_offset: 0,
+                        size: sample_count as u64 * std::mem::size_of::<CloudPoint>() as u64,
+                    }],
+                );
+            }
+            for set in &self.levels.sets {
+                d.cmd_fill_buffer(cmd, set.grid_starts.buffer, 0, vk::WHOLE_SIZE, 0);
+            }
+        }
+        memory_barrier(
+            d,
+            cmd,
+            vk::PipelineStageFlags2::TRANSFER,
+            vk::AccessFlags2::TRANSFER_WRITE,
+            vk::PipelineStageFlags2::COMPUTE_SHADER | vk::PipelineStageFlags2::DRAW_INDIRECT,
+            vk::AccessFlags2::SHADER_STORAGE_READ
+                | vk::AccessFlags2::SHADER_STORAGE_WRITE
+                | vk::AccessFlags2::INDIRECT_COMMAND_READ,
+        );
+        for l in 0..POISSON_LEVELS {
+            let c = Constants {
+                set_index: l as u32,
+                ..Default::default()
+            };
+            self.pipelines.refresh.dispatch_indirect(
+                cmd,
+                self.refresh_sets[l],
+                &c,
+                &self.levels.counts,
+                PointLevels::dispatch_offset(l + 1),
+            );
+        }
+        self.barrier(cmd);
+        for s in 0..POINT_SETS {
+            self.cmd_grid(cmd, s);
         }
         memory_barrier(
             &self.ctx.device,

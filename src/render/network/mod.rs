@@ -571,6 +571,7 @@ impl NetworkPass {
                         db,
                         lw,
                         lb,
+                        config.output_activation() as u32,
                     ],
                 )?;
                 Some(PointLayer { pipeline, set })
@@ -600,6 +601,7 @@ impl NetworkPass {
                     colours,
                     effect.empty_splat_value().to_bits(),
                     (effect == Effect::Sss) as u32,
+                    crate::net::model::SPLAT_FALLBACK_WEIGHT.to_bits(),
                 ],
             )?;
             (pool, pipeline, set)
@@ -636,6 +638,8 @@ impl NetworkPass {
             bind_weights(ctx, w, set, 3, base);
             let mut constants = vec![bb, nb, nc, colours, fq, hid as u32];
             constants.extend_from_slice(&offsets);
+            constants.push(config.gather_window as u32);
+            constants.push(config.output_activation() as u32);
             let pipeline = NetPipeline::new(
                 ctx,
                 "network f2D gather",

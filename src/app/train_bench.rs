@@ -1,0 +1,137 @@
+//! `deeplight bench train`: the throughput of training steps on a baked
+//! dataset — objects/s and queries/s, and where a step's time goes
+//! (geometry, forward, backward, update). Same options as `train`, so
+//! two binaries can be compared side by side on the same data.
+
+use super::learn::{effect_of, load_split};
+use crate::bake::baker::Manifest;
+use crate::net::{Effect, NetConfig, StepTimes, TrainOptions, Trainer, Variant};
+use anyhow::bail;
+use candle_core::DType;
+use clap::Args;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Args, Debug)]
+pub struct BenchTrainArgs {
+    #[arg(long, value_enum)]
+    pub effect: Effect,
+    #[arg(long, value_enum, default_value_t = Variant::Ours)]
+    pub variant: Variant,
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Training objects measured (cycled through the training split).
+    #[arg(long, default_value_t = 16)]
+    pub steps: usize,
+    /// Steps run first and not measured.
+    #[arg(long, default_value_t = 2)]
+    pub warmup: usize,
+    #[arg(long, default_value_t = 0.02)]
+    pub r0_min: f32,
+    #[arg(long, default_value_t = 0.04)]
+    pub r0_max: f32,
+    #[arg(long, default_value_t = 2000)]
+    pub max_queries: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// As `train --geometry-reuse`: measured over that many epochs of the
+    /// `--steps` objects.
+    #[arg(long, default_value_t = 1)]
+    pub geometry_reuse: usize,
+}
+
+pub fn run_bench_train(a: BenchTrainArgs) -> anyhow::Result<()> {
+    if a.steps == 0 {
+        bail!("--steps must be at least 1");
+    }
+    if !(a.r0_min > 0.0 && a.r0_max >= a.r0_min) {
+        bail!("--r0-min/--r0-max: need 0 < min <= max");
+    }
+    let m = Manifest::read(&a.data)?;
+    if effect_of(&m, &a.data)? != a.effect {
+        bail!(
+            "{}: a {} dataset, but --effect {} was given",
+            a.data.display(),
+            m.effect,
+            a.effect.name()
+        );
+    }
+    let train = load_split(&a.data, &m, "train")?;
+    if train.is_empty() {
+        bail!("{}: the dataset has no training objects", a.data.display());
+    }
+    let options = TrainOptions {
+        r0_range: (a.r0_min, a.r0_max),
+        max_queries: a.max_queries,
+        seed: a.seed,
+        geometry_reuse: a.geometry_reuse,
+        geometry_cache_bytes: 8 << 30,
+        ..TrainOptions::default()
+    };
+    let mut t = Trainer::new(NetConfig::new(a.effect, a.variant), options, DType::F32)?;
+    if a.geometry_reuse == 0 {
+        bail!("--geometry-reuse must be at least 1");
+    }
+    let epochs = a.geometry_reuse;
+    let bar = indicatif::ProgressBar::new((a.warmup + a.steps * epochs) as u64);
+    for k in 0..a.warmup {
+        t.step_timed(usize::MAX, &train[k % train.len()])?;
+        bar.inc(1);
+    }
+    let mut total = StepTimes::default();
+    let start = Instant::now();
+    // `epochs` passes over the same objects: with geometry reuse, the
+    // first builds each geometry and the others reuse it.
+    let steps: Vec<usize> = (0..epochs)
+        .flat_map(|_| (0..a.steps).map(|k| (a.warmup + k) % train.len()))
+        .collect();
+    let per_epoch = a.steps;
+    for (k, &obj) in steps.iter().enumerate() {
+        t.set_epoch(k / per_epoch);
+        let s = t.step_timed(obj, &train[obj])?;
+        if !s.loss.is_finite() {
+            bail!("the loss is {} at step {k}", s.loss);
+        }
+        total.queries += s.queries;
+        total.pairs += s.pairs;
+        total.prepare += s.prepare;
+        total.forward += s.forward;
+        total.backward += s.backward;
+        total.update += s.update;
+        bar.inc(1);
+    }
+    let wall = start.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    let n = steps.len() as f64;
+    println!(
+        "bench train: {} {} on {} ({} steps after {} warm-up, geometry reuse {}, r0 {}..{}, {} threads)",
+        a.effect.name(),
+        a.variant.name(),
+        a.data.display(),
+        steps.len(),
+        a.warmup,
+        a.geometry_reuse,
+        a.r0_min,
+        a.r0_max,
+        rayon::current_num_threads()
+    );
+    println!(
+        "  {:.3} objects/s, {:.0} queries/s, {:.0} pairs per step",
+        n / wall,
+        total.queries as f64 / wall,
+        total.pairs as f64 / n
+    );
+    for (name, s) in [
+        ("geometry", total.prepare),
+        ("forward", total.forward),
+        ("backward", total.backward),
+        ("update", total.update),
+    ] {
+        println!(
+            "  {name:<9} {:8.1} ms/step ({:4.1}%)",
+            1e3 * s / n,
+            100.0 * s / wall
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,195 @@
+//! `deeplight train` as a long run is used: interrupted (Ctrl-C) mid-run and
+//! resumed at the step it stopped at, stopped by the plateau rule, and
+//! refusing options and checkpoints that do not fit.
+
+mod common;
+
+use common::cli::{assert_clean_failure, assert_ok, deeplight, stderr};
+use common::TempDir;
+use deeplight::app::learn::reached_plateau;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Four small procedural objects on a 2x2 ground (valid, not accurate).
+fn bake(dir: &Path) -> String {
+    let data = dir.join("data");
+    assert_ok(&deeplight(&[
+        "bake",
+        "--effect",
+        "ao",
+        "--procedural",
+        "4",
+        "--points",
+        "2500",
+        "--spp",
+        "4",
+        "--ground-size",
+        "2",
+        "--ground-patch",
+        "2",
+        "--split",
+        "0.5,0.25,0.25",
+        "--out",
+        data.to_str().unwrap(),
+    ]));
+    data.to_str().unwrap().to_string()
+}
+
+fn train_args<'a>(data: &'a str, out: &'a str, epochs: &'a str) -> Vec<&'a str> {
+    vec![
+        "train",
+        "--effect",
+        "ao",
+        "--data",
+        data,
+        "--out",
+        out,
+        "--epochs",
+        epochs,
+        "--r0-min",
+        "0.06",
+        "--r0-max",
+        "0.08",
+        "--max-queries",
+        "200",
+    ]
+}
+
+fn csv_rows(path: &Path) -> usize {
+    std::fs::read_to_string(path).unwrap().lines().count() - 1
+}
+
+#[test]
+fn an_interrupted_run_resumes_where_it_stopped() {
+    let dir = TempDir::new("train-resume");
+    let data = bake(&dir.0);
+    let out = dir.path("ao.safetensors");
+    let ckpt = dir.path("ao.ckpt");
+    let out_s = out.to_str().unwrap();
+    // A long run, interrupted once its first checkpoint is on disk.
+    let child = Command::new(env!("CARGO_BIN_EXE_deeplight"))
+        .args(train_args(&data, out_s, "500"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    while !ckpt.exists() {
+        assert!(
+            start.elapsed() < Duration::from_secs(600),
+            "no checkpoint appeared"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let o = child.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert!(!o.status.success(), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let line = err
+        .lines()
+        .find(|l| l.contains("interrupted: saved"))
+        .unwrap_or_else(|| panic!("no interruption line:\n{err}"));
+    // "... at epoch E step S; resume with --resume ..."
+    let words: Vec<&str> = line.split_whitespace().collect();
+    let at = words.iter().position(|w| *w == "epoch").unwrap();
+    let epoch: usize = words[at + 1].parse().unwrap();
+    let step: usize = words[at + 3].trim_end_matches(';').parse().unwrap();
+    assert!(!out.exists(), "an interrupted run exported weights");
+
+    // Resume to one epoch past the interrupted one.
+    let epochs = (epoch + 1).to_string();
+    let mut args = train_args(&data, out_s, &epochs);
+    args.extend(["--resume", ckpt.to_str().unwrap()]);
+    let o = deeplight(&args);
+    assert_ok(&o);
+    assert!(
+        stderr(&o).contains(&format!("at epoch {epoch} step {step}")),
+        "{}",
+        stderr(&o)
+    );
+    assert!(out.exists());
+    assert_eq!(csv_rows(&out.with_extension("csv")), epoch + 1);
+
+    // A checkpoint of another configuration is refused, nothing written.
+    let other = dir.path("other.safetensors");
+    let mut args = train_args(&data, other.to_str().unwrap(), "2");
+    args.extend(["--latent", "16", "--resume", ckpt.to_str().unwrap()]);
+    assert_clean_failure(
+        &deeplight(&args),
+        "checkpoint latent is 8, this run needs 16",
+    );
+    assert!(!other.exists());
+}
+
+#[test]
+fn the_plateau_rule_stops_a_run() {
+    // Flat over its last quarter: stop. Still falling 5% per epoch: go on.
+    let flat = [1.0, 0.6, 0.5, 0.45, 0.44, 0.445, 0.443, 0.442];
+    assert!(reached_plateau(&flat, 0.02, 4));
+    let falling: Vec<f32> = (0..8).map(|i| 0.95f32.powi(i)).collect();
+    assert!(!reached_plateau(&falling, 0.02, 4));
+    // Never before the minimum number of epochs.
+    assert!(!reached_plateau(&flat, 0.02, 12));
+
+    let dir = TempDir::new("train-plateau");
+    let data = bake(&dir.0);
+    let out = dir.path("ao.safetensors");
+    // A 1e-9 learning rate cannot improve anything: the rule stops the run
+    // at its minimum of 4 epochs instead of the 50 asked for.
+    let mut args = train_args(&data, out.to_str().unwrap(), "50");
+    args.extend(["--lr", "1e-9", "--plateau", "0.02", "--min-epochs", "4"]);
+    let o = deeplight(&args);
+    assert_ok(&o);
+    assert!(stderr(&o).contains("stopping"), "{}", stderr(&o));
+    assert_eq!(csv_rows(&out.with_extension("csv")), 4);
+}
+
+#[test]
+fn bad_training_options_are_refused() {
+    let dir = TempDir::new("train-bad");
+    let data = bake(&dir.0);
+    let out = dir.path("ao.safetensors");
+    let out_s = out.to_str().unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = train_args(&data, out_s, "1");
+        args.extend_from_slice(extra);
+        deeplight(&args)
+    };
+    assert_clean_failure(&run(&["--latent", "0"]), "--latent 0: between 1 and 64");
+    assert_clean_failure(&run(&["--lr=-1"]), "need lr > 0");
+    assert_clean_failure(&run(&["--checkpoint-minutes", "0"]), "must be positive");
+    assert_clean_failure(&run(&["--geometry-reuse", "0"]), "need reuse >= 1");
+    // An r0 range the dataset's sampling cannot support (2,500 points).
+    let mut sparse = train_args(&data, out_s, "1");
+    let at = sparse.iter().position(|a| *a == "--r0-min").unwrap();
+    sparse[at + 1] = "0.005";
+    sparse[at + 3] = "0.01";
+    assert_clean_failure(&deeplight(&sparse), "sampled too sparsely");
+    let bin = dir.path("weights.bin");
+    let args = train_args(&data, bin.to_str().unwrap(), "1");
+    assert_clean_failure(&deeplight(&args), "must end in .safetensors");
+    assert!(!out.exists());
+    // Bake options out of range.
+    let bad_bake = |extra: &[&str]| {
+        let mut args = vec![
+            "bake",
+            "--effect",
+            "ao",
+            "--procedural",
+            "1",
+            "--out",
+            out_s,
+        ];
+        args.extend_from_slice(extra);
+        deeplight(&args)
+    };
+    assert_clean_failure(&bad_bake(&["--ground-size", "0,8"]), "--ground-size 0,8");
+    assert_clean_failure(&bad_bake(&["--ground-size", "8,1"]), "need 0 < min <= max");
+    assert_clean_failure(&bad_bake(&["--ground-patch=-1"]), "--ground-patch -1");
+}
