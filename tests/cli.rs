@@ -132,6 +132,18 @@ fn viewer_with_learned_gi_runs_and_captures_timings() {
     }
     assert!(lines[1].contains(",true,"), "{}", lines[1]);
     assert!(lines.last().unwrap().contains(",false,"), "{csv}");
+    // The levels keep their points while the horse gallops (one keyframe
+    // per frame): L0..L3 counts are the same on every frame.
+    // (The device column may hold commas: read after the method: r0, then
+    // the sample and L0..L3 counts.)
+    let counts: Vec<Vec<&str>> = lines[1..]
+        .iter()
+        .map(|l| {
+            let from = l.find(",gi,ours,").expect("a gi ours record") + ",gi,ours,".len();
+            l[from..].split(',').take(6).collect()
+        })
+        .collect();
+    assert!(counts.iter().all(|c| c == &counts[0]), "{csv}");
     assert!(
         lines.last().unwrap().contains(",gi,ours,0.03,6000,"),
         "{csv}"
