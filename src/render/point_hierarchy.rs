@@ -333,18 +333,7 @@ impl PointHierarchyPass {
         }
         let d = &self.ctx.device;
 
-        // Earlier reads and writes of these buffers (the previous frame's
-        // consumers, the producer of `samples`) before the transfers below.
-        memory_barrier(
-            d,
-            cmd,
-            vk::PipelineStageFlags2::COMPUTE_SHADER
-                | vk::PipelineStageFlags2::DRAW_INDIRECT
-                | vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::SHADER_STORAGE_WRITE | vk::AccessFlags2::TRANSFER_WRITE,
-            vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::TRANSFER_READ | vk::AccessFlags2::TRANSFER_WRITE,
-        );
+        self.cmd_begin_transfers(cmd);
         let counts = SetCounts::from_counts([sample_count, 0, 0, 0, 0]);
         let mut args = vec![[0u32, 1, 1, 0]; args_len()];
         args[0] = [sample_count.div_ceil(SCAN_BLOCK), 1, 1, 0];
@@ -356,32 +345,8 @@ impl PointHierarchyPass {
                 bytemuck::bytes_of(&counts),
             );
             d.cmd_update_buffer(cmd, self.args.buffer, 0, bytemuck::cast_slice(&args));
-            if sample_count > 0 {
-                d.cmd_copy_buffer(
-                    cmd,
-                    samples.buffer,
-                    self.levels.sets[0].points.buffer,
-                    &[vk::BufferCopy {
-                        src_offset: 0,
-                        dst_offset: 0,
-                        size: sample_count as u64 * std::mem::size_of::<CloudPoint>() as u64,
-                    }],
-                );
-            }
-            for set in &self.levels.sets {
-                d.cmd_fill_buffer(cmd, set.grid_starts.buffer, 0, vk::WHOLE_SIZE, 0);
-            }
         }
-        memory_barrier(
-            d,
-            cmd,
-            vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::TRANSFER_WRITE,
-            vk::PipelineStageFlags2::COMPUTE_SHADER | vk::PipelineStageFlags2::DRAW_INDIRECT,
-            vk::AccessFlags2::SHADER_STORAGE_READ
-                | vk::AccessFlags2::SHADER_STORAGE_WRITE
-                | vk::AccessFlags2::INDIRECT_COMMAND_READ,
-        );
+        self.cmd_load_samples(cmd, samples, sample_count);
 
         self.pipelines.ids.dispatch(
             cmd,
@@ -395,19 +360,7 @@ impl PointHierarchyPass {
                 self.cmd_poisson(cmd, s, radius);
             }
         }
-        memory_barrier(
-            &self.ctx.device,
-            cmd,
-            vk::PipelineStageFlags2::COMPUTE_SHADER,
-            vk::AccessFlags2::SHADER_STORAGE_WRITE,
-            vk::PipelineStageFlags2::COMPUTE_SHADER
-                | vk::PipelineStageFlags2::DRAW_INDIRECT
-                | vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::SHADER_STORAGE_READ
-                | vk::AccessFlags2::SHADER_STORAGE_WRITE
-                | vk::AccessFlags2::INDIRECT_COMMAND_READ
-                | vk::AccessFlags2::TRANSFER_READ,
-        );
+        self.cmd_end(cmd);
     }
 
     /// Records this frame's hierarchy for the selection of the last
@@ -419,46 +372,8 @@ impl PointHierarchyPass {
     pub fn cmd_refresh(&mut self, cmd: vk::CommandBuffer, samples: &Buffer, sample_count: u32) {
         assert!(sample_count <= self.levels.capacity);
         assert!(samples.size >= sample_count as u64 * std::mem::size_of::<CloudPoint>() as u64);
-        let d = &self.ctx.device;
-        memory_barrier(
-            d,
-            cmd,
-            vk::PipelineStageFlags2::COMPUTE_SHADER
-                | vk::PipelineStageFlags2::DRAW_INDIRECT
-                | vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::SHADER_STORAGE_WRITE
-                | vk::AccessFlags2::SHADER_STORAGE_READ
-                | vk::AccessFlags2::TRANSFER_WRITE,
-            vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::TRANSFER_READ | vk::AccessFlags2::TRANSFER_WRITE,
-        );
-        unsafe {
-            if sample_count > 0 {
-                d.cmd_copy_buffer(
-                    cmd,
-                    samples.buffer,
-                    self.levels.sets[0].points.buffer,
-                    &[vk::BufferCopy {
-                        src_offset: 0,
-                        dst_offset: 0,
-                        size: sample_count as u64 * std::mem::size_of::<CloudPoint>() as u64,
-                    }],
-                );
-            }
-            for set in &self.levels.sets {
-                d.cmd_fill_buffer(cmd, set.grid_starts.buffer, 0, vk::WHOLE_SIZE, 0);
-            }
-        }
-        memory_barrier(
-            d,
-            cmd,
-            vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::TRANSFER_WRITE,
-            vk::PipelineStageFlags2::COMPUTE_SHADER | vk::PipelineStageFlags2::DRAW_INDIRECT,
-            vk::AccessFlags2::SHADER_STORAGE_READ
-                | vk::AccessFlags2::SHADER_STORAGE_WRITE
-                | vk::AccessFlags2::INDIRECT_COMMAND_READ,
-        );
+        self.cmd_begin_transfers(cmd);
+        self.cmd_load_samples(cmd, samples, sample_count);
         for l in 0..POISSON_LEVELS {
             let c = Constants {
                 set_index: l as u32,
@@ -476,6 +391,61 @@ impl PointHierarchyPass {
         for s in 0..POINT_SETS {
             self.cmd_grid(cmd, s);
         }
+        self.cmd_end(cmd);
+    }
+
+    /// Earlier reads and writes of these buffers (the previous frame's
+    /// consumers, the producer of the samples) before this frame's transfers.
+    fn cmd_begin_transfers(&self, cmd: vk::CommandBuffer) {
+        memory_barrier(
+            &self.ctx.device,
+            cmd,
+            vk::PipelineStageFlags2::COMPUTE_SHADER
+                | vk::PipelineStageFlags2::DRAW_INDIRECT
+                | vk::PipelineStageFlags2::TRANSFER,
+            vk::AccessFlags2::SHADER_STORAGE_WRITE
+                | vk::AccessFlags2::SHADER_STORAGE_READ
+                | vk::AccessFlags2::TRANSFER_WRITE,
+            vk::PipelineStageFlags2::TRANSFER,
+            vk::AccessFlags2::TRANSFER_READ | vk::AccessFlags2::TRANSFER_WRITE,
+        );
+    }
+
+    /// Set 0 := `samples`, every grid emptied; then the transfers visible
+    /// to compute shaders and indirect reads.
+    fn cmd_load_samples(&self, cmd: vk::CommandBuffer, samples: &Buffer, sample_count: u32) {
+        let d = &self.ctx.device;
+        unsafe {
+            if sample_count > 0 {
+                d.cmd_copy_buffer(
+                    cmd,
+                    samples.buffer,
+                    self.levels.sets[0].points.buffer,
+                    &[vk::BufferCopy {
+                        src_offset: 0,
+                        dst_offset: 0,
+                        size: sample_count as u64 * std::mem::size_of::<CloudPoint>() as u64,
+                    }],
+                );
+            }
+            for set in &self.levels.sets {
+                d.cmd_fill_buffer(cmd, set.grid_starts.buffer, 0, vk::WHOLE_SIZE, 0);
+            }
+        }
+        memory_barrier(
+            d,
+            cmd,
+            vk::PipelineStageFlags2::TRANSFER,
+            vk::AccessFlags2::TRANSFER_WRITE,
+            vk::PipelineStageFlags2::COMPUTE_SHADER | vk::PipelineStageFlags2::DRAW_INDIRECT,
+            vk::AccessFlags2::SHADER_STORAGE_READ
+                | vk::AccessFlags2::SHADER_STORAGE_WRITE
+                | vk::AccessFlags2::INDIRECT_COMMAND_READ,
+        );
+    }
+
+    /// The levels visible to compute shaders, indirect reads and transfers.
+    fn cmd_end(&self, cmd: vk::CommandBuffer) {
         memory_barrier(
             &self.ctx.device,
             cmd,
