@@ -16,6 +16,8 @@ layout(set = 0, binding = 5, rgba32f) uniform writeonly image2D out_hdr;
 layout(set = 0, binding = 6, rgba8) uniform writeonly image2D out_ldr;
 // The learned effect (rgb in its reference units; a = 1 where a surface is seen).
 layout(set = 0, binding = 7, rgba32f) uniform readonly image2D effect_buffer;
+// A second method's effect for a split comparison (columns from shading.z on).
+layout(set = 0, binding = 8, rgba32f) uniform readonly image2D compare_buffer;
 
 #include "lighting.glsl"
 
@@ -43,8 +45,10 @@ void main() {
     float visibility;
     vec3 e_direct = direct_irradiance(pos.xyz, n, visibility);
     vec3 radiance = albedo / PI * e_direct;
-    uint effect = frame.shading.x;
-    vec3 fx = effect == EFFECT_OFF ? vec3(0.0) : imageLoad(effect_buffer, pixel).rgb;
+    bool compared = uint(pixel.x) >= frame.shading.z;
+    uint effect = compared ? frame.shading.y : frame.shading.x;
+    vec3 fx = effect == EFFECT_OFF ? vec3(0.0)
+        : compared ? imageLoad(compare_buffer, pixel).rgb : imageLoad(effect_buffer, pixel).rgb;
     if (effect == EFFECT_AO) {
         radiance = albedo / PI * (e_direct + frame.ambient.rgb * fx.r);
     } else if (effect == EFFECT_GI) {

@@ -7,6 +7,7 @@ use deeplight::app::timings::{self, FrameRecord};
 use deeplight::app::viewer::{self, ViewerOptions};
 use deeplight::gpu::{validation_error_count, validation_requested, Context};
 use deeplight::net::{Effect, Variant};
+use deeplight::render::compare::CompareMethod;
 use deeplight::render::learned::LearnedSettings;
 use deeplight::render::screen_space::SsQuality;
 use deeplight::render::{RenderSettings, ViewMode};
@@ -22,9 +23,13 @@ use std::sync::Arc;
     version,
     about = "Learned light transport (AO, GI, SSS) on 3D point clouds, in real time with Vulkan"
 )]
+#[command(args_conflicts_with_subcommands = true)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
+    /// Without a subcommand: the viewer's options (`deeplight --effect ao`).
+    #[command(flatten)]
+    view: ViewArgs,
 }
 
 #[derive(Subcommand)]
@@ -208,18 +213,19 @@ impl FrameArg {
 
 #[derive(Args, Clone)]
 struct LookArgs {
-    /// What to show.
-    #[arg(long, value_enum, default_value_t = ViewMode::Lit)]
-    view_mode: ViewMode,
+    /// What to show (reference: the viewer's live path-traced reference).
+    #[arg(long, value_enum, default_value_t = ViewModeArg::Lit)]
+    view_mode: ViewModeArg,
     /// Exposure multiplier before tone mapping.
     #[arg(long, default_value_t = 1.0)]
     exposure: f32,
     /// Shadow-map resolution (square, per layer).
     #[arg(long, default_value_t = 1024)]
     shadow_map_size: u32,
-    /// Learned effect: off (direct light only), ao, gi or sss.
-    #[arg(long, value_enum, default_value_t = EffectArg::Off)]
-    effect: EffectArg,
+    /// Learned effect: off (direct light only), ao, gi or sss [default: gi
+    /// for the viewer, off for render and bench].
+    #[arg(long, value_enum)]
+    effect: Option<EffectArg>,
     /// Method of the effect: ours (f3D + f2D), 2d-only, 3d-only (the
     /// ablations) or ss (the screen-space baseline: SSAO, SSGI, SSSS).
     #[arg(long, value_enum, default_value_t = MethodArg::Ours)]
@@ -261,7 +267,9 @@ enum EffectArg {
 }
 
 impl LookArgs {
-    fn settings(&self) -> anyhow::Result<RenderSettings> {
+    /// The render settings, with `default_effect` where no --effect was given.
+    fn settings(&self, default_effect: EffectArg) -> anyhow::Result<RenderSettings> {
+        let effect_arg = self.effect.unwrap_or(default_effect);
         if !(self.exposure.is_finite() && self.exposure > 0.0) {
             bail!("--exposure {}: must be a positive number", self.exposure);
         }
@@ -283,10 +291,10 @@ impl LookArgs {
         if !(self.ambient.is_finite() && self.ambient >= 0.0) {
             bail!("--ambient {}: must be a number >= 0", self.ambient);
         }
-        if self.effect == EffectArg::Off && self.weights.is_some() {
+        if effect_arg == EffectArg::Off && self.weights.is_some() {
             bail!("--weights needs --effect ao|gi|sss");
         }
-        let effect = match self.effect {
+        let effect = match effect_arg {
             EffectArg::Off => None,
             EffectArg::Ao => Some(Effect::Ao),
             EffectArg::Gi => Some(Effect::Gi),
@@ -310,7 +318,7 @@ impl LookArgs {
             bail!("--method ss needs --effect ao|gi|sss");
         }
         Ok(RenderSettings {
-            view_mode: self.view_mode,
+            view_mode: self.view_mode.view_mode()?,
             exposure: self.exposure,
             shadow_map_size: self.shadow_map_size,
             learned: effect
@@ -352,8 +360,54 @@ struct ViewArgs {
     /// and resize / minimise the window every few frames (robustness test).
     #[arg(long, requires = "exit_after_frames")]
     stress: bool,
+    /// Split comparison: this method right of a draggable divider, the
+    /// --method left of it (same effect, same frame): ours, 2d-only,
+    /// 3d-only, ss (at --ss-quality), off (the effect off) or reference
+    /// (the CPU path tracer, refining while the view holds still).
+    #[arg(long, value_enum)]
+    compare: Option<CompareArg>,
     #[command(flatten)]
     look: LookArgs,
+}
+
+/// The renderer's view modes, and the viewer's live reference.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ViewModeArg {
+    Lit,
+    Albedo,
+    Normal,
+    DirectIrradiance,
+    Shadow,
+    Effect,
+    Reference,
+}
+
+impl ViewModeArg {
+    fn view_mode(self) -> anyhow::Result<ViewMode> {
+        Ok(match self {
+            ViewModeArg::Lit => ViewMode::Lit,
+            ViewModeArg::Albedo => ViewMode::Albedo,
+            ViewModeArg::Normal => ViewMode::Normal,
+            ViewModeArg::DirectIrradiance => ViewMode::DirectIrradiance,
+            ViewModeArg::Shadow => ViewMode::Shadow,
+            ViewModeArg::Effect => ViewMode::Effect,
+            ViewModeArg::Reference => bail!(
+                "--view-mode reference is the viewer's live path tracer; headless, use `deeplight reference --effect ao|gi|sss`"
+            ),
+        })
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum CompareArg {
+    Ours,
+    #[value(name = "2d-only")]
+    TwoDOnly,
+    #[value(name = "3d-only")]
+    ThreeDOnly,
+    Ss,
+    Off,
+    Reference,
 }
 
 #[derive(Args)]
@@ -368,8 +422,9 @@ struct RenderArgs {
     /// Output PNG (tone-mapped).
     #[arg(long)]
     out: PathBuf,
-    /// Also write an EXR: with --effect the effect buffer (same units as
-    /// `deeplight reference --effect`), otherwise the linear radiance.
+    /// Also write an EXR: with --effect the effect buffer of the method
+    /// (learned or ss; the units of `deeplight reference --effect`),
+    /// otherwise the linear radiance.
     #[arg(long)]
     exr: Option<PathBuf>,
     /// Also write the linear radiance as an EXR (with --effect).
@@ -438,10 +493,7 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        None => match Cli::parse_from(["deeplight", "view"]).command {
-            Some(Command::View(a)) => view(a),
-            _ => unreachable!("`deeplight view` parses as the view command"),
-        },
+        None => view(cli.view),
         Some(Command::View(a)) => view(a),
         Some(Command::Render(a)) => render(a),
         Some(Command::Scene(SceneCommand::Export(a))) => export(a),
@@ -472,17 +524,66 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
         }
     }
     let scene = args.scene.load()?;
+    // --view-mode reference: the lit frame, the live reference over all of it.
+    let full_reference = args.look.view_mode == ViewModeArg::Reference;
+    let mut look = args.look.clone();
+    if full_reference {
+        if args.compare.is_some() {
+            bail!("--view-mode reference shows the reference alone; for a split use --compare reference");
+        }
+        look.view_mode = ViewModeArg::Lit;
+    }
+    let settings = look.settings(EffectArg::Gi)?;
+    let compare = args.compare.map(|c| match c {
+        CompareArg::Ours => CompareMethod::Learned(Variant::Ours),
+        CompareArg::TwoDOnly => CompareMethod::Learned(Variant::TwoDOnly),
+        CompareArg::ThreeDOnly => CompareMethod::Learned(Variant::ThreeDOnly),
+        CompareArg::Ss => CompareMethod::ScreenSpace(args.look.ss_quality),
+        CompareArg::Off => CompareMethod::Off,
+        CompareArg::Reference => CompareMethod::Reference,
+    });
+    let compare = if full_reference {
+        Some(CompareMethod::Reference)
+    } else {
+        compare
+    };
+    if let Some(c) = compare {
+        check_compare(&scene, &settings, c)?;
+    }
     viewer::run(ViewerOptions {
         scene,
         width: args.size.0,
         height: args.size.1,
         exit_after_frames: args.exit_after_frames,
         screenshot: args.screenshot,
-        settings: args.look.settings()?,
+        settings,
         weights: args.look.weights.clone(),
         capture: args.capture,
         stress: args.stress,
+        compare,
+        full_reference,
     })
+}
+
+/// `--compare` against the first method, before a window opens.
+fn check_compare(
+    scene: &Scene,
+    settings: &RenderSettings,
+    compare: CompareMethod,
+) -> anyhow::Result<()> {
+    let label = compare.label();
+    let (effect, same) = match (settings.learned, settings.screen_space) {
+        (Some(l), _) => (l.effect, compare == CompareMethod::Learned(l.variant)),
+        (None, Some((e, q))) => (e, compare == CompareMethod::ScreenSpace(q)),
+        (None, None) => bail!("--compare {label}: needs an effect on (--effect ao|gi|sss)"),
+    };
+    if same {
+        bail!("--compare {label}: that is the --method already shown; compare with another method");
+    }
+    if effect == Effect::Sss && scene.material.medium.is_none() {
+        bail!("--compare {label}: the scene cannot show SSS (its object has no [object.medium]; docs/scene-format.md)");
+    }
+    Ok(())
 }
 
 fn render(args: RenderArgs) -> anyhow::Result<()> {
@@ -501,8 +602,9 @@ fn render(args: RenderArgs) -> anyhow::Result<()> {
         bail!("--repeat 0: must be at least 1");
     }
     let scene = args.scene.load()?;
-    let settings = args.look.settings()?;
-    if args.radiance_exr.is_some() && settings.learned.is_none() {
+    let settings = args.look.settings(EffectArg::Off)?;
+    if args.radiance_exr.is_some() && settings.learned.is_none() && settings.screen_space.is_none()
+    {
         bail!("--radiance-exr needs --effect (without it, --exr is the radiance)");
     }
     let options = HeadlessOptions {
@@ -545,7 +647,8 @@ fn render(args: RenderArgs) -> anyhow::Result<()> {
     }
     frame.write_png(&args.out)?;
     if let Some(exr) = &args.exr {
-        if settings.learned.is_some() {
+        // Learned and screen-space methods alike write the effect buffer.
+        if settings.learned.is_some() || settings.screen_space.is_some() {
             frame.write_effect_exr(exr)?;
         } else {
             frame.write_exr(exr)?;
@@ -583,7 +686,7 @@ fn bench_frame(args: BenchFrameArgs) -> anyhow::Result<()> {
         &scene,
         args.size.0,
         args.size.1,
-        args.look.settings()?,
+        args.look.settings(EffectArg::Off)?,
         args.look.weights.as_deref(),
         args.warmup,
         args.frames,

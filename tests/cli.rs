@@ -90,10 +90,12 @@ fn which(cmd: &str) -> bool {
         .is_ok_and(|o| o.status.success())
 }
 
-/// The viewer with a learned effect: GI under Xvfb, with the frame-timing
-/// capture (every learned pass by name, warm-up marked, points and r0).
+/// The viewer as a new user starts it: `deeplight` with no subcommand and
+/// no --effect opens on learned GI (ours) — under Xvfb, with the
+/// frame-timing capture (every learned pass by name, warm-up marked, points
+/// and r0).
 #[test]
-fn viewer_with_learned_gi_runs_and_captures_timings() {
+fn viewer_opens_on_learned_gi_and_captures_timings() {
     assert!(
         which("xvfb-run"),
         "xvfb-run not found: install xvfb and xauth (see README)"
@@ -105,11 +107,8 @@ fn viewer_with_learned_gi_runs_and_captures_timings() {
         .args(["-a", "-s", "-screen 0 640x480x24"])
         .arg(env!("CARGO_BIN_EXE_deeplight"))
         .args([
-            "view",
             "--size",
             "320x240",
-            "--effect",
-            "gi",
             "--samples",
             "6000",
             "--exit-after-frames",
@@ -246,6 +245,8 @@ fn viewer_under_xvfb_renders_scene_and_panel() {
         .arg(env!("CARGO_BIN_EXE_deeplight"))
         .args([
             "view",
+            "--effect",
+            "off",
             "--size",
             "800x600",
             "--exit-after-frames",
@@ -257,11 +258,12 @@ fn viewer_under_xvfb_renders_scene_and_panel() {
         .output()
         .unwrap();
     assert_ok(&o);
-    // The viewer's 30th frame shows keyframe 29.
+    // The viewer's 30th frame shows keyframe 29; the panel is docked at the
+    // left (300 px at Xvfb's scale 1) and the scene framed in the other 500.
     assert_ok(&deeplight(&[
         "render",
         "--size",
-        "800x600",
+        "500x600",
         "--frame",
         "29",
         "--out",
@@ -270,11 +272,18 @@ fn viewer_under_xvfb_renders_scene_and_panel() {
     let s = image::open(&shot).unwrap().to_rgb8();
     let h = image::open(&headless).unwrap().to_rgb8();
     assert_eq!(s.dimensions(), (800, 600));
+    const PANEL: u32 = 300;
     let region_diff = |x0: u32, y0: u32, x1: u32, y1: u32| {
         let mut n = 0;
         for y in y0..y1 {
             for x in x0..x1 {
-                let (a, b) = (s.get_pixel(x, y).0, h.get_pixel(x, y).0);
+                let b = if x >= PANEL {
+                    h.get_pixel(x - PANEL, y).0
+                } else {
+                    // The panel's strip: no scene under it.
+                    [0, 0, 0]
+                };
+                let a = s.get_pixel(x, y).0;
                 if a.iter().zip(b.iter()).any(|(p, q)| p.abs_diff(*q) > 8) {
                     n += 1;
                 }
@@ -283,8 +292,8 @@ fn viewer_under_xvfb_renders_scene_and_panel() {
         n as f64 / ((x1 - x0) * (y1 - y0)) as f64
     };
     let panel = region_diff(0, 0, 100, 60);
-    // The panel is about 310x350 at the top left; the bottom right is scene only.
-    let scene_area = region_diff(500, 420, 800, 600);
+    // The whole scene region is scene only.
+    let scene_area = region_diff(PANEL, 0, 800, 600);
     assert!(
         panel > 0.5,
         "the egui panel is missing ({:.0}% of its area differs)",
@@ -301,6 +310,190 @@ fn viewer_under_xvfb_renders_scene_and_panel() {
         "screenshot looks blank ({} colours)",
         distinct.len()
     );
+}
+
+/// `--compare ss`: the second method right of the divider, the first one
+/// left of it (the same pixels as without the comparison), each side's
+/// passes timed under its own names.
+#[test]
+fn viewer_compare_shows_the_second_method_right_of_the_divider() {
+    assert!(
+        which("xvfb-run"),
+        "xvfb-run not found: install xvfb and xauth (see README)"
+    );
+    let dir = TempDir::new("cli-view-compare");
+    let run = |shot: &Path, extra: &[&str]| {
+        let o = Command::new("xvfb-run")
+            .args(["-a", "-s", "-screen 0 800x400x24"])
+            .arg(env!("CARGO_BIN_EXE_deeplight"))
+            .args([
+                "--effect",
+                "ao",
+                "--view-mode",
+                "effect",
+                "--size",
+                "700x300",
+                "--samples",
+                "6000",
+                "--exit-after-frames",
+                "3",
+                "--screenshot",
+            ])
+            .arg(shot)
+            .args(extra)
+            .env("DEEPLIGHT_VALIDATION", "1")
+            .output()
+            .unwrap();
+        assert_ok(&o);
+        image::open(shot).unwrap().to_rgb8()
+    };
+    let capture = dir.path("c.csv");
+    let alone = run(&dir.path("a.png"), &[]);
+    let split = run(
+        &dir.path("b.png"),
+        &[
+            "--compare",
+            "ss",
+            "--ss-quality",
+            "fast",
+            "--capture",
+            capture.to_str().unwrap(),
+        ],
+    );
+    // Scene region x 300..700 (docked panel), divider at 500; the labels
+    // sit in the top rows.
+    let differing = |x0: u32, x1: u32| {
+        let mut n = 0;
+        for y in 60..300 {
+            for x in x0..x1 {
+                let (a, b) = (alone.get_pixel(x, y).0, split.get_pixel(x, y).0);
+                if a.iter().zip(b.iter()).any(|(p, q)| p.abs_diff(*q) > 8) {
+                    n += 1;
+                }
+            }
+        }
+        n as f64 / ((x1 - x0) * 240) as f64
+    };
+    let left = differing(300, 490);
+    let right = differing(510, 700);
+    assert!(
+        left < 0.01,
+        "left of the divider differs from ours alone: {left}"
+    );
+    assert!(
+        right > 0.05,
+        "right of the divider looks like ours: {right}"
+    );
+    let csv = std::fs::read_to_string(&capture).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.contains("gpu_ms:f2D"), "{header}");
+    assert!(header.contains("gpu_ms:compare: SSAO"), "{header}");
+}
+
+/// `--view-mode reference`: the live path tracer over the whole scene. On
+/// the galloping horse (one keyframe per frame) every frame is a new view
+/// and restarts it; on the static scene the view holds still and it keeps
+/// refining (one start).
+#[test]
+fn viewer_reference_view_restarts_when_the_scene_moves() {
+    assert!(
+        which("xvfb-run"),
+        "xvfb-run not found: install xvfb and xauth (see README)"
+    );
+    let dir = TempDir::new("cli-view-reference");
+    let run = |scene: &str| {
+        let shot = dir.path(&format!("{scene}.png"));
+        let o = Command::new("xvfb-run")
+            .args(["-a", "-s", "-screen 0 640x480x24"])
+            .arg(env!("CARGO_BIN_EXE_deeplight"))
+            .args([
+                "--scene",
+                assets().join("scenes").join(scene).to_str().unwrap(),
+                "--effect",
+                "ao",
+                "--view-mode",
+                "reference",
+                "--size",
+                "200x150",
+                "--samples",
+                "6000",
+                "--exit-after-frames",
+                "5",
+                "--screenshot",
+            ])
+            .arg(&shot)
+            .env("DEEPLIGHT_VALIDATION", "1")
+            .output()
+            .unwrap();
+        assert_ok(&o);
+        let out = String::from_utf8_lossy(&o.stdout).to_string();
+        let line = out
+            .lines()
+            .find(|l| l.starts_with("reference: "))
+            .unwrap_or_else(|| panic!("no reference line:\n{out}"))
+            .to_string();
+        line.split_whitespace()
+            .nth(1)
+            .unwrap()
+            .parse::<u64>()
+            .unwrap()
+    };
+    assert!(
+        run("default.toml") >= 4,
+        "the galloping horse did not restart the reference"
+    );
+    assert_eq!(
+        run("static.toml"),
+        1,
+        "a still view restarted the reference"
+    );
+}
+
+/// Opening on the learned effect does not freeze the window: its shaders
+/// compile on a worker thread (a second device) while the frame loop draws
+/// the scene — the first frames are presented with the effect still off —
+/// and the pipeline cache is saved under the cache directory.
+#[test]
+fn viewer_draws_while_the_start_effect_compiles() {
+    assert!(
+        which("xvfb-run"),
+        "xvfb-run not found: install xvfb and xauth (see README)"
+    );
+    let dir = TempDir::new("cli-view-warmup");
+    let capture = dir.path("c.csv");
+    let cache = dir.path("cache");
+    let o = Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 640x480x24"])
+        .arg(env!("CARGO_BIN_EXE_deeplight"))
+        .args([
+            "--size",
+            "320x240",
+            "--samples",
+            "6000",
+            "--exit-after-frames",
+            "3",
+            "--capture",
+        ])
+        .arg(&capture)
+        .env("DEEPLIGHT_WARMUP", "async")
+        .env("DEEPLIGHT_CACHE_DIR", &cache)
+        .env("DEEPLIGHT_VALIDATION", "1")
+        .output()
+        .unwrap();
+    assert_ok(&o);
+    let csv = std::fs::read_to_string(&capture).unwrap();
+    let first = csv.lines().nth(1).expect("a frame record");
+    // Frame 0 was presented before the warm-up (two device creations and a
+    // frame of every learned pass) could end: the effect was still off.
+    assert!(first.contains(",off,-,"), "{csv}");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("shaders compiled off the frame loop")
+            || out.contains("waiting for the shader warm-up"),
+        "{out}"
+    );
+    let saved: Vec<_> = std::fs::read_dir(&cache).unwrap().collect();
+    assert_eq!(saved.len(), 1, "pipeline cache files: {saved:?}");
 }
 
 /// No Vulkan driver: a clear error that says what to install.
@@ -427,6 +620,26 @@ fn bad_input_fails_cleanly() {
     assert_clean_failure(
         &deeplight(&["render", "--out", d.join("nodir/x.png").to_str().unwrap()]),
         "nodir",
+    );
+    // --compare: unknown method, no effect, the method already shown, an
+    // effect the scene cannot show (checked before any window opens).
+    assert_clean_failure(&deeplight(&["--compare", "bogus"]), "bogus");
+    assert_clean_failure(
+        &deeplight(&["view", "--effect", "off", "--compare", "ss"]),
+        "--compare ss",
+    );
+    assert_clean_failure(&deeplight(&["--compare", "ours"]), "--compare ours");
+    assert_clean_failure(&deeplight(&["--effect", "sss", "--compare", "ss"]), "SSS");
+    // The live reference is the viewer's; headless it points to `reference`.
+    assert_clean_failure(
+        &deeplight(&[
+            "render",
+            "--view-mode",
+            "reference",
+            "--out",
+            d.join("out.png").to_str().unwrap(),
+        ]),
+        "deeplight reference",
     );
     // Nothing was written by any failing command.
     assert!(!d.join("out.png").exists());

@@ -292,3 +292,106 @@ fn ctrl_c_stops_cleanly_without_writing() {
         .collect();
     assert_eq!(leftovers.len(), 1, "{leftovers:?}");
 }
+
+/// `render --method ss --exr` writes the screen-space baseline's effect
+/// buffer in the reference's units (not the shaded image): over the pixels
+/// the reference sees, its mean is within a factor 2.5 of the reference's
+/// (screen space misses what is off screen, so not equal), and clearly
+/// closer to it than the radiance image's.
+#[test]
+fn screen_space_exr_is_the_effect_in_reference_units() {
+    let dir = TempDir::new("ref-ss-units");
+    for (effect, scene) in [
+        ("ao", "default.toml"),
+        ("gi", "default.toml"),
+        ("sss", "sss.toml"),
+    ] {
+        let scene = scene_path(scene);
+        let ss = dir.path(&format!("ss-{effect}.exr"));
+        let radiance = dir.path(&format!("radiance-{effect}.exr"));
+        let reference = dir.path(&format!("ref-{effect}.exr"));
+        let png = dir.path("x.png");
+        let o = deeplight(&[
+            "render",
+            "--scene",
+            &scene,
+            "--effect",
+            effect,
+            "--method",
+            "ss",
+            "--size",
+            "64x64",
+            "--out",
+            png.to_str().unwrap(),
+            "--exr",
+            ss.to_str().unwrap(),
+            "--radiance-exr",
+            radiance.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let o = deeplight(&[
+            "reference",
+            "--scene",
+            &scene,
+            "--effect",
+            effect,
+            "--spp",
+            "64",
+            "--size",
+            "64x64",
+            "--out",
+            reference.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let (_, _, r) = read_exr(&reference);
+        let (_, _, s) = read_exr(&ss);
+        let (_, _, l) = read_exr(&radiance);
+        let seen: Vec<usize> = (0..r.len())
+            .filter(|&i| r[i].iter().any(|&v| v > 0.0))
+            .collect();
+        assert!(
+            seen.len() > 200,
+            "{effect}: the reference sees {} pixels",
+            seen.len()
+        );
+        let mean = |px: &[[f32; 3]]| {
+            seen.iter()
+                .map(|&i| px[i].iter().sum::<f32>() as f64 / 3.0)
+                .sum::<f64>()
+                / seen.len() as f64
+        };
+        let (mr, ms, ml) = (mean(&r), mean(&s), mean(&l));
+        eprintln!("{effect}: reference {mr:.4}, ss effect {ms:.4}, radiance {ml:.4}");
+        // Within a factor 2.5 (SSGI sees only what is on screen: on this
+        // scene it finds about half the indirect light).
+        let off = (ms / mr).ln().abs();
+        assert!(
+            off < 2.5f64.ln(),
+            "{effect}: ss effect mean {ms} vs reference {mr} (x{:.2})",
+            ms / mr
+        );
+        if effect == "sss" {
+            // SSS is radiance on the object, so there the two images agree
+            // by definition; but the effect buffer holds nothing else (the
+            // ground is 0, as in the reference) and the shaded image does.
+            let unseen = |px: &[[f32; 3]]| {
+                (0..r.len())
+                    .filter(|&i| r[i] == [0.0; 3])
+                    .map(|i| px[i].iter().sum::<f32>() as f64)
+                    .sum::<f64>()
+            };
+            assert_eq!(
+                unseen(&s),
+                0.0,
+                "sss: the effect buffer has light off the object"
+            );
+            assert!(unseen(&l) > 1.0, "sss: the radiance image has no ground");
+        } else {
+            // The radiance image is in other units: it must not pass for the effect.
+            assert!(
+                (ml / mr).ln().abs() > off + 0.3,
+                "{effect}: the radiance ({ml}) is as close to the reference ({mr}) as the effect ({ms})"
+            );
+        }
+    }
+}

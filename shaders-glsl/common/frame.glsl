@@ -35,7 +35,7 @@ struct FrameUniforms {
     vec4 ground_albedo;
     uvec4 counts;                             // x: lights, y: view mode, z: width, w: height
     vec4 params;                              // x: exposure, y: shadow normal offset (world units), z: time (s), w: unused
-    uvec4 shading;                            // x: learned effect in the effect buffer (EFFECT_*), y..w: 0
+    uvec4 shading;                            // x: effect in the effect buffer (EFFECT_*); y: effect in the comparison buffer; z: first pixel column of the comparison (0xffffffff: none); w: 0
     vec4 ambient;                             // rgb: ambient irradiance (W/m^2) that AO scales; w: 0
 };
 

@@ -6,7 +6,7 @@ use crate::net::features::prepare;
 use crate::net::train::mse;
 use crate::net::weights::{export, load, load_checkpoint, save_checkpoint};
 use crate::net::{Effect, NetConfig, ObjectRecord, TrainOptions, Trainer, Variant};
-use crate::util::plot::{write_line_plot, Series, PALETTE};
+use crate::util::plot::{write_line_plot, Plot, Series, PALETTE};
 use crate::util::rng::Pcg32;
 use anyhow::{bail, Context as _};
 use candle_core::DType;
@@ -671,31 +671,26 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
     }
     let csv_path = a.out.with_extension("csv");
     crate::util::atomic_write(&csv_path, |tmp| Ok(std::fs::write(tmp, &csv)?))?;
+    type Row = (usize, f32, f32, f32, f32, f64);
+    let epochs = |k: fn(&Row) -> f32| -> Vec<(f64, f64)> {
+        curve.iter().map(|c| (c.0 as f64, k(c) as f64)).collect()
+    };
+    let title = format!("training loss: {} {}", a.effect.name(), a.variant.name());
     write_line_plot(
         &a.out.with_extension("png"),
-        &[
-            Series {
-                name: "train".into(),
-                color: PALETTE[0],
-                points: curve.iter().map(|c| (c.0 as f64, c.1 as f64)).collect(),
-            },
-            Series {
-                name: "val".into(),
-                color: PALETTE[1],
-                points: curve.iter().map(|c| (c.0 as f64, c.2 as f64)).collect(),
-            },
-            Series {
-                name: "val r0 min".into(),
-                color: PALETTE[2],
-                points: curve.iter().map(|c| (c.0 as f64, c.3 as f64)).collect(),
-            },
-            Series {
-                name: "val r0 max".into(),
-                color: PALETTE[3],
-                points: curve.iter().map(|c| (c.0 as f64, c.4 as f64)).collect(),
-            },
-        ],
-        true,
+        &Plot {
+            title: &title,
+            x_label: "epoch",
+            y_label: "loss (MSE of the point labels)",
+            series: &[
+                Series::new("train", PALETTE[0], epochs(|c| c.1)),
+                Series::new("validation", PALETTE[1], epochs(|c| c.2)),
+                Series::new("validation at r0 min", PALETTE[2], epochs(|c| c.3)),
+                Series::new("validation at r0 max", PALETTE[3], epochs(|c| c.4)),
+            ],
+            log_x: Some(false),
+            log_y: Some(true),
+        },
     )?;
     let mut meta = BTreeMap::new();
     if let Some((epoch, score)) = best {

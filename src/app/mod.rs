@@ -5,6 +5,8 @@ pub mod bench;
 pub mod eval;
 pub mod headless;
 pub mod learn;
+pub mod live_reference;
+pub mod shader_warmup;
 pub mod swapchain;
 pub mod timings;
 pub mod train_bench;

@@ -4,8 +4,11 @@
 //! renders N frames, saves the last one (egui panel included) and exits.
 
 use super::headless::write_rgba8_png;
+use super::live_reference::{LiveReference, ReferenceView};
+use super::shader_warmup::ShaderWarmup;
 use super::swapchain::{color_range, Swapchain};
 use crate::gpu::{transition, Buffer, Context, GpuResult, PassTime, Transition, VkContext};
+use crate::render::compare::{is_compare_pass, CompareMethod};
 use crate::render::{RenderSettings, Renderer, ViewMode};
 use crate::scene::{Camera, Scene};
 use anyhow::Context as _;
@@ -36,6 +39,11 @@ pub struct ViewerOptions {
     /// Robustness test mode: every frame switches effect / method / r0,
     /// and every few frames the window is resized or minimised.
     pub stress: bool,
+    /// A second method right of a draggable divider (split comparison).
+    pub compare: Option<CompareMethod>,
+    /// `--view-mode reference`: the live path-traced reference over the
+    /// whole scene (a comparison with the divider at the left edge).
+    pub full_reference: bool,
 }
 
 /// The stress mode's settings for frame `i`: a different effect, method or
@@ -101,6 +109,13 @@ pub fn run(options: ViewerOptions) -> anyhow::Result<()> {
         .as_mut()
         .map(|s| std::mem::take(&mut s.records))
         .unwrap_or_default();
+    if let Some(live) = app.state.as_ref().and_then(|s| s.live.as_ref()) {
+        println!(
+            "reference: {} restarts, {} spp at exit",
+            live.restarts(),
+            live.spp().unwrap_or(0)
+        );
+    }
     drop(app.state.take());
     if let Some(path) = &app.options.capture {
         super::timings::write(path, &records)
@@ -192,6 +207,28 @@ struct ViewerState {
     /// Why the renderer stayed smaller than the window (memory budget).
     size_error: Option<String>,
     records: Vec<super::timings::FrameRecord>,
+    /// Where the scene is drawn in the window: x offset and extent (right
+    /// of the docked panel, or the whole window under a floating one).
+    viewport: (u32, vk::Extent2D),
+    /// The split comparison's second method, and the divider's position as
+    /// a fraction of the scene's width.
+    compare: Option<CompareMethod>,
+    split: f32,
+    /// The CPU path tracer behind the "reference" method, and the
+    /// (restart, pass, light gain) of the refinement last uploaded.
+    live: Option<LiveReference>,
+    uploaded: Option<(u64, u32, u32)>,
+    /// The reference over the whole scene (until another comparison is picked).
+    full_reference: bool,
+    /// The start's effect while its shaders compile on a worker thread.
+    warmup: Option<ShaderWarmup>,
+    /// Warm-ups the user overrode; they run to their end and are joined at
+    /// exit (a thread inside the driver must end before the driver does).
+    abandoned: Vec<ShaderWarmup>,
+    /// When the window opened, and whether the first learned frame was
+    /// reported (start to first learned frame).
+    opened: Instant,
+    first_learned_seen: bool,
     needs_resize: bool,
     /// Draw calls so far (drawn or not), for the stress mode.
     stress_step: u64,
@@ -347,6 +384,7 @@ impl ApplicationHandler for ViewerApp {
 
 impl ViewerState {
     fn new(event_loop: &ActiveEventLoop, options: &ViewerOptions) -> anyhow::Result<ViewerState> {
+        let opened = Instant::now();
         let attributes = Window::default_attributes()
             .with_title(format!("deeplight - {}", options.scene.object_name))
             .with_inner_size(winit::dpi::PhysicalSize::new(options.width, options.height));
@@ -369,13 +407,36 @@ impl ViewerState {
                 height: options.height,
             }
         };
+        let viewport = scene_viewport(extent, window.scale_factor() as f32);
         let mut base = options.settings;
         let learned = base.learned.take();
-        let mut renderer = Renderer::new(&ctx, &options.scene, extent.width, extent.height, base)
+        let screen_space = base.screen_space.take();
+        let (width, height) = (viewport.1.width, viewport.1.height);
+        let mut renderer = Renderer::new(&ctx, &options.scene, width, height, base)
             .context("creating the renderer")?;
-        renderer
-            .set_learned(&options.scene, learned, options.weights.as_deref())
-            .context("creating the learned passes")?;
+        // Interactive starts compile the effect's shaders off the frame loop
+        // (tests that count frames wait for them, as before).
+        let asynchronous = options.exit_after_frames.is_none()
+            || std::env::var("DEEPLIGHT_WARMUP").is_ok_and(|v| v == "async");
+        let warmup = if asynchronous && (learned.is_some() || screen_space.is_some()) {
+            Some(ShaderWarmup::start(
+                &options.scene,
+                options.settings,
+                options.compare,
+                options.weights.clone(),
+            ))
+        } else {
+            renderer
+                .set_learned(&options.scene, learned, options.weights.as_deref())
+                .context("creating the learned passes")?;
+            renderer
+                .set_screen_space(&options.scene, screen_space)
+                .context("creating the screen-space pass")?;
+            renderer
+                .set_compare(&options.scene, options.compare, None)
+                .context("--compare")?;
+            None
+        };
         let egui_renderer = egui_ash_renderer::Renderer::with_gpu_allocator(
             (*ctx.allocator).clone(),
             ctx.device.clone(),
@@ -427,6 +488,16 @@ impl ViewerState {
             learned_error: None,
             size_error: None,
             records: Vec::new(),
+            viewport,
+            compare: options.compare,
+            split: if options.full_reference { 0.0 } else { 0.5 },
+            live: None,
+            uploaded: None,
+            full_reference: options.full_reference,
+            warmup,
+            abandoned: Vec::new(),
+            opened,
+            first_learned_seen: false,
             needs_resize: false,
             stress_step: 0,
             paused: false,
@@ -546,7 +617,9 @@ impl ViewerState {
                 self.paused = true;
                 return Ok(false);
             }
-            let e = self.swapchain.extent;
+            self.viewport =
+                scene_viewport(self.swapchain.extent, self.window.scale_factor() as f32);
+            let e = self.viewport.1;
             // Over the GPU memory budget: keep the last size that fitted,
             // scaled to the window by the blit, and say so in the panel.
             self.size_error = self
@@ -597,19 +670,98 @@ impl ViewerState {
             level_counts: self.level_counts,
             learned_error: self.learned_error.as_deref(),
             size_error: self.size_error.as_deref(),
+            compiling: self.warmup.as_ref().map(|w| {
+                let (k, n) = w.progress();
+                let what = w.settings.learned.map_or("ss", |l| l.variant.name());
+                let effect = w
+                    .settings
+                    .learned
+                    .map(|l| l.effect)
+                    .or(w.settings.screen_space.map(|s| s.0))
+                    .map_or("", |e| e.name());
+                if n == 0 {
+                    format!("compiling shaders for {effect} {what}: counting...")
+                } else if w.is_dispatching() {
+                    format!("compiling shaders {n}/{n} for {effect} {what}: first dispatch (driver JIT)")
+                } else {
+                    format!("compiling shaders {k}/{n} for {effect} {what}")
+                }
+            }),
         };
         let mut orbit = self.orbit;
         let home = Orbit::from_camera(&scene.camera);
+        let docked = self.viewport.0 > 0;
+        let mut compare = self.compare;
+        let mut split = self.split;
+        let full_reference = self.full_reference;
+        let reference_spp = self.live.as_ref().and_then(|l| l.spp());
+        let ppp = self.window.scale_factor() as f32;
+        let scene_rect = egui::Rect::from_min_size(
+            egui::pos2(self.viewport.0 as f32 / ppp, 0.0),
+            egui::vec2(
+                self.viewport.1.width as f32 / ppp,
+                self.viewport.1.height as f32 / ppp,
+            ),
+        );
         let playback = &mut self.playback;
         let mut output = self.egui_ctx.run_ui(raw_input, |ui| {
-            panel(ui, &ui_state, &mut settings, playback, &mut orbit, home);
+            panel(
+                ui,
+                &ui_state,
+                &mut settings,
+                &mut compare,
+                playback,
+                &mut orbit,
+                home,
+                docked,
+            );
+            if let Some(method) = compare {
+                let second = match (method, reference_spp) {
+                    (CompareMethod::Reference, Some(spp)) => format!("reference  {spp} spp"),
+                    (CompareMethod::Reference, None) => "reference  tracing...".into(),
+                    (m, _) => m.label().to_string(),
+                };
+                divider(
+                    ui,
+                    &ui_state,
+                    scene_rect,
+                    &mut split,
+                    &settings,
+                    &second,
+                    !full_reference,
+                );
+            }
         });
+        self.split = split;
         self.orbit = orbit;
         if options.stress {
             stress_settings(&mut settings, options, frame_index);
         }
+        let user_changed = settings.learned != self.renderer.settings.learned
+            || settings.screen_space != self.renderer.settings.screen_space
+            || compare != self.compare;
+        if user_changed {
+            // The user's choice wins over the start's effect still warming.
+            self.abandoned.extend(self.warmup.take());
+        } else if let Some(w) = self.warmup.take_if(|w| w.is_done()) {
+            let (wanted, wanted_compare, seconds) = (w.settings, w.compare, w.elapsed());
+            match w.finish() {
+                Ok(()) => {
+                    println!(
+                        "shaders compiled off the frame loop in {:.1} s",
+                        seconds.as_secs_f32()
+                    );
+                    settings.learned = wanted.learned;
+                    settings.screen_space = wanted.screen_space;
+                    compare = wanted_compare;
+                }
+                Err(e) => self.learned_error = Some(format!("{e:#}")),
+            }
+        }
+        let compare_changed = compare != self.compare;
         if settings.learned != self.renderer.settings.learned
             || settings.screen_space != self.renderer.settings.screen_space
+            || compare_changed
         {
             // The previous frame has retired (its fence was waited above), so
             // the passes may be rebuilt. A --weights file serves the effect
@@ -623,19 +775,51 @@ impl ViewerState {
                 self.renderer.set_screen_space(scene, None)?;
                 self.renderer
                     .set_learned(scene, settings.learned, weights)?;
-                self.renderer.set_screen_space(scene, settings.screen_space)
+                self.renderer
+                    .set_screen_space(scene, settings.screen_space)?;
+                // Follows the effect; a comparison with the method shown, or
+                // with no effect on, ends it.
+                let shown = settings.learned.is_some() || settings.screen_space.is_some();
+                if compare.is_some() && !shown {
+                    compare = None;
+                }
+                match self.renderer.set_compare(scene, compare, None) {
+                    Err(e) if compare_changed => Err(e),
+                    Err(_) => {
+                        compare = None;
+                        self.renderer.set_compare(scene, None, None)
+                    }
+                    ok => ok,
+                }
             })();
             match switched {
                 Ok(()) => self.learned_error = None,
+                Err(e) if compare_changed && compare.is_some() => {
+                    // Only the comparison failed: keep the first method.
+                    self.learned_error = Some(e.to_string());
+                    compare = None;
+                    self.renderer.set_compare(scene, None, None)?;
+                }
                 Err(e) => {
                     self.learned_error = Some(e.to_string());
                     settings.learned = None;
                     settings.screen_space = None;
+                    compare = None;
+                    self.renderer.set_compare(scene, None, None)?;
                     self.renderer.set_learned(scene, None, None)?;
                     self.renderer.set_screen_space(scene, None)?;
                 }
             }
         }
+        if self.full_reference && compare != Some(CompareMethod::Reference) {
+            // Another comparison picked: back to a split at the middle.
+            self.full_reference = false;
+            self.split = 0.5;
+        }
+        self.compare = compare;
+        let width = self.renderer.extent().width;
+        self.renderer
+            .set_split((self.split * width as f32).round() as u32);
         self.renderer.settings = settings;
         self.last_settings = settings;
         self.egui_winit
@@ -686,6 +870,7 @@ impl ViewerState {
                 .vk("vkBeginCommandBuffer")?;
         }
         let camera = self.orbit.camera();
+        self.update_live_reference(&camera, options)?;
         self.renderer
             .record(cmd, scene, self.playback.time, &camera)?;
 
@@ -705,13 +890,44 @@ impl ViewerState {
             }],
         );
         let src = self.renderer.ldr();
+        let (x0, view) = self.viewport;
         let region = vk::ImageBlit {
             src_subresource: layers(),
             src_offsets: [vk::Offset3D::default(), corner(src.extent)],
             dst_subresource: layers(),
-            dst_offsets: [vk::Offset3D::default(), corner(extent)],
+            dst_offsets: [
+                vk::Offset3D {
+                    x: x0 as i32,
+                    y: 0,
+                    z: 0,
+                },
+                vk::Offset3D {
+                    x: (x0 + view.width) as i32,
+                    y: view.height as i32,
+                    z: 1,
+                },
+            ],
         };
         unsafe {
+            // The docked panel's strip: egui paints it, but nothing may show
+            // an undefined image where it is not opaque.
+            d.cmd_clear_color_image(
+                cmd,
+                swap_image,
+                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                &vk::ClearColorValue {
+                    float32: [0.1, 0.1, 0.1, 1.0],
+                },
+                &[color_range()],
+            );
+            crate::gpu::memory_barrier(
+                &d,
+                cmd,
+                vk::PipelineStageFlags2::CLEAR,
+                vk::AccessFlags2::TRANSFER_WRITE,
+                vk::PipelineStageFlags2::BLIT,
+                vk::AccessFlags2::TRANSFER_WRITE,
+            );
             d.cmd_blit_image(
                 cmd,
                 src.image,
@@ -847,6 +1063,16 @@ impl ViewerState {
             Err(e) => return Err(e).vk("vkQueuePresentKHR").map_err(Into::into),
         }
 
+        if !self.first_learned_seen
+            && (self.renderer.settings.learned.is_some()
+                || self.renderer.settings.screen_space.is_some())
+        {
+            self.first_learned_seen = true;
+            println!(
+                "first frame with the effect after {:.1} s",
+                self.opened.elapsed().as_secs_f32()
+            );
+        }
         if take_screenshot {
             unsafe { d.wait_for_fences(&[self.sync.fence], true, u64::MAX) }
                 .vk("vkWaitForFences")?;
@@ -868,11 +1094,116 @@ impl ViewerState {
     }
 }
 
+impl ViewerState {
+    /// While the reference is compared: traces this frame's view in the
+    /// background and uploads its newest refinement (GI and SSS scaled by
+    /// the light control: both are linear in the light). The previous frame
+    /// has retired, so the upload buffer is free.
+    fn update_live_reference(
+        &mut self,
+        camera: &Camera,
+        options: &ViewerOptions,
+    ) -> anyhow::Result<()> {
+        use crate::net::Effect;
+        let effect = self.renderer.settings.learned.map(|l| l.effect).or(self
+            .renderer
+            .settings
+            .screen_space
+            .map(|s| s.0));
+        let (Some(CompareMethod::Reference), Some(effect)) = (self.compare, effect) else {
+            if let Some(live) = self.live.take() {
+                println!("reference: {} restarts", live.restarts());
+            }
+            self.uploaded = None;
+            return Ok(());
+        };
+        let live = self
+            .live
+            .get_or_insert_with(|| LiveReference::new(options.scene.clone()));
+        if let Some(err) = live.error() {
+            self.learned_error = Some(err);
+        }
+        let extent = self.renderer.extent();
+        live.set_view(ReferenceView {
+            effect: match effect {
+                Effect::Ao => crate::reference::Effect::Ao,
+                Effect::Gi => crate::reference::Effect::Gi,
+                Effect::Sss => crate::reference::Effect::Sss,
+            },
+            // A static object holds still while the clock runs.
+            time: if options.scene.is_animated() {
+                self.playback.time
+            } else {
+                0.0
+            },
+            camera: camera.clone(),
+            width: extent.width,
+            height: extent.height,
+        });
+        let gain = self.renderer.settings.light_gain;
+        if let Some(frame) = live.latest() {
+            let key = (live.restarts(), frame.pass, gain.to_bits());
+            if self.uploaded != Some(key) {
+                let mut rgba = frame.rgba;
+                if effect != Effect::Ao && gain != 1.0 {
+                    for (i, v) in rgba.iter_mut().enumerate() {
+                        if i % 4 != 3 {
+                            *v *= gain;
+                        }
+                    }
+                }
+                self.renderer
+                    .set_compare_effect(&rgba)
+                    .context("showing the live reference")?;
+                self.uploaded = Some(key);
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Drop for ViewerState {
     fn drop(&mut self) {
         // Nothing may be destroyed while the last frame is still executing.
         self.ctx.wait_idle();
+        // A warm-up thread inside the driver must end before the process
+        // tears the driver down.
+        let warmups: Vec<ShaderWarmup> = self
+            .warmup
+            .take()
+            .into_iter()
+            .chain(self.abandoned.drain(..))
+            .collect();
+        if warmups.iter().any(|w| !w.is_done()) {
+            println!("waiting for the shader warm-up to finish before exiting");
+        }
+        for w in warmups {
+            if let Err(e) = w.finish() {
+                eprintln!("warning: shader warm-up: {e:#}");
+            }
+        }
     }
+}
+
+/// Logical width of the panel when it is docked at the window's left.
+const PANEL_WIDTH: f32 = 300.0;
+
+/// Where the scene goes in a window of `window` pixels at `scale` pixels
+/// per point: the x offset and the extent. Windows at least twice the
+/// panel's width dock it at the left and frame the scene in the rest;
+/// narrower ones float the panel over a full-window scene.
+pub fn scene_viewport(window: vk::Extent2D, scale: f32) -> (u32, vk::Extent2D) {
+    let panel = (PANEL_WIDTH * scale).ceil() as u32;
+    if window.width < 2 * panel {
+        return (0, window);
+    }
+    (
+        panel,
+        vk::Extent2D {
+            width: window.width - panel,
+            height: window.height,
+        },
+    )
 }
 
 fn layers() -> vk::ImageSubresourceLayers {
@@ -904,89 +1235,120 @@ struct PanelState<'a> {
     level_counts: Option<([u32; 5], bool)>,
     learned_error: Option<&'a str>,
     size_error: Option<&'a str>,
+    /// "compiling shaders k/n" while the start's effect warms up.
+    compiling: Option<String>,
 }
 
+#[allow(clippy::too_many_arguments)]
 fn panel(
     ui: &mut egui::Ui,
     s: &PanelState<'_>,
     settings: &mut RenderSettings,
+    compare: &mut Option<CompareMethod>,
     playback: &mut Playback,
     orbit: &mut Orbit,
     home: Orbit,
+    docked: bool,
 ) {
-    // A floating, collapsible window: the scene stays visible behind it.
-    egui::Window::new("deeplight")
-        .default_pos([8.0, 8.0])
-        .default_width(250.0)
-        .frame(egui::Frame::window(&ui.ctx().global_style()).multiply_with_opacity(0.85))
-        .show(ui.ctx(), |ui| {
-            ui.label(format!(
-                "{} - {}x{}",
-                s.device, s.extent.width, s.extent.height
-            ));
-            if let Some(err) = s.size_error {
-                ui.colored_label(egui::Color32::YELLOW, err);
-            }
-            ui.label(format!(
-                "frame {:.1} ms ({:.0} fps), {} triangles",
-                s.frame_ms,
-                1000.0 / s.frame_ms.max(1e-3),
-                s.triangles
-            ));
-            frame_graph(ui, s.history);
-            ui.separator();
-            learned_controls(ui, s, settings);
-            ui.separator();
-            ui.label("GPU time per pass");
-            let total: f64 = s.pass_times.iter().map(|p| p.ms).sum();
-            egui::Grid::new("pass times").num_columns(2).show(ui, |ui| {
-                for p in s.pass_times {
-                    ui.label(p.name);
-                    ui.monospace(format!("{:7.2} ms", p.ms));
-                    ui.end_row();
-                }
-                ui.label("total");
-                ui.monospace(format!("{total:7.2} ms"));
-                ui.end_row();
-            });
-            ui.separator();
-            ui.label("Animation");
+    let contents = |ui: &mut egui::Ui| {
+        ui.heading("deeplight");
+        ui.label("learned light transport on point clouds");
+        ui.separator();
+        if let Some(text) = &s.compiling {
             ui.horizontal(|ui| {
-                if ui
-                    .button(if playback.playing { "pause" } else { "play" })
-                    .clicked()
-                {
-                    playback.playing = !playback.playing;
-                }
-                ui.add(egui::Slider::new(&mut playback.speed, 0.0..=2.0).text("speed"));
+                ui.spinner();
+                ui.colored_label(egui::Color32::LIGHT_BLUE, text);
             });
-            let duration = s.duration.max(1e-3);
-            ui.add(
-                egui::Slider::new(&mut playback.time, 0.0..=duration)
-                    .text(format!("time (s), {} keyframes", s.frame_count)),
-            );
-            ui.separator();
-            egui::ComboBox::from_label("view")
-                .selected_text(settings.view_mode.label())
-                .show_ui(ui, |ui| {
-                    for m in ViewMode::ALL {
-                        ui.selectable_value(&mut settings.view_mode, m, m.label());
-                    }
-                });
-            ui.add(
-                egui::Slider::new(&mut settings.exposure, 0.05..=16.0)
-                    .logarithmic(true)
-                    .text("exposure"),
-            );
-            ui.label("Light");
-            ui.add(egui::Slider::new(&mut settings.light_gain, 0.0..=10.0).text("intensity x"));
-            ui.add(egui::Slider::new(&mut settings.ambient, 0.0..=5.0).text("ambient (AO) W/m²"));
-            ui.separator();
-            ui.label("Camera: drag to orbit, wheel to zoom");
-            if ui.button("reset camera").clicked() {
-                *orbit = home;
+            ui.label("(the scene is drawn meanwhile; the effect appears when ready)");
+        }
+        // What the program is for comes first: effect, method, r0.
+        learned_controls(ui, s, settings);
+        compare_control(ui, settings, compare);
+        ui.separator();
+        ui.label(format!(
+            "{} - {}x{}",
+            s.device, s.extent.width, s.extent.height
+        ));
+        if let Some(err) = s.size_error {
+            ui.colored_label(egui::Color32::YELLOW, err);
+        }
+        ui.label(format!(
+            "frame {:.1} ms ({:.0} fps), {} triangles",
+            s.frame_ms,
+            1000.0 / s.frame_ms.max(1e-3),
+            s.triangles
+        ));
+        frame_graph(ui, s.history);
+        ui.separator();
+        ui.label("GPU time per pass");
+        let total: f64 = s.pass_times.iter().map(|p| p.ms).sum();
+        egui::Grid::new("pass times").num_columns(2).show(ui, |ui| {
+            for p in s.pass_times {
+                ui.label(p.name);
+                ui.monospace(format!("{:7.2} ms", p.ms));
+                ui.end_row();
             }
+            ui.label("total");
+            ui.monospace(format!("{total:7.2} ms"));
+            ui.end_row();
         });
+        ui.separator();
+        ui.label(format!("Animation ({} keyframes)", s.frame_count));
+        ui.horizontal(|ui| {
+            if ui
+                .button(if playback.playing { "pause" } else { "play" })
+                .clicked()
+            {
+                playback.playing = !playback.playing;
+            }
+            ui.add(egui::Slider::new(&mut playback.speed, 0.0..=2.0).text("speed"));
+        });
+        let duration = s.duration.max(1e-3);
+        ui.add(
+            egui::Slider::new(&mut playback.time, 0.0..=duration)
+                // Test runs step whole keyframes past the end (the clip
+                // loops); the slider must not move them back.
+                .clamping(egui::SliderClamping::Never)
+                .text("time (s)"),
+        );
+        ui.separator();
+        egui::ComboBox::from_label("view")
+            .selected_text(settings.view_mode.label())
+            .show_ui(ui, |ui| {
+                for m in ViewMode::ALL {
+                    ui.selectable_value(&mut settings.view_mode, m, m.label());
+                }
+            });
+        ui.add(
+            egui::Slider::new(&mut settings.exposure, 0.05..=16.0)
+                .logarithmic(true)
+                .text("exposure"),
+        );
+        ui.label("Light");
+        ui.add(egui::Slider::new(&mut settings.light_gain, 0.0..=10.0).text("intensity x"));
+        ui.add(egui::Slider::new(&mut settings.ambient, 0.0..=5.0).text("ambient (AO) W/m²"));
+        ui.separator();
+        ui.label("Camera: drag to orbit, wheel to zoom");
+        if ui.button("reset camera").clicked() {
+            *orbit = home;
+        }
+    };
+    if docked {
+        // Docked at the left; the scene is framed in the rest of the window.
+        egui::Panel::left("deeplight panel")
+            .exact_size(PANEL_WIDTH)
+            .resizable(false)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical().show(ui, contents);
+            });
+    } else {
+        // A small window: a floating, collapsible panel over the scene.
+        egui::Window::new("deeplight")
+            .default_pos([8.0, 8.0])
+            .default_width(250.0)
+            .frame(egui::Frame::window(&ui.ctx().global_style()).multiply_with_opacity(0.85))
+            .show(ui.ctx(), contents);
+    }
 }
 
 /// Effect, method, the Poisson radius r0 (log slider) and the point counts
@@ -1079,6 +1441,127 @@ fn learned_controls(ui: &mut egui::Ui, s: &PanelState<'_>, settings: &mut Render
         ui.colored_label(egui::Color32::LIGHT_RED, err);
     }
     settings.learned = Some(l);
+}
+
+/// "compare with": a second method right of a draggable divider.
+fn compare_control(
+    ui: &mut egui::Ui,
+    settings: &RenderSettings,
+    compare: &mut Option<CompareMethod>,
+) {
+    use crate::net::Variant;
+    use crate::render::screen_space::SsQuality;
+    if settings.learned.is_none() && settings.screen_space.is_none() {
+        return;
+    }
+    let quality = settings.screen_space.map_or(SsQuality::Paper, |s| s.1);
+    let label = |m: Option<CompareMethod>| m.map_or("none", |m| m.label());
+    egui::ComboBox::from_label("compare with")
+        .selected_text(label(*compare))
+        .show_ui(ui, |ui| {
+            for m in [
+                None,
+                Some(CompareMethod::Learned(Variant::Ours)),
+                Some(CompareMethod::Learned(Variant::TwoDOnly)),
+                Some(CompareMethod::Learned(Variant::ThreeDOnly)),
+                Some(CompareMethod::ScreenSpace(quality)),
+                Some(CompareMethod::Off),
+                Some(CompareMethod::Reference),
+            ] {
+                ui.selectable_value(compare, m, label(m));
+            }
+        });
+}
+
+/// The label of the first method of a comparison.
+fn first_label(settings: &RenderSettings) -> &'static str {
+    match (settings.learned, settings.screen_space) {
+        (Some(l), _) => l.variant.name(),
+        (None, Some(_)) => "ss",
+        (None, None) => "effect off",
+    }
+}
+
+/// The split comparison's divider over the scene: drag it; each side is
+/// labelled with its method and the GPU time of its own passes.
+fn divider(
+    ui: &mut egui::Ui,
+    s: &PanelState<'_>,
+    scene: egui::Rect,
+    split: &mut f32,
+    settings: &RenderSettings,
+    second_label: &str,
+    draggable: bool,
+) {
+    let x = scene.left() + scene.width() * *split;
+    if draggable {
+        let handle = egui::Rect::from_center_size(
+            egui::pos2(x, scene.center().y),
+            egui::vec2(14.0, scene.height()),
+        );
+        let response = ui
+            .interact(
+                handle,
+                egui::Id::new("compare divider"),
+                egui::Sense::drag(),
+            )
+            .on_hover_cursor(egui::CursorIcon::ResizeHorizontal);
+        if response.dragged() {
+            *split = ((x + response.drag_delta().x - scene.left()) / scene.width().max(1.0))
+                .clamp(0.02, 0.98);
+        }
+    }
+    let x = scene.left() + scene.width() * *split;
+    let painter = ui.painter_at(scene);
+    if draggable {
+        painter.line_segment(
+            [egui::pos2(x, scene.top()), egui::pos2(x, scene.bottom())],
+            egui::Stroke::new(2.0, egui::Color32::WHITE),
+        );
+    }
+    // Shared passes (shadow maps, g-buffer, composite) are in neither sum.
+    let shared = ["shadow maps", "g-buffer", "composite"];
+    let first: f64 = s
+        .pass_times
+        .iter()
+        .filter(|p| !is_compare_pass(p) && !shared.contains(&p.name))
+        .map(|p| p.ms)
+        .sum();
+    let second: f64 = s
+        .pass_times
+        .iter()
+        .filter(|p| is_compare_pass(p))
+        .map(|p| p.ms)
+        .sum();
+    let font = egui::FontId::proportional(15.0);
+    let tag = |pos: egui::Pos2, align: egui::Align2, text: String| {
+        let galley = painter.layout_no_wrap(text, font.clone(), egui::Color32::WHITE);
+        let rect = align.anchor_size(pos, galley.size()).expand(4.0);
+        painter.rect_filled(rect, 3.0, egui::Color32::from_black_alpha(160));
+        painter.galley(
+            rect.min + egui::vec2(4.0, 4.0),
+            galley,
+            egui::Color32::WHITE,
+        );
+    };
+    if draggable {
+        tag(
+            egui::pos2(x - 8.0, scene.top() + 8.0),
+            egui::Align2::RIGHT_TOP,
+            format!("{}  {first:.1} ms", first_label(settings)),
+        );
+    }
+    // The reference's time is the CPU's (not a GPU pass): its spp instead.
+    let second = if second_label.starts_with("reference") {
+        second_label.to_string()
+    } else {
+        format!("{second_label}  {second:.1} ms")
+    };
+    tag(
+        egui::pos2(x + 8.0, scene.top() + 8.0),
+        egui::Align2::LEFT_TOP,
+        second,
+    );
 }
 
 /// CPU frame time and GPU total of the recent frames, as two lines.

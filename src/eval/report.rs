@@ -6,7 +6,7 @@
 
 use super::grid::{write_comparison_grid, Tile};
 use super::Mask;
-use crate::util::plot::{write_line_plot, Series, PALETTE};
+use crate::util::plot::{write_line_plot, Plot, Series, PALETTE};
 use anyhow::{bail, ensure, Context as _, Result};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -265,8 +265,25 @@ impl Report {
             let csv = self.curve_csv();
             crate::util::atomic_write(&dir.join(CURVE_CSV), |tmp| Ok(std::fs::write(tmp, csv)?))?;
             for effect in self.curve_effects() {
-                let (series, log_y) = self.curve_series(&effect);
-                write_line_plot(&dir.join(curve_png(&effect)), &series, log_y)?;
+                let series = self.curve_series(&effect);
+                let metric = if self.meta.curve_metric.is_empty() {
+                    "error"
+                } else {
+                    &self.meta.curve_metric
+                };
+                let title = format!("speed / accuracy: {effect} (lower left is better)");
+                let y_label = format!("{metric} against the reference");
+                write_line_plot(
+                    &dir.join(curve_png(&effect)),
+                    &Plot {
+                        title: &title,
+                        x_label: "GPU time per frame (ms)",
+                        y_label: &y_label,
+                        series: &series,
+                        log_x: None,
+                        log_y: None,
+                    },
+                )?;
             }
         }
         let md = self.to_markdown();
@@ -334,10 +351,10 @@ impl Report {
         v
     }
 
-    /// One series per method of `effect` in order of first appearance,
-    /// points sorted by GPU time; log y when all its errors are positive
-    /// and span at least a factor 10.
-    fn curve_series(&self, effect: &str) -> (Vec<Series>, bool) {
+    /// One series per method of `effect` in order of first appearance, its
+    /// points (labelled with their r0) sorted by GPU time. The plot picks
+    /// log axes where the data spans a factor 10.
+    fn curve_series(&self, effect: &str) -> Vec<Series> {
         let mut series: Vec<Series> = Vec::new();
         let points: Vec<&CurvePoint> = self.curve.iter().filter(|p| p.effect == effect).collect();
         for p in &points {
@@ -345,23 +362,26 @@ impl Report {
             let i = match series.iter().position(|s| s.name == name) {
                 Some(i) => i,
                 None => {
-                    series.push(Series {
+                    series.push(Series::new(
                         name,
-                        color: PALETTE[series.len() % PALETTE.len()],
-                        points: Vec::new(),
-                    });
+                        PALETTE[series.len() % PALETTE.len()],
+                        Vec::new(),
+                    ));
                     series.len() - 1
                 }
             };
             series[i].points.push((p.gpu_ms, p.error));
+            series[i]
+                .labels
+                .push(p.r0.map_or(String::new(), |r| format!("r0 {r}")));
         }
         for s in &mut series {
-            s.points.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let mut pairs: Vec<((f64, f64), String)> =
+                s.points.drain(..).zip(s.labels.drain(..)).collect();
+            pairs.sort_by(|a, b| a.0 .0.total_cmp(&b.0 .0));
+            (s.points, s.labels) = pairs.into_iter().unzip();
         }
-        let errs = points.iter().map(|p| p.error);
-        let lo = errs.clone().fold(f64::INFINITY, f64::min);
-        let hi = errs.fold(f64::NEG_INFINITY, f64::max);
-        (series, lo > 0.0 && hi / lo >= 10.0)
+        series
     }
 
     /// All tables as markdown, with units; the best value per effect is in
@@ -519,25 +539,19 @@ impl Report {
             };
             let _ = writeln!(
                 s,
-                "x: GPU time per frame (ms), y: {}; one plot per effect. Data: \
-                 [{CURVE_CSV}]({prefix}{CURVE_CSV}).\n",
+                "x: GPU time per frame (ms), y: {}; one plot per effect, each method a \
+                 line through its r0 presets (labelled), log axes where the values span \
+                 a factor 10. Data: [{CURVE_CSV}]({prefix}{CURVE_CSV}).\n",
                 md(metric)
             );
             for effect in self.curve_effects() {
-                let (series, log_y) = self.curve_series(&effect);
                 let _ = writeln!(
                     s,
-                    "### {}{}\n\n![speed/accuracy curve, {}]({prefix}{})\n",
+                    "### {}\n\n![speed/accuracy curve, {}]({prefix}{})\n",
                     md(&effect),
-                    if log_y { " (log y)" } else { "" },
                     md(&effect),
                     curve_png(&effect)
                 );
-                for sr in &series {
-                    let [r, g, b] = sr.color;
-                    let _ = writeln!(s, "* #{r:02x}{g:02x}{b:02x}: {}", md(&sr.name));
-                }
-                s.push('\n');
             }
         }
 
@@ -972,7 +986,7 @@ mod tests {
             md.contains("| ao | ours | 4 | 2.500 | 1.000 | 4.000 | 120.5 | – |"),
             "{md}"
         );
-        assert!(md.contains("### ao (log y)"), "{md}");
+        assert!(md.contains("### ao\n\n![speed/accuracy curve, ao]"), "{md}");
         let empty = Report::default().to_markdown();
         assert!(empty.contains("## Table 3: Accuracy\n\n(no data)"));
     }

@@ -9,7 +9,7 @@ use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
 use raw_window_handle::{RawDisplayHandle, RawWindowHandle};
 use std::ffi::{c_char, CStr, CString};
 use std::mem::ManuallyDrop;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
@@ -65,6 +65,43 @@ pub struct Context {
     pub(crate) allocated: AtomicU64,
     /// Pool for one-shot uploads and the frame's command buffers.
     pub command_pool: vk::CommandPool,
+    /// Every pipeline is created through it; loaded from and saved to the
+    /// user's cache directory ([`pipeline_cache_path`]).
+    pub pipeline_cache: vk::PipelineCache,
+    /// Pipelines created so far (the viewer's "compiling shaders k/n").
+    pipelines_created: AtomicU32,
+    /// Count pipelines without compiling them (null handles; the shader
+    /// warm-up's first walk, which learns n).
+    skip_compile: AtomicBool,
+}
+
+/// The pipeline cache file of a device: `$DEEPLIGHT_CACHE_DIR`, else
+/// `$XDG_CACHE_HOME/deeplight`, else `~/.cache/deeplight`, one file per
+/// pipeline-cache UUID (driver build).
+pub fn pipeline_cache_path(uuid: &[u8; 16]) -> Option<std::path::PathBuf> {
+    let dir = match std::env::var_os("DEEPLIGHT_CACHE_DIR") {
+        Some(d) if !d.is_empty() => std::path::PathBuf::from(d),
+        _ => match std::env::var_os("XDG_CACHE_HOME") {
+            Some(d) if !d.is_empty() => std::path::PathBuf::from(d).join("deeplight"),
+            _ => std::path::PathBuf::from(std::env::var_os("HOME")?)
+                .join(".cache")
+                .join("deeplight"),
+        },
+    };
+    let hex: String = uuid.iter().map(|b| format!("{b:02x}")).collect();
+    Some(dir.join(format!("pipelines-{hex}.bin")))
+}
+
+/// Cache data from a file, if its header is this device's (a file from
+/// another driver or device is ignored, as the spec asks).
+fn compatible_cache_data(data: Vec<u8>, props: &vk::PhysicalDeviceProperties) -> Option<Vec<u8>> {
+    let word = |i: usize| Some(u32::from_le_bytes(data.get(i..i + 4)?.try_into().ok()?));
+    let ok = word(0)? >= 32
+        && word(4)? == 1
+        && word(8)? == props.vendor_id
+        && word(12)? == props.device_id
+        && data.get(16..32)? == props.pipeline_cache_uuid;
+    ok.then_some(data)
 }
 
 impl Context {
@@ -275,7 +312,27 @@ impl Context {
         let debug_device =
             debug_utils_available.then(|| ash::ext::debug_utils::Device::new(&instance, &device));
 
+        let cache_file = pipeline_cache_path(&props.pipeline_cache_uuid);
+        let initial = cache_file
+            .as_ref()
+            .and_then(|f| std::fs::read(f).ok())
+            .and_then(|d| compatible_cache_data(d, &props))
+            .unwrap_or_default();
+        let pipeline_cache = unsafe {
+            device.create_pipeline_cache(
+                &vk::PipelineCacheCreateInfo::default().initial_data(&initial),
+                None,
+            )
+        }
+        .or_else(|_| unsafe {
+            // A file the driver rejects anyway: start empty.
+            device.create_pipeline_cache(&vk::PipelineCacheCreateInfo::default(), None)
+        })
+        .vk("vkCreatePipelineCache")?;
         Ok(Context {
+            pipeline_cache,
+            pipelines_created: AtomicU32::new(0),
+            skip_compile: AtomicBool::new(false),
             entry,
             instance,
             debug_utils,
@@ -297,7 +354,11 @@ impl Context {
 
     /// Gives a Vulkan object a name; it appears in validation messages and
     /// capture tools. A no-op without VK_EXT_debug_utils.
-    pub fn set_name<H: vk::Handle>(&self, handle: H, name: &str) {
+    pub fn set_name<H: vk::Handle + Copy>(&self, handle: H, name: &str) {
+        if handle.as_raw() == 0 {
+            // A pipeline not compiled (see `set_skip_compile`).
+            return;
+        }
         if let Some(debug) = &self.debug_device {
             let name = CString::new(name.replace('\0', " ")).unwrap_or_default();
             let info = vk::DebugUtilsObjectNameInfoEXT::default()
@@ -307,6 +368,76 @@ impl Context {
                 let _ = debug.set_debug_utils_object_name(&info);
             }
         }
+    }
+
+    /// Creates compute pipelines through the context's cache, or only
+    /// counts them (null handles) while `skip_compile` is on.
+    pub fn create_compute_pipeline(
+        &self,
+        info: &vk::ComputePipelineCreateInfo<'_>,
+    ) -> Result<vk::Pipeline, vk::Result> {
+        self.pipelines_created.fetch_add(1, Ordering::SeqCst);
+        if self.skip_compile.load(Ordering::SeqCst) {
+            return Ok(vk::Pipeline::null());
+        }
+        unsafe {
+            self.device.create_compute_pipelines(
+                self.pipeline_cache,
+                std::slice::from_ref(info),
+                None,
+            )
+        }
+        .map(|p| p[0])
+        .map_err(|(_, e)| e)
+    }
+
+    /// [`Context::create_compute_pipeline`] for a graphics pipeline.
+    pub fn create_graphics_pipeline(
+        &self,
+        info: &vk::GraphicsPipelineCreateInfo<'_>,
+    ) -> Result<vk::Pipeline, vk::Result> {
+        self.pipelines_created.fetch_add(1, Ordering::SeqCst);
+        if self.skip_compile.load(Ordering::SeqCst) {
+            return Ok(vk::Pipeline::null());
+        }
+        unsafe {
+            self.device.create_graphics_pipelines(
+                self.pipeline_cache,
+                std::slice::from_ref(info),
+                None,
+            )
+        }
+        .map(|p| p[0])
+        .map_err(|(_, e)| e)
+    }
+
+    /// Pipelines created (or counted) through this context so far.
+    pub fn pipelines_created(&self) -> u32 {
+        self.pipelines_created.load(Ordering::SeqCst)
+    }
+
+    /// On: pipeline creation only counts (null pipelines that must never be
+    /// bound); for learning how many pipelines a set of passes makes.
+    pub fn set_skip_compile(&self, on: bool) {
+        self.skip_compile.store(on, Ordering::SeqCst);
+    }
+
+    /// Writes the pipeline cache to the user's cache directory
+    /// (atomically); a failure only costs the next start its compiles.
+    pub fn save_pipeline_cache(&self) -> anyhow::Result<std::path::PathBuf> {
+        let props = unsafe {
+            self.instance
+                .get_physical_device_properties(self.physical_device)
+        };
+        let path = pipeline_cache_path(&props.pipeline_cache_uuid)
+            .ok_or_else(|| anyhow::anyhow!("no cache directory (HOME is not set)"))?;
+        let data = unsafe { self.device.get_pipeline_cache_data(self.pipeline_cache) }
+            .map_err(|e| anyhow::anyhow!("vkGetPipelineCacheData: {e}"))?;
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+        }
+        crate::util::atomic_write(&path, |tmp| Ok(std::fs::write(tmp, &data)?))?;
+        Ok(path)
     }
 
     pub fn wait_idle(&self) {
@@ -330,6 +461,8 @@ impl Drop for Context {
         unsafe {
             let _ = self.device.device_wait_idle();
             self.device.destroy_command_pool(self.command_pool, None);
+            self.device
+                .destroy_pipeline_cache(self.pipeline_cache, None);
             // The allocator must go before the device it allocates from.
             ManuallyDrop::drop(&mut self.allocator);
             self.device.destroy_device(None);

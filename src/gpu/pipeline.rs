@@ -234,12 +234,9 @@ impl ComputePipeline {
         let info = vk::ComputePipelineCreateInfo::default()
             .stage(stage)
             .layout(layout);
-        let result = unsafe {
-            ctx.device
-                .create_compute_pipelines(vk::PipelineCache::null(), &[info], None)
-        };
+        let result = ctx.create_compute_pipeline(&info);
         unsafe { ctx.device.destroy_shader_module(module, None) };
-        let pipeline = result.map_err(|(_, e)| e).vk("vkCreateComputePipelines")?[0];
+        let pipeline = result.vk("vkCreateComputePipelines")?;
         ctx.set_name(pipeline, name);
         Ok(ComputePipeline {
             ctx: ctx.clone(),
@@ -487,17 +484,14 @@ impl GraphicsPipeline {
             .dynamic_state(&dynamic)
             .layout(layout)
             .push_next(&mut rendering);
-        let result = unsafe {
-            ctx.device
-                .create_graphics_pipelines(vk::PipelineCache::null(), &[info], None)
-        };
+        let result = ctx.create_graphics_pipeline(&info);
         unsafe {
             ctx.device.destroy_shader_module(vert, None);
             if let Some(frag) = frag {
                 ctx.device.destroy_shader_module(frag, None);
             }
         }
-        let pipeline = result.map_err(|(_, e)| e).vk("vkCreateGraphicsPipelines")?[0];
+        let pipeline = result.vk("vkCreateGraphicsPipelines")?;
         ctx.set_name(pipeline, desc.name);
         Ok(GraphicsPipeline {
             ctx: ctx.clone(),

@@ -20,6 +20,9 @@ pub struct GpuTimer {
     pool: vk::QueryPool,
     capacity: u32,
     names: Vec<&'static str>,
+    /// While set, `begin` records a pass under its alias (the second side
+    /// of a split comparison runs the same passes under other names).
+    aliases: Option<&'static [(&'static str, &'static str)]>,
     open: Option<u32>,
     enabled: bool,
     /// Flush-resolved timestamps (CPU devices, see the module doc).
@@ -52,6 +55,7 @@ impl GpuTimer {
             pool,
             capacity,
             names: Vec::new(),
+            aliases: None,
             open: None,
             enabled: ctx.capabilities.timestamps,
             resolve_at_once: ctx.is_cpu_device(),
@@ -74,6 +78,10 @@ impl GpuTimer {
     /// Opens the timing scope of pass `name` (closes the previous one).
     pub fn begin(&mut self, cmd: vk::CommandBuffer, name: &'static str) {
         self.end(cmd);
+        let name = self
+            .aliases
+            .and_then(|a| a.iter().find(|(from, _)| *from == name))
+            .map_or(name, |(_, to)| *to);
         let index = self.names.len() as u32;
         if !self.enabled || (index + 1) * SLOTS > self.capacity {
             return;
@@ -86,6 +94,11 @@ impl GpuTimer {
         };
         self.write(cmd, stage, index * SLOTS);
         self.open = Some(index);
+    }
+
+    /// Records the following passes under their aliases (None: own names).
+    pub fn set_aliases(&mut self, aliases: Option<&'static [(&'static str, &'static str)]>) {
+        self.aliases = aliases;
     }
 
     pub fn end(&mut self, cmd: vk::CommandBuffer) {

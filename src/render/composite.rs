@@ -16,6 +16,63 @@ pub const HDR_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 pub const LDR_FORMAT: vk::Format = vk::Format::R8G8B8A8_UNORM;
 pub const EFFECT_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 
+/// An effect buffer (what a learned or screen-space pass writes for the
+/// composite): GENERAL layout, zero until a pass writes it.
+pub fn new_effect_image(
+    ctx: &Arc<Context>,
+    name: &'static str,
+    extent: vk::Extent2D,
+) -> GpuResult<Image> {
+    let effect = Image::new(
+        ctx,
+        ImageDesc {
+            name,
+            width: extent.width,
+            height: extent.height,
+            format: EFFECT_FORMAT,
+            usage: vk::ImageUsageFlags::STORAGE
+                | vk::ImageUsageFlags::TRANSFER_SRC
+                | vk::ImageUsageFlags::TRANSFER_DST,
+            layers: 1,
+        },
+    )?;
+    one_shot(ctx, |cmd| {
+        transition(
+            &ctx.device,
+            cmd,
+            &[Transition {
+                image: effect.image,
+                range: effect.full_range(),
+                old: vk::ImageLayout::UNDEFINED,
+                new: vk::ImageLayout::GENERAL,
+                src_stage: vk::PipelineStageFlags2::NONE,
+                src_access: vk::AccessFlags2::NONE,
+                dst_stage: vk::PipelineStageFlags2::CLEAR,
+                dst_access: vk::AccessFlags2::TRANSFER_WRITE,
+            }],
+        );
+        unsafe {
+            ctx.device.cmd_clear_color_image(
+                cmd,
+                effect.image,
+                vk::ImageLayout::GENERAL,
+                &vk::ClearColorValue { float32: [0.0; 4] },
+                &[effect.full_range()],
+            )
+        };
+        memory_barrier(
+            &ctx.device,
+            cmd,
+            vk::PipelineStageFlags2::CLEAR,
+            vk::AccessFlags2::TRANSFER_WRITE,
+            vk::PipelineStageFlags2::COMPUTE_SHADER,
+            vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::SHADER_STORAGE_WRITE,
+        );
+        Ok(())
+    })?;
+    Ok(effect)
+}
+
 pub struct CompositePass {
     ctx: Arc<Context>,
     pipeline: ComputePipeline,
@@ -51,6 +108,7 @@ impl CompositePass {
                 (5, T::STORAGE_IMAGE, c),
                 (6, T::STORAGE_IMAGE, c),
                 (7, T::STORAGE_IMAGE, c),
+                (8, T::STORAGE_IMAGE, c),
             ],
             1,
         )?;
@@ -68,55 +126,7 @@ impl CompositePass {
                 },
             )
         };
-        let effect = Image::new(
-            ctx,
-            ImageDesc {
-                name: "effect buffer",
-                width: extent.width,
-                height: extent.height,
-                format: EFFECT_FORMAT,
-                usage: vk::ImageUsageFlags::STORAGE
-                    | vk::ImageUsageFlags::TRANSFER_SRC
-                    | vk::ImageUsageFlags::TRANSFER_DST,
-                layers: 1,
-            },
-        )?;
-        // The effect buffer lives in GENERAL layout, zero until a learned
-        // pass writes it.
-        one_shot(ctx, |cmd| {
-            transition(
-                &ctx.device,
-                cmd,
-                &[Transition {
-                    image: effect.image,
-                    range: effect.full_range(),
-                    old: vk::ImageLayout::UNDEFINED,
-                    new: vk::ImageLayout::GENERAL,
-                    src_stage: vk::PipelineStageFlags2::NONE,
-                    src_access: vk::AccessFlags2::NONE,
-                    dst_stage: vk::PipelineStageFlags2::CLEAR,
-                    dst_access: vk::AccessFlags2::TRANSFER_WRITE,
-                }],
-            );
-            unsafe {
-                ctx.device.cmd_clear_color_image(
-                    cmd,
-                    effect.image,
-                    vk::ImageLayout::GENERAL,
-                    &vk::ClearColorValue { float32: [0.0; 4] },
-                    &[effect.full_range()],
-                )
-            };
-            memory_barrier(
-                &ctx.device,
-                cmd,
-                vk::PipelineStageFlags2::CLEAR,
-                vk::AccessFlags2::TRANSFER_WRITE,
-                vk::PipelineStageFlags2::COMPUTE_SHADER,
-                vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::SHADER_STORAGE_WRITE,
-            );
-            Ok(())
-        })?;
+        let effect = new_effect_image(ctx, "effect buffer", extent)?;
         let hdr = output("composite radiance (hdr)", HDR_FORMAT)?;
         let ldr = output("composite display (ldr)", LDR_FORMAT)?;
         let set = sets.allocate()?;
@@ -134,6 +144,8 @@ impl CompositePass {
             .storage_image(5, hdr.view)
             .storage_image(6, ldr.view)
             .storage_image(7, effect.view)
+            // No comparison yet: the shader never reads it (shading.z).
+            .storage_image(8, effect.view)
             .write(ctx, set);
         let pipeline =
             ComputePipeline::new(ctx, Self::NAME, shaders::COMPOSITE_COMP, &[sets.layout], 0)?;
@@ -146,6 +158,16 @@ impl CompositePass {
             ldr,
             effect,
         })
+    }
+
+    /// Binds the effect buffer of a split comparison's second method (None:
+    /// none; the frame's `shading.z` says which columns read it). The GPU
+    /// must no longer use the set (the previous frame has retired).
+    pub fn bind_compare(&self, image: Option<&Image>) {
+        let view = image.map_or(self.effect.view, |i| i.view);
+        DescriptorWriter::default()
+            .storage_image(8, view)
+            .write(&self.ctx, self.set);
     }
 
     /// Leaves `hdr` and `ldr` in GENERAL layout, written, visible to transfers.

@@ -6,7 +6,8 @@
 //! hierarchy -> light at points -> f3D -> f2D] -> composite. The learned
 //! passes run only when an effect is on.
 
-use super::composite::CompositePass;
+use super::compare::{CompareMethod, Comparison, COMPARE_ALIASES};
+use super::composite::{new_effect_image, CompositePass};
 use super::finite_check::{Checked, FiniteCheckPass, Items};
 use super::gbuffer::GBufferPass;
 use super::learned::{LearnedSettings, LearnedShading};
@@ -76,6 +77,10 @@ impl Default for RenderSettings {
 pub struct Renderer {
     ctx: Arc<Context>,
     // Drop order: passes before the buffers they reference.
+    /// A second method right of a divider (split comparison).
+    compare: Option<Comparison>,
+    /// The first pixel column the comparison shows.
+    split: u32,
     learned: Option<LearnedShading>,
     screen_space: Option<ScreenSpacePass>,
     /// A weights file that replaces the shipped one of the effect/method.
@@ -126,7 +131,8 @@ impl Renderer {
         let shadow = ShadowMapPass::create(ctx, settings.shadow_map_size, views.len() as u32)?;
         let gbuffer = GBufferPass::create(ctx, &uniforms, width, height)?;
         let composite = CompositePass::create(ctx, &uniforms, &gbuffer.targets, &shadow)?;
-        let timer = GpuTimer::new(ctx, 16)?;
+        // A split comparison runs some passes twice.
+        let timer = GpuTimer::new(ctx, 32)?;
         let learned = match settings.learned {
             Some(l) => Some(LearnedShading::create(
                 ctx,
@@ -135,13 +141,15 @@ impl Renderer {
                 &uniforms,
                 &shadow,
                 &gbuffer.targets,
-                &composite,
+                &composite.effect,
                 l,
                 None,
             )?),
             None => None,
         };
         let mut renderer = Renderer {
+            compare: None,
+            split: width / 2,
             learned,
             screen_space: None,
             weights_override: None,
@@ -258,11 +266,29 @@ impl Renderer {
         self.composite = composite;
         self.gbuffer = gbuffer;
         if let Some(l) = &mut self.learned {
-            l.resize(&self.gbuffer.targets, &self.composite)?;
+            l.resize(&self.gbuffer.targets, &self.composite.effect)?;
         }
         if let Some(ss) = &mut self.screen_space {
             ss.resize(&self.gbuffer.targets, &self.composite.effect)?;
         }
+        if let Some(c) = &mut self.compare {
+            c.effect = new_effect_image(
+                &self.ctx,
+                "compare: effect buffer",
+                self.composite.hdr.extent,
+            )?;
+            // Host pixels of the old size no longer fit.
+            c.upload = None;
+            c.pending = false;
+            if let Some(l) = &mut c.learned {
+                l.resize(&self.gbuffer.targets, &c.effect)?;
+            }
+            if let Some(ss) = &mut c.screen_space {
+                ss.resize(&self.gbuffer.targets, &c.effect)?;
+            }
+            self.composite.bind_compare(Some(&c.effect));
+        }
+        self.split = self.split.min(width);
         Ok(())
     }
 
@@ -331,7 +357,7 @@ impl Renderer {
                     &self.uniforms,
                     &self.shadow,
                     &self.gbuffer.targets,
-                    &self.composite,
+                    &self.composite.effect,
                     l,
                     weights,
                 )?),
@@ -341,6 +367,154 @@ impl Renderer {
         }
         self.settings.learned = learned;
         Ok(())
+    }
+
+    /// Shows `method` right of the divider ([`Renderer::set_split`]) for the
+    /// effect the renderer shows, or no comparison. Call it after every
+    /// switch of the effect or method (it rebuilds the second side when the
+    /// effect changed); the caller makes sure the GPU no longer uses the
+    /// old passes (the previous frame has retired).
+    pub fn set_compare(
+        &mut self,
+        scene: &Scene,
+        method: Option<CompareMethod>,
+        weights: Option<&Path>,
+    ) -> GpuResult<()> {
+        let first = match (&self.learned, &self.screen_space) {
+            (Some(l), _) => Some((l.settings.effect, Some(l.settings), None)),
+            (None, Some(ss)) => Some((ss.effect, None, Some(ss.quality))),
+            (None, None) => None,
+        };
+        let Some(method) = method else {
+            self.compare = None;
+            self.composite.bind_compare(None);
+            return Ok(());
+        };
+        let Some((effect, first_learned, first_ss)) = first else {
+            return Err(GpuError::Other(
+                "a comparison needs an effect on (--effect ao|gi|sss)".into(),
+            ));
+        };
+        let same = match method {
+            CompareMethod::Off | CompareMethod::Reference => false,
+            CompareMethod::Learned(v) => first_learned.is_some_and(|l| l.variant == v),
+            CompareMethod::ScreenSpace(q) => first_ss == Some(q),
+        };
+        if same {
+            return Err(GpuError::Other(format!(
+                "--compare {}: the method already shown; compare with another one",
+                method.label()
+            )));
+        }
+        let settings = first_learned.unwrap_or(LearnedSettings {
+            effect,
+            variant: crate::net::Variant::Ours,
+            r0: LearnedSettings::DEFAULT_R0,
+            samples: LearnedSettings::DEFAULT_SAMPLES,
+        });
+        let unchanged = self.compare.as_ref().is_some_and(|c| {
+            c.method == method
+                && c.learned.as_ref().is_none_or(|l| {
+                    l.settings.effect == effect && l.settings.samples == settings.samples
+                })
+                && c.screen_space.as_ref().is_none_or(|ss| ss.effect == effect)
+        });
+        if unchanged {
+            return Ok(());
+        }
+        self.compare = None;
+        self.composite.bind_compare(None);
+        let image = new_effect_image(&self.ctx, "compare: effect buffer", self.extent())?;
+        let mut c = Comparison {
+            learned: None,
+            screen_space: None,
+            effect: image,
+            upload: None,
+            pending: false,
+            method,
+        };
+        match method {
+            CompareMethod::Off | CompareMethod::Reference => {}
+            CompareMethod::Learned(variant) => {
+                c.learned = Some(LearnedShading::create(
+                    &self.ctx,
+                    scene,
+                    &self.geometry,
+                    &self.uniforms,
+                    &self.shadow,
+                    &self.gbuffer.targets,
+                    &c.effect,
+                    LearnedSettings {
+                        variant,
+                        ..settings
+                    },
+                    weights,
+                )?)
+            }
+            CompareMethod::ScreenSpace(quality) => {
+                c.screen_space = Some(ScreenSpacePass::create(
+                    &self.ctx,
+                    &self.uniforms,
+                    &self.gbuffer.targets,
+                    &self.shadow,
+                    &c.effect,
+                    effect,
+                    scene.ao_radius,
+                    quality,
+                )?)
+            }
+        }
+        self.composite.bind_compare(Some(&c.effect));
+        self.compare = Some(c);
+        Ok(())
+    }
+
+    /// Replaces the comparison's effect buffer with host pixels (RGBA32F,
+    /// row 0 at the top, the renderer's size; the reference's units) from
+    /// the next recorded frame on. The caller makes sure the previous frame
+    /// has retired.
+    pub fn set_compare_effect(&mut self, rgba: &[f32]) -> GpuResult<()> {
+        let extent = self.extent();
+        let c = self
+            .compare
+            .as_mut()
+            .ok_or_else(|| GpuError::Other("set_compare_effect: no comparison is on".into()))?;
+        let len = extent.width as usize * extent.height as usize * 4;
+        if rgba.len() != len {
+            return Err(GpuError::Other(format!(
+                "set_compare_effect: {} floats for a {}x{} effect buffer ({len})",
+                rgba.len(),
+                extent.width,
+                extent.height
+            )));
+        }
+        if c.upload.is_none() {
+            c.upload = Some(Buffer::new(
+                &self.ctx,
+                "compare: effect upload",
+                (len * 4) as u64,
+                vk::BufferUsageFlags::TRANSFER_SRC,
+                MemoryLocation::CpuToGpu,
+            )?);
+        }
+        c.upload.as_mut().expect("made above").write(0, rgba)?;
+        c.pending = true;
+        Ok(())
+    }
+
+    /// The method right of the divider, if any.
+    pub fn compare_method(&self) -> Option<CompareMethod> {
+        self.compare.as_ref().map(|c| c.method)
+    }
+
+    /// The second side's effect buffer (while comparing).
+    pub fn compare_effect(&self) -> Option<&crate::gpu::Image> {
+        self.compare.as_ref().map(|c| &c.effect)
+    }
+
+    /// The first pixel column of the comparison (the divider's position).
+    pub fn set_split(&mut self, column: u32) {
+        self.split = column.min(self.extent().width);
     }
 
     /// The learned passes, when an effect is on.
@@ -417,7 +591,12 @@ impl Renderer {
             Some(Effect::Gi) => EFFECT_GI,
             Some(Effect::Sss) => EFFECT_SSS,
         };
-        u.shading = UVec4::new(effect, 0, 0, 0);
+        let (compare_effect, split) = match &self.compare {
+            Some(c) if c.method == CompareMethod::Off => (EFFECT_OFF, self.split),
+            Some(_) => (effect, self.split),
+            None => (EFFECT_OFF, u32::MAX),
+        };
+        u.shading = UVec4::new(effect, compare_effect, split, 0);
         u.ambient = Vec4::new(
             self.settings.ambient,
             self.settings.ambient,
@@ -445,6 +624,29 @@ impl Renderer {
         if let Some(ss) = &self.screen_space {
             self.timer.begin(cmd, ss.name());
             ss.cmd_dispatch(cmd, scene.material.medium.as_ref());
+        }
+        if let Some(c) = &mut self.compare {
+            if let (true, Some(upload)) = (c.pending, &c.upload) {
+                self.timer.begin(cmd, "compare: upload");
+                cmd_upload_effect(&self.ctx, cmd, upload, &c.effect);
+                c.pending = false;
+            }
+            self.timer.set_aliases(Some(&COMPARE_ALIASES));
+            if let Some(l) = &mut c.learned {
+                // The same r0 on both sides of the divider.
+                if let Some(first) = &self.learned {
+                    l.settings.r0 = first.settings.r0;
+                }
+                let inputs = self
+                    .reuse_latents
+                    .then(|| f3d_inputs(&u, scene, t, self.settings.ambient));
+                l.cmd_record(cmd, scene, &mut self.timer, inputs);
+            }
+            if let Some(ss) = &c.screen_space {
+                self.timer.begin(cmd, ss.name());
+                ss.cmd_dispatch(cmd, scene.material.medium.as_ref());
+            }
+            self.timer.set_aliases(None);
         }
         self.timer.begin(cmd, CompositePass::NAME);
         self.composite.cmd_dispatch(cmd);
@@ -492,6 +694,9 @@ impl Renderer {
             if self.learned.is_some() || self.screen_space.is_some() {
                 images.push(("effect image", &self.composite.effect));
             }
+            if let Some(c) = &self.compare {
+                images.push(("compare: effect image", &c.effect));
+            }
             images.push(("HDR image", &self.composite.hdr));
             check.cmd_check(cmd, counts, &buffers, &images)?;
         }
@@ -529,6 +734,56 @@ impl Renderer {
 }
 
 use bytemuck::Zeroable;
+
+/// Copies host pixels into an effect buffer (GENERAL layout) between the
+/// composite's reads of the last frame and of this one.
+fn cmd_upload_effect(
+    ctx: &Context,
+    cmd: vk::CommandBuffer,
+    upload: &Buffer,
+    effect: &crate::gpu::Image,
+) {
+    let d = &ctx.device;
+    crate::gpu::memory_barrier(
+        d,
+        cmd,
+        vk::PipelineStageFlags2::COMPUTE_SHADER,
+        vk::AccessFlags2::SHADER_STORAGE_READ,
+        vk::PipelineStageFlags2::COPY,
+        vk::AccessFlags2::TRANSFER_WRITE,
+    );
+    let region = vk::BufferImageCopy {
+        image_subresource: vk::ImageSubresourceLayers {
+            aspect_mask: vk::ImageAspectFlags::COLOR,
+            mip_level: 0,
+            base_array_layer: 0,
+            layer_count: 1,
+        },
+        image_extent: vk::Extent3D {
+            width: effect.extent.width,
+            height: effect.extent.height,
+            depth: 1,
+        },
+        ..Default::default()
+    };
+    unsafe {
+        d.cmd_copy_buffer_to_image(
+            cmd,
+            upload.buffer,
+            effect.image,
+            vk::ImageLayout::GENERAL,
+            &[region],
+        )
+    };
+    crate::gpu::memory_barrier(
+        d,
+        cmd,
+        vk::PipelineStageFlags2::COPY,
+        vk::AccessFlags2::TRANSFER_WRITE,
+        vk::PipelineStageFlags2::COMPUTE_SHADER,
+        vk::AccessFlags2::SHADER_STORAGE_READ,
+    );
+}
 
 fn validate_extent(width: u32, height: u32) -> GpuResult<()> {
     const MAX: u32 = 8192;

@@ -5,7 +5,6 @@
 //! encoder-decoder) -> f2D (the per-pixel gather) into the effect buffer,
 //! which the composite shades with.
 
-use super::composite::CompositePass;
 use super::gbuffer::GBuffer;
 use super::network::{NetworkPass, QueryMedium};
 use super::point_cloud::{min_r0, rest_cloud, sampled_areas, scene_samples, PointCloudPass};
@@ -14,7 +13,7 @@ use super::point_levels::{SetCounts, POINT_SETS};
 use super::point_light::PointLightPass;
 use super::scene_geometry::SceneGeometry;
 use super::shadow_map::ShadowMapPass;
-use crate::gpu::{memory_barrier, Buffer, Context, GpuError, GpuResult, GpuTimer};
+use crate::gpu::{memory_barrier, Buffer, Context, GpuError, GpuResult, GpuTimer, Image};
 use crate::net::{weights, Effect, NetConfig, Variant};
 use crate::scene::Scene;
 use ash::vk;
@@ -99,7 +98,7 @@ impl LearnedShading {
         uniforms: &Buffer,
         shadow: &ShadowMapPass,
         gbuffer: &GBuffer,
-        composite: &CompositePass,
+        effect: &Image,
         settings: LearnedSettings,
         weights_file: Option<&Path>,
     ) -> GpuResult<LearnedShading> {
@@ -134,8 +133,8 @@ impl LearnedShading {
             &light.light_scale,
             gbuffer.position.view,
             gbuffer.normal.view,
-            composite.effect.view,
-            composite.effect.extent,
+            effect.view,
+            effect.extent,
         )?;
         let counts_readback = Buffer::new(
             ctx,
@@ -165,12 +164,12 @@ impl LearnedShading {
     }
 
     /// Rebinds the per-pixel images after a resize.
-    pub fn resize(&mut self, gbuffer: &GBuffer, composite: &CompositePass) -> GpuResult<()> {
+    pub fn resize(&mut self, gbuffer: &GBuffer, effect: &Image) -> GpuResult<()> {
         self.network.set_images(
             gbuffer.position.view,
             gbuffer.normal.view,
-            composite.effect.view,
-            composite.effect.extent,
+            effect.view,
+            effect.extent,
         );
         Ok(())
     }

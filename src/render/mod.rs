@@ -1,5 +1,6 @@
 //! Render passes, one file each, and the frame that orders them.
 
+pub mod compare;
 pub mod composite;
 pub mod finite_check;
 pub mod frame;

@@ -1,14 +1,33 @@
-//! Minimal line plots as PNG (training curves, speed/accuracy curves): axes,
-//! a light grid, one polyline per series, numeric tick labels in a tiny
-//! built-in 3x5 font, optional log-scale y. No system fonts needed.
+//! Line plots as PNG (training curves, speed/accuracy curves), drawn with
+//! plotters: a title, titled axes with units, a legend naming each series,
+//! round ticks, log axes where a range spans decades, and optional labels
+//! at the points (e.g. each r0). The font is embedded (egui's Ubuntu
+//! Light), so no system fonts are needed.
 
-use image::{Rgb, RgbImage};
+use anyhow::{anyhow, Context as _};
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::coord::Shift;
+use plotters::prelude::*;
 use std::path::Path;
+use std::sync::OnceLock;
 
 pub struct Series {
     pub name: String,
     pub color: [u8; 3],
     pub points: Vec<(f64, f64)>,
+    /// A label per point (drawn next to it), or empty for none.
+    pub labels: Vec<String>,
+}
+
+impl Series {
+    pub fn new(name: impl Into<String>, color: [u8; 3], points: Vec<(f64, f64)>) -> Series {
+        Series {
+            name: name.into(),
+            color,
+            points,
+            labels: Vec::new(),
+        }
+    }
 }
 
 pub const PALETTE: [[u8; 3]; 6] = [
@@ -20,148 +39,265 @@ pub const PALETTE: [[u8; 3]; 6] = [
     [140, 86, 75],
 ];
 
-/// 3x5 glyphs for `0-9 . - e`, rows top to bottom, 3 bits each.
-fn glyph(c: char) -> Option<[u8; 5]> {
-    Some(match c {
-        '0' => [7, 5, 5, 5, 7],
-        '1' => [2, 6, 2, 2, 7],
-        '2' => [7, 1, 7, 4, 7],
-        '3' => [7, 1, 7, 1, 7],
-        '4' => [5, 5, 7, 1, 1],
-        '5' => [7, 4, 7, 1, 7],
-        '6' => [7, 4, 7, 5, 7],
-        '7' => [7, 1, 1, 1, 1],
-        '8' => [7, 5, 7, 5, 7],
-        '9' => [7, 5, 7, 1, 7],
-        '.' => [0, 0, 0, 0, 2],
-        '-' => [0, 0, 7, 0, 0],
-        'e' => [0, 7, 7, 4, 7],
-        _ => return None,
-    })
+/// What to draw: the series and the words around them.
+pub struct Plot<'a> {
+    pub title: &'a str,
+    /// Axis titles, with units.
+    pub x_label: &'a str,
+    pub y_label: &'a str,
+    pub series: &'a [Series],
+    /// Log axes: None picks log where the positive data spans >= 10x.
+    pub log_x: Option<bool>,
+    pub log_y: Option<bool>,
 }
 
-fn text(img: &mut RgbImage, x: i32, y: i32, s: &str, scale: i32) {
-    let mut cx = x;
-    for c in s.chars() {
-        if let Some(g) = glyph(c) {
-            for (row, bits) in g.iter().enumerate() {
-                for col in 0..3 {
-                    if bits & (4 >> col) != 0 {
-                        for dy in 0..scale {
-                            for dx in 0..scale {
-                                put(
-                                    img,
-                                    cx + col * scale + dx,
-                                    y + row as i32 * scale + dy,
-                                    [40, 40, 40],
-                                );
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        cx += 4 * scale;
-    }
-}
+const SIZE: (u32, u32) = (900, 560);
+const FONT: &str = "sans-serif";
 
-fn put(img: &mut RgbImage, x: i32, y: i32, c: [u8; 3]) {
-    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
-        img.put_pixel(x as u32, y as u32, Rgb(c));
-    }
-}
-
-fn line(img: &mut RgbImage, (x0, y0): (f64, f64), (x1, y1): (f64, f64), c: [u8; 3]) {
-    let steps = ((x1 - x0).abs().max((y1 - y0).abs()) * 2.0).ceil().max(1.0) as i32;
-    for i in 0..=steps {
-        let t = i as f64 / steps as f64;
-        let (x, y) = (x0 + (x1 - x0) * t, y0 + (y1 - y0) * t);
-        for (dx, dy) in [(0, 0), (1, 0), (0, 1)] {
-            put(img, x as i32 + dx, y as i32 + dy, c);
-        }
-    }
-}
-
-fn label(v: f64) -> String {
-    if v != 0.0 && (v.abs() < 1e-2 || v.abs() >= 1e4) {
-        format!("{v:.1e}")
+fn register_font() -> anyhow::Result<()> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, epaint_default_fonts::UBUNTU_LIGHT)
+            .is_ok()
+    });
+    if ok {
+        Ok(())
     } else {
-        let s = format!("{v:.3}");
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
+        Err(anyhow!("the embedded plot font does not load"))
     }
 }
 
-/// Writes the plot (atomically). Non-finite points (and y <= 0 on a log
-/// axis) are skipped.
-pub fn write_line_plot(path: &Path, series: &[Series], log_y: bool) -> anyhow::Result<()> {
-    let (w, h) = (720u32, 440u32);
-    let (left, right, top, bottom) = (70.0, 20.0, 20.0, 40.0);
-    let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
-    let ty = |y: f64| if log_y { y.log10() } else { y };
-    let valid = |p: &(f64, f64)| p.0.is_finite() && p.1.is_finite() && (!log_y || p.1 > 0.0);
-    let pts: Vec<(f64, f64)> = series
-        .iter()
-        .flat_map(|s| s.points.iter().copied())
-        .filter(valid)
-        .collect();
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for (x, y) in &pts {
-        x0 = x0.min(*x);
-        x1 = x1.max(*x);
-        y0 = y0.min(ty(*y));
-        y1 = y1.max(ty(*y));
+/// A round, short tick label: 0.5, 20, 1500, 2e-4.
+pub fn tick(v: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
     }
-    if pts.is_empty() {
-        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    let a = v.abs();
+    if !(1e-3..1e5).contains(&a) {
+        let s = format!("{v:.1e}");
+        return s.replace(".0e", "e");
     }
-    if x1 <= x0 {
-        x1 = x0 + 1.0;
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    s.to_string()
+}
+
+/// Finite points (and positive ones on a log axis).
+fn usable(p: &(f64, f64), log_x: bool, log_y: bool) -> bool {
+    p.0.is_finite() && p.1.is_finite() && (!log_x || p.0 > 0.0) && (!log_y || p.1 > 0.0)
+}
+
+/// The data range of one coordinate, padded (multiplicatively on a log axis).
+fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values {
+        lo = lo.min(v);
+        hi = hi.max(v);
     }
-    if y1 <= y0 {
-        y1 = y0 + 1.0;
+    if !lo.is_finite() {
+        return if log { (0.1, 1.0) } else { (0.0, 1.0) };
     }
-    let pw = w as f64 - left - right;
-    let ph = h as f64 - top - bottom;
-    let sx = |x: f64| left + (x - x0) / (x1 - x0) * pw;
-    let sy = |y: f64| top + (1.0 - (ty(y) - y0) / (y1 - y0)) * ph;
-    for i in 0..=5 {
-        let f = i as f64 / 5.0;
-        let gx = left + f * pw;
-        let gy = top + f * ph;
-        line(&mut img, (gx, top), (gx, top + ph), [230, 230, 230]);
-        line(&mut img, (left, gy), (left + pw, gy), [230, 230, 230]);
-        text(
-            &mut img,
-            gx as i32 - 10,
-            (top + ph) as i32 + 8,
-            &label(x0 + f * (x1 - x0)),
-            2,
-        );
-        let yv = y1 - f * (y1 - y0);
-        let yv = if log_y { 10f64.powf(yv) } else { yv };
-        text(&mut img, 4, gy as i32 - 5, &label(yv), 2);
+    if log {
+        let (lo, hi) = if hi / lo < 1.01 {
+            (lo / 2.0, hi * 2.0)
+        } else {
+            (lo, hi)
+        };
+        (lo / 1.25, hi * 1.25)
+    } else {
+        let pad = if hi > lo {
+            (hi - lo) * 0.06
+        } else {
+            lo.abs().max(1.0) * 0.5
+        };
+        (lo - pad, hi + pad)
     }
-    line(&mut img, (left, top), (left, top + ph), [0, 0, 0]);
-    line(&mut img, (left, top + ph), (left + pw, top + ph), [0, 0, 0]);
-    for s in series {
-        let p: Vec<(f64, f64)> = s.points.iter().copied().filter(valid).collect();
-        for pair in p.windows(2) {
-            line(
-                &mut img,
-                (sx(pair[0].0), sy(pair[0].1)),
-                (sx(pair[1].0), sy(pair[1].1)),
-                s.color,
-            );
-        }
-        for q in &p {
-            for dy in -2..=2 {
-                for dx in -2..=2 {
-                    put(&mut img, sx(q.0) as i32 + dx, sy(q.1) as i32 + dy, s.color);
-                }
-            }
-        }
+}
+
+fn spans_decades(values: impl Iterator<Item = f64>) -> bool {
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    for v in values.filter(|v| v.is_finite() && *v > 0.0) {
+        lo = lo.min(v);
+        hi = hi.max(v);
     }
+    lo.is_finite() && hi / lo >= 10.0
+}
+
+/// Writes the plot (atomically). Non-finite points, and points <= 0 on a
+/// log axis, are left out.
+pub fn write_line_plot(path: &Path, plot: &Plot<'_>) -> anyhow::Result<()> {
+    register_font()?;
+    let all = || plot.series.iter().flat_map(|s| s.points.iter().copied());
+    let log_x = plot
+        .log_x
+        .unwrap_or_else(|| spans_decades(all().map(|p| p.0)));
+    let log_y = plot
+        .log_y
+        .unwrap_or_else(|| spans_decades(all().map(|p| p.1)));
+    let kept = || all().filter(|p| usable(p, log_x, log_y));
+    let (x0, x1) = range(kept().map(|p| p.0), log_x);
+    let (y0, y1) = range(kept().map(|p| p.1), log_y);
+    let (w, h) = SIZE;
+    let mut pixels = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut pixels, SIZE).into_drawing_area();
+        let drawn = match (log_x, log_y) {
+            (false, false) => draw(&root, plot, x0..x1, y0..y1, (log_x, log_y)),
+            (true, false) => draw(&root, plot, (x0..x1).log_scale(), y0..y1, (log_x, log_y)),
+            (false, true) => draw(&root, plot, x0..x1, (y0..y1).log_scale(), (log_x, log_y)),
+            (true, true) => draw(
+                &root,
+                plot,
+                (x0..x1).log_scale(),
+                (y0..y1).log_scale(),
+                (log_x, log_y),
+            ),
+        };
+        drawn.map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
+        root.present()
+            .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
+    }
+    let img = image::RgbImage::from_raw(w, h, pixels).context("plot buffer size")?;
     crate::util::atomic_write(path, |tmp| {
         Ok(img.save_with_format(tmp, image::ImageFormat::Png)?)
     })
+}
+
+type DrawResult = Result<(), Box<dyn std::error::Error>>;
+
+fn draw<X, Y>(
+    root: &DrawingArea<BitMapBackend<'_>, Shift>,
+    plot: &Plot<'_>,
+    x: X,
+    y: Y,
+    (log_x, log_y): (bool, bool),
+) -> DrawResult
+where
+    X: AsRangedCoord<Value = f64>,
+    Y: AsRangedCoord<Value = f64>,
+    X::CoordDescType: ValueFormatter<f64>,
+    Y::CoordDescType: ValueFormatter<f64>,
+{
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(root)
+        .caption(plot.title, (FONT, 24))
+        .margin(16)
+        .x_label_area_size(52)
+        .y_label_area_size(84)
+        .build_cartesian_2d(x, y)?;
+    let with_scale = |label: &str, log: bool| {
+        if log {
+            format!("{label} (log scale)")
+        } else {
+            label.to_string()
+        }
+    };
+    chart
+        .configure_mesh()
+        .x_desc(with_scale(plot.x_label, log_x))
+        .y_desc(with_scale(plot.y_label, log_y))
+        .axis_desc_style((FONT, 17))
+        .label_style((FONT, 14))
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
+        .x_labels(8)
+        .y_labels(8)
+        .light_line_style(RGBColor(238, 238, 238))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .draw()?;
+    for s in plot.series {
+        let color = RGBColor(s.color[0], s.color[1], s.color[2]);
+        let points: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|p| usable(p, log_x, log_y))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().copied(),
+                color.stroke_width(2),
+            ))?
+            .label(s.name.as_str())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(3))
+            });
+        chart.draw_series(points.iter().map(|p| Circle::new(*p, 4, color.filled())))?;
+        let labelled = s
+            .points
+            .iter()
+            .zip(&s.labels)
+            .filter(|(p, _)| usable(p, log_x, log_y));
+        chart.draw_series(labelled.map(|(p, text)| {
+            EmptyElement::at(*p)
+                + Text::new(text.clone(), (6, -16), (FONT, 13).into_font().color(&color))
+        }))?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .label_font((FONT, 15))
+        .draw()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_are_short_and_round() {
+        assert_eq!(tick(0.0), "0");
+        assert_eq!(tick(20.0), "20");
+        assert_eq!(tick(0.25), "0.25");
+        assert_eq!(tick(1500.0), "1500");
+        assert_eq!(tick(0.0005), "5e-4");
+        assert_eq!(tick(2.0e6), "2e6");
+    }
+
+    #[test]
+    fn decades_pick_a_log_axis() {
+        assert!(spans_decades([1.0, 57.0, 386.0].into_iter()));
+        assert!(!spans_decades([2.0, 9.0].into_iter()));
+        // Non-positive values never make an axis logarithmic.
+        assert!(!spans_decades([0.0, -5.0, 3.0].into_iter()));
+    }
+
+    #[test]
+    fn a_plot_has_text_lines_and_a_legend() {
+        let dir = std::env::temp_dir().join(format!("deeplight-plot-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("p.png");
+        let mut s = Series::new(
+            "ao ours",
+            PALETTE[0],
+            vec![(2.0, 0.1), (20.0, 0.05), (400.0, 0.01)],
+        );
+        s.labels = vec!["r0 0.05".into(), "r0 0.03".into(), "r0 0.01".into()];
+        let t = Series::new("ao ss", PALETTE[1], vec![(5.0, f64::NAN), (8.0, 0.02)]);
+        write_line_plot(
+            &path,
+            &Plot {
+                title: "speed / accuracy: ao",
+                x_label: "GPU time per frame (ms)",
+                y_label: "2D MSE",
+                series: &[s, t],
+                log_x: None,
+                log_y: None,
+            },
+        )
+        .unwrap();
+        let img = image::open(&path).unwrap().to_rgb8();
+        assert_eq!(img.dimensions(), SIZE);
+        let coloured = |c: [u8; 3]| img.pixels().filter(|p| p.0 == c).count();
+        // Both series are drawn (the NaN point left out), and dark text
+        // (title, ticks, axis titles) is there.
+        assert!(coloured(PALETTE[0]) > 200, "{}", coloured(PALETTE[0]));
+        assert!(coloured(PALETTE[1]) > 20, "{}", coloured(PALETTE[1]));
+        let dark = img.pixels().filter(|p| p.0.iter().all(|&v| v < 80)).count();
+        assert!(dark > 2000, "{dark} dark pixels");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -57,13 +57,10 @@ impl NetPipeline {
         let info = vk::ComputePipelineCreateInfo::default()
             .stage(stage)
             .layout(layout);
-        let result = unsafe {
-            ctx.device
-                .create_compute_pipelines(vk::PipelineCache::null(), &[info], None)
-        };
+        let result = ctx.create_compute_pipeline(&info);
         unsafe { ctx.device.destroy_shader_module(module, None) };
-        let pipeline = match result.map_err(|(_, e)| e).vk("vkCreateComputePipelines") {
-            Ok(p) => p[0],
+        let pipeline = match result.vk("vkCreateComputePipelines") {
+            Ok(p) => p,
             Err(e) => {
                 unsafe { ctx.device.destroy_pipeline_layout(layout, None) };
                 return Err(e);
