@@ -360,6 +360,10 @@ struct ViewArgs {
     /// and resize / minimise the window every few frames (robustness test).
     #[arg(long, requires = "exit_after_frames")]
     stress: bool,
+    /// Start paused at this keyframe / time (the animation holds still, so
+    /// a live reference keeps refining; also with --exit-after-frames).
+    #[command(flatten)]
+    frame: FrameArg,
     /// Split comparison: this method right of a draggable divider, the
     /// --method left of it (same effect, same frame): ours, 2d-only,
     /// 3d-only, ss (at --ss-quality), off (the effect off) or reference
@@ -550,6 +554,9 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
     if let Some(c) = compare {
         check_compare(&scene, &settings, c)?;
     }
+    let paused_at = (args.frame.frame.is_some() || args.frame.time.is_some())
+        .then(|| args.frame.time(&scene))
+        .transpose()?;
     viewer::run(ViewerOptions {
         scene,
         width: args.size.0,
@@ -562,6 +569,7 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
         stress: args.stress,
         compare,
         full_reference,
+        paused_at,
     })
 }
 

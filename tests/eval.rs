@@ -171,6 +171,28 @@ fn miniature_eval_writes_a_complete_report() {
     assert_eq!(cache_files(&cache), before);
     let again = Report::read_json(&out.join("results.json")).unwrap();
     assert_eq!(again.accuracy, report.accuracy);
+
+    // --replot redraws the report and its plots from results.json alone.
+    let text = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let copy = std::fs::read_to_string(&md).unwrap();
+    std::fs::remove_file(out.join("report.md")).unwrap();
+    std::fs::remove_file(out.join("curve-ao.png")).unwrap();
+    std::fs::remove_file(&md).unwrap();
+    let o = ok_stdout(&deeplight(&[
+        "eval",
+        "--replot",
+        "--out",
+        out.to_str().unwrap(),
+        "--markdown",
+        md.to_str().unwrap(),
+    ]));
+    assert!(o.contains("redrew"), "{o}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("report.md")).unwrap(),
+        text
+    );
+    assert!(out.join("curve-ao.png").is_file());
+    assert_eq!(std::fs::read_to_string(&md).unwrap(), copy);
 }
 
 #[test]
@@ -184,6 +206,8 @@ fn eval_rejects_bad_input_before_any_work() {
             vec!["eval", "--effect", "ao", "--spp", "0", "--out", o],
             "--spp 0",
         ),
+        // --replot needs a report to redraw.
+        (vec!["eval", "--replot", "--out", o], "results.json"),
         (
             vec![
                 "eval",

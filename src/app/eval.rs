@@ -107,8 +107,17 @@ impl EvalMethod {
 #[derive(Args, Debug, Clone)]
 pub struct EvalArgs {
     /// Effects to evaluate (comma-separated: ao,gi,sss).
-    #[arg(long, value_enum, value_delimiter = ',', required = true)]
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        required_unless_present = "replot"
+    )]
     pub effect: Vec<EvalEffect>,
+    /// Evaluate nothing: redraw --out's report (report.md, the plots, and
+    /// --markdown) from its results.json, e.g. after a change of the plots.
+    #[arg(long)]
+    pub replot: bool,
     /// Scene files (default: the shipped test scenes of each effect; a
     /// scene without a medium is skipped for SSS).
     #[arg(long, num_args = 1..)]
@@ -539,6 +548,9 @@ fn check_args(a: &EvalArgs) -> Result<()> {
 }
 
 pub fn run_eval(a: EvalArgs) -> Result<()> {
+    if a.replot {
+        return replot(&a);
+    }
     check_args(&a)?;
     let mut effects = a.effect.clone();
     effects.dedup();
@@ -688,6 +700,37 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
         wins.len(),
         cache.rendered,
         cache.reused
+    );
+    Ok(())
+}
+
+/// `--replot`: the report of --out rewritten from its results.json.
+fn replot(a: &EvalArgs) -> Result<()> {
+    if let Some(md) = &a.markdown {
+        ensure!(
+            md.extension().is_some_and(|e| e == "md"),
+            "--markdown {}: expected a .md file",
+            md.display()
+        );
+    }
+    let json = a.out.join(crate::eval::report::RESULTS_JSON);
+    ensure!(
+        json.is_file(),
+        "--replot: {} does not exist (run `deeplight eval ... --out {}` first)",
+        json.display(),
+        a.out.display()
+    );
+    let report = Report::read_json(&json)?;
+    report.write(&a.out)?;
+    if let Some(md) = &a.markdown {
+        let prefix = link_prefix(md, &a.out);
+        let text = report.to_markdown_linked(&prefix);
+        crate::util::atomic_write(md, |tmp| Ok(std::fs::write(tmp, &text)?))?;
+    }
+    println!(
+        "redrew {} from {}",
+        a.out.join(crate::eval::report::REPORT_MD).display(),
+        json.display()
     );
     Ok(())
 }

@@ -44,6 +44,8 @@ pub struct ViewerOptions {
     /// `--view-mode reference`: the live path-traced reference over the
     /// whole scene (a comparison with the divider at the left edge).
     pub full_reference: bool,
+    /// Start paused at this animation time (seconds).
+    pub paused_at: Option<f32>,
 }
 
 /// The stress mode's settings for frame `i`: a different effect, method or
@@ -473,9 +475,9 @@ impl ViewerState {
             pending_free: Vec::new(),
             orbit: Orbit::from_camera(&options.scene.camera),
             playback: Playback {
-                playing: true,
+                playing: options.paused_at.is_none(),
                 speed: 1.0,
-                time: 0.0,
+                time: options.paused_at.unwrap_or(0.0),
             },
             dragging: false,
             last_cursor: None,
@@ -542,7 +544,7 @@ impl ViewerState {
         }
         // Headless-style runs (tests) advance by whole keyframes so the result
         // does not depend on wall-clock speed.
-        if options.exit_after_frames.is_some() {
+        if options.exit_after_frames.is_some() && options.paused_at.is_none() {
             self.playback.time = scene.time_of_frame(frame_index as usize);
         }
 

@@ -373,7 +373,7 @@ impl Report {
             series[i].points.push((p.gpu_ms, p.error));
             series[i]
                 .labels
-                .push(p.r0.map_or(String::new(), |r| format!("r0 {r}")));
+                .push(p.r0.map_or(String::new(), |r| format!("r0 {r:.3}")));
         }
         for s in &mut series {
             let mut pairs: Vec<((f64, f64), String)> =

@@ -48,7 +48,7 @@ impl ViewMode {
 
     pub fn label(self) -> &'static str {
         match self {
-            ViewMode::Lit => "lit (direct)",
+            ViewMode::Lit => "lit",
             ViewMode::Albedo => "albedo",
             ViewMode::Normal => "normal",
             ViewMode::DirectIrradiance => "direct irradiance",

@@ -51,7 +51,8 @@ pub struct Plot<'a> {
     pub log_y: Option<bool>,
 }
 
-const SIZE: (u32, u32) = (900, 560);
+const SIZE: (u32, u32) = (1000, 560);
+const LEGEND_WIDTH: u32 = 220;
 const FONT: &str = "sans-serif";
 
 fn register_font() -> anyhow::Result<()> {
@@ -141,18 +142,21 @@ pub fn write_line_plot(path: &Path, plot: &Plot<'_>) -> anyhow::Result<()> {
     let mut pixels = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut pixels, SIZE).into_drawing_area();
-        let drawn = match (log_x, log_y) {
-            (false, false) => draw(&root, plot, x0..x1, y0..y1, (log_x, log_y)),
-            (true, false) => draw(&root, plot, (x0..x1).log_scale(), y0..y1, (log_x, log_y)),
-            (false, true) => draw(&root, plot, x0..x1, (y0..y1).log_scale(), (log_x, log_y)),
-            (true, true) => draw(
-                &root,
-                plot,
-                (x0..x1).log_scale(),
-                (y0..y1).log_scale(),
-                (log_x, log_y),
-            ),
-        };
+        root.fill(&WHITE)
+            .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
+        // The legend gets a column of its own: it never hides a point.
+        let (chart_area, legend_area) = root.split_horizontally(w - LEGEND_WIDTH);
+        let logs = (log_x, log_y);
+        // Log axes tick at 1, 2, 5 x 10^k (plotters' own: powers of 10 only).
+        let lx = || (x0..x1).log_scale().with_key_points(ticks_125(x0, x1));
+        let ly = || (y0..y1).log_scale().with_key_points(ticks_125(y0, y1));
+        let drawn = match logs {
+            (false, false) => draw(&chart_area, plot, x0..x1, y0..y1, logs),
+            (true, false) => draw(&chart_area, plot, lx(), y0..y1, logs),
+            (false, true) => draw(&chart_area, plot, x0..x1, ly(), logs),
+            (true, true) => draw(&chart_area, plot, lx(), ly(), logs),
+        }
+        .and_then(|()| legend(&legend_area, plot.series));
         drawn.map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
         root.present()
             .map_err(|e| anyhow!("drawing {}: {e}", path.display()))?;
@@ -164,6 +168,37 @@ pub fn write_line_plot(path: &Path, plot: &Plot<'_>) -> anyhow::Result<()> {
 }
 
 type DrawResult = Result<(), Box<dyn std::error::Error>>;
+
+/// 1, 2, 5 x 10^k within [lo, hi] (both > 0).
+fn ticks_125(lo: f64, hi: f64) -> Vec<f64> {
+    let mut ticks = Vec::new();
+    let mut decade = 10f64.powf(lo.log10().floor());
+    while decade <= hi {
+        for m in [1.0, 2.0, 5.0] {
+            let t = decade * m;
+            if (lo..=hi).contains(&t) {
+                ticks.push(t);
+            }
+        }
+        decade *= 10.0;
+    }
+    ticks
+}
+
+/// One line and name per series, top to bottom.
+fn legend(area: &DrawingArea<BitMapBackend<'_>, Shift>, series: &[Series]) -> DrawResult {
+    for (i, s) in series.iter().enumerate() {
+        let color = RGBColor(s.color[0], s.color[1], s.color[2]);
+        let y = 60 + 24 * i as i32;
+        area.draw(&PathElement::new(
+            vec![(4, y), (30, y)],
+            color.stroke_width(3),
+        ))?;
+        area.draw(&Circle::new((17, y), 4, color.filled()))?;
+        area.draw(&Text::new(s.name.clone(), (38, y - 8), (FONT, 15)))?;
+    }
+    Ok(())
+}
 
 fn draw<X, Y>(
     root: &DrawingArea<BitMapBackend<'_>, Shift>,
@@ -178,7 +213,6 @@ where
     X::CoordDescType: ValueFormatter<f64>,
     Y::CoordDescType: ValueFormatter<f64>,
 {
-    root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(root)
         .caption(plot.title, (FONT, 24))
         .margin(16)
@@ -213,15 +247,10 @@ where
             .copied()
             .filter(|p| usable(p, log_x, log_y))
             .collect();
-        chart
-            .draw_series(LineSeries::new(
-                points.iter().copied(),
-                color.stroke_width(2),
-            ))?
-            .label(s.name.as_str())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(3))
-            });
+        chart.draw_series(LineSeries::new(
+            points.iter().copied(),
+            color.stroke_width(2),
+        ))?;
         chart.draw_series(points.iter().map(|p| Circle::new(*p, 4, color.filled())))?;
         let labelled = s
             .points
@@ -233,13 +262,6 @@ where
                 + Text::new(text.clone(), (6, -16), (FONT, 13).into_font().color(&color))
         }))?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(160, 160, 160))
-        .label_font((FONT, 15))
-        .draw()?;
     Ok(())
 }
 
@@ -255,6 +277,12 @@ mod tests {
         assert_eq!(tick(1500.0), "1500");
         assert_eq!(tick(0.0005), "5e-4");
         assert_eq!(tick(2.0e6), "2e6");
+    }
+
+    #[test]
+    fn log_ticks_are_1_2_5() {
+        assert_eq!(ticks_125(40.0, 900.0), vec![50.0, 100.0, 200.0, 500.0]);
+        assert_eq!(ticks_125(0.004, 0.012), vec![0.005, 0.01]);
     }
 
     #[test]
@@ -298,6 +326,12 @@ mod tests {
         assert!(coloured(PALETTE[1]) > 20, "{}", coloured(PALETTE[1]));
         let dark = img.pixels().filter(|p| p.0.iter().all(|&v| v < 80)).count();
         assert!(dark > 2000, "{dark} dark pixels");
+        // The legend column (right of the chart) names the series.
+        let legend_ink = (SIZE.0 - LEGEND_WIDTH..SIZE.0)
+            .flat_map(|x| (0..SIZE.1).map(move |y| (x, y)))
+            .filter(|&(x, y)| img.get_pixel(x, y).0 == PALETTE[1])
+            .count();
+        assert!(legend_ink > 30, "{legend_ink}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
