@@ -29,20 +29,25 @@ fn learned(effect: Effect, variant: Variant) -> RenderSettings {
     }
 }
 
+/// A W x H frame at `time` with `settings`.
+fn options(settings: RenderSettings, time: f32) -> HeadlessOptions {
+    HeadlessOptions {
+        width: W,
+        height: H,
+        time,
+        settings,
+        camera: None,
+        weights: None,
+    }
+}
+
 fn render(
     scene: &Scene,
     settings: RenderSettings,
     compare: Option<(CompareMethod, u32)>,
 ) -> HeadlessFrame {
     let ctx = context();
-    let options = HeadlessOptions {
-        width: W,
-        height: H,
-        time: 0.1,
-        settings,
-        camera: None,
-        weights: None,
-    };
+    let options = options(settings, 0.1);
     let mut renderer = new_renderer(&ctx, scene, &options).unwrap();
     if let Some((method, split)) = compare {
         renderer.set_compare(scene, Some(method), None).unwrap();
@@ -137,14 +142,7 @@ fn an_ablation_against_ours_and_the_effect_off_split_at_the_divider() {
 fn a_comparison_needs_an_effect_and_another_method() {
     let scene = scene("default.toml");
     let ctx = context();
-    let options = HeadlessOptions {
-        width: W,
-        height: H,
-        time: 0.0,
-        settings: RenderSettings::default(),
-        camera: None,
-        weights: None,
-    };
+    let options = options(RenderSettings::default(), 0.0);
     let mut off = new_renderer(&ctx, &scene, &options).unwrap();
     let err = off
         .set_compare(&scene, Some(CompareMethod::Off), None)
@@ -171,14 +169,7 @@ fn an_uploaded_reference_is_shaded_like_the_effect_buffer() {
     let settings = learned(Effect::Gi, Variant::Ours);
     let alone = render(&scene, settings, None);
     let ctx = context();
-    let options = HeadlessOptions {
-        width: W,
-        height: H,
-        time: 0.1,
-        settings,
-        camera: None,
-        weights: None,
-    };
+    let options = options(settings, 0.1);
     let mut renderer = new_renderer(&ctx, &scene, &options).unwrap();
     renderer
         .set_compare(&scene, Some(CompareMethod::Reference), None)

@@ -101,9 +101,20 @@ impl LiveReference {
             .cloned()
     }
 
+    /// (pass, spp) of the newest refinement of the current view, without
+    /// copying its pixels (the viewer asks every frame).
+    pub fn status(&self) -> Option<(u32, u32)> {
+        let job = self.shared.job.lock().unwrap_or_else(|e| e.into_inner());
+        let latest = self.shared.latest.lock().unwrap_or_else(|e| e.into_inner());
+        latest
+            .as_ref()
+            .filter(|f| job.0.as_ref() == Some(&f.view))
+            .map(|f| (f.pass, f.spp))
+    }
+
     /// Samples per pixel of the newest refinement of the current view.
     pub fn spp(&self) -> Option<u32> {
-        self.latest().map(|f| f.spp)
+        self.status().map(|(_, spp)| spp)
     }
 
     /// How often the view changed (each change restarts the refinement).

@@ -1143,22 +1143,25 @@ impl ViewerState {
             height: extent.height,
         });
         let gain = self.renderer.settings.light_gain;
-        if let Some(frame) = live.latest() {
+        let fresh = live
+            .status()
+            .map(|(pass, _)| (live.restarts(), pass, gain.to_bits()))
+            .filter(|key| self.uploaded != Some(*key));
+        // Only a new refinement (or light gain) copies the pixels.
+        if let Some(frame) = fresh.and_then(|_| live.latest()) {
             let key = (live.restarts(), frame.pass, gain.to_bits());
-            if self.uploaded != Some(key) {
-                let mut rgba = frame.rgba;
-                if effect != Effect::Ao && gain != 1.0 {
-                    for (i, v) in rgba.iter_mut().enumerate() {
-                        if i % 4 != 3 {
-                            *v *= gain;
-                        }
+            let mut rgba = frame.rgba;
+            if effect != Effect::Ao && gain != 1.0 {
+                for (i, v) in rgba.iter_mut().enumerate() {
+                    if i % 4 != 3 {
+                        *v *= gain;
                     }
                 }
-                self.renderer
-                    .set_compare_effect(&rgba)
-                    .context("showing the live reference")?;
-                self.uploaded = Some(key);
             }
+            self.renderer
+                .set_compare_effect(&rgba)
+                .context("showing the live reference")?;
+            self.uploaded = Some(key);
         }
         Ok(())
     }

@@ -615,37 +615,36 @@ impl Renderer {
             scene.material.albedo,
             scene.ground.albedo,
         );
-        if let Some(l) = &mut self.learned {
-            let inputs = self
-                .reuse_latents
-                .then(|| f3d_inputs(&u, scene, t, self.settings.ambient));
-            l.cmd_record(cmd, scene, &mut self.timer, inputs);
-        }
-        if let Some(ss) = &self.screen_space {
-            self.timer.begin(cmd, ss.name());
-            ss.cmd_dispatch(cmd, scene.material.medium.as_ref());
-        }
+        let inputs = self
+            .reuse_latents
+            .then(|| f3d_inputs(&u, scene, t, self.settings.ambient));
+        record_method(
+            cmd,
+            scene,
+            &mut self.timer,
+            self.learned.as_mut(),
+            self.screen_space.as_ref(),
+            inputs.clone(),
+        );
         if let Some(c) = &mut self.compare {
             if let (true, Some(upload)) = (c.pending, &c.upload) {
                 self.timer.begin(cmd, "compare: upload");
                 cmd_upload_effect(&self.ctx, cmd, upload, &c.effect);
                 c.pending = false;
             }
+            // The same r0 on both sides of the divider.
+            if let (Some(l), Some(first)) = (&mut c.learned, &self.learned) {
+                l.settings.r0 = first.settings.r0;
+            }
             self.timer.set_aliases(Some(&COMPARE_ALIASES));
-            if let Some(l) = &mut c.learned {
-                // The same r0 on both sides of the divider.
-                if let Some(first) = &self.learned {
-                    l.settings.r0 = first.settings.r0;
-                }
-                let inputs = self
-                    .reuse_latents
-                    .then(|| f3d_inputs(&u, scene, t, self.settings.ambient));
-                l.cmd_record(cmd, scene, &mut self.timer, inputs);
-            }
-            if let Some(ss) = &c.screen_space {
-                self.timer.begin(cmd, ss.name());
-                ss.cmd_dispatch(cmd, scene.material.medium.as_ref());
-            }
+            record_method(
+                cmd,
+                scene,
+                &mut self.timer,
+                c.learned.as_mut(),
+                c.screen_space.as_ref(),
+                inputs,
+            );
             self.timer.set_aliases(None);
         }
         self.timer.begin(cmd, CompositePass::NAME);
@@ -734,6 +733,24 @@ impl Renderer {
 }
 
 use bytemuck::Zeroable;
+
+/// Records one method's passes (learned or screen space) into its effect buffer.
+fn record_method(
+    cmd: vk::CommandBuffer,
+    scene: &Scene,
+    timer: &mut GpuTimer,
+    learned: Option<&mut LearnedShading>,
+    screen_space: Option<&ScreenSpacePass>,
+    inputs: Option<Vec<u32>>,
+) {
+    if let Some(l) = learned {
+        l.cmd_record(cmd, scene, timer, inputs);
+    }
+    if let Some(ss) = screen_space {
+        timer.begin(cmd, ss.name());
+        ss.cmd_dispatch(cmd, scene.material.medium.as_ref());
+    }
+}
 
 /// Copies host pixels into an effect buffer (GENERAL layout) between the
 /// composite's reads of the last frame and of this one.
