@@ -72,6 +72,9 @@ void main() {
         if (effect == EFFECT_AO) ldr = false_colour(fx.r);
         else if (effect == EFFECT_GI) ldr = tonemap(fx, frame.params.x / PI);
         else ldr = tonemap(fx, frame.params.x);
+    } else if (mode == VIEW_ERROR) {
+        // Already false colour (computed on the CPU against the reference).
+        hdr = imageLoad(compare_buffer, pixel).rgb; ldr = hdr;
     } else if (mode == VIEW_SHADOW) {
         hdr = vec3(visibility); ldr = vec3(visibility);
     } else {

@@ -349,9 +349,23 @@ struct ViewArgs {
     /// one keyframe per frame).
     #[arg(long)]
     exit_after_frames: Option<u64>,
-    /// With --exit-after-frames: save the last presented frame (PNG).
-    #[arg(long, requires = "exit_after_frames")]
+    /// With --exit-after-frames or --exit-at-spp: save the last presented
+    /// frame (PNG).
+    #[arg(long)]
     screenshot: Option<PathBuf>,
+    /// Exit at the first frame that shows the live reference (or the error
+    /// map against it) with at least this many samples per pixel (for
+    /// tests; needs --view-mode reference|error or --compare reference; the
+    /// animation holds still at --frame/--time).
+    #[arg(long, conflicts_with_all = ["exit_after_frames", "stress"])]
+    exit_at_spp: Option<u32>,
+    /// Write the live reference's coarse image and every refinement at a
+    /// power-of-two spp as DIR/reference-NNNNspp.exr (the effect buffer in
+    /// the reference's units; the coarse image is 0000spp); with
+    /// --view-mode error also DIR/error-map-reference.exr, the refinement
+    /// the last error map was computed against.
+    #[arg(long, value_name = "DIR")]
+    reference_out: Option<PathBuf>,
     /// Record every frame's timings (per-pass GPU ms, CPU ms, point counts,
     /// r0, effect, method) and write them as CSV (or JSON) on exit.
     #[arg(long)]
@@ -384,6 +398,8 @@ enum ViewModeArg {
     Shadow,
     Effect,
     Reference,
+    /// The viewer's FLIP error map of the method against the live reference.
+    Error,
 }
 
 impl ViewModeArg {
@@ -397,6 +413,9 @@ impl ViewModeArg {
             ViewModeArg::Effect => ViewMode::Effect,
             ViewModeArg::Reference => bail!(
                 "--view-mode reference is the viewer's live path tracer; headless, use `deeplight reference --effect ao|gi|sss`"
+            ),
+            ViewModeArg::Error => bail!(
+                "--view-mode error is the viewer's error map against its live reference; headless, `deeplight eval` draws the FLIP maps"
             ),
         })
     }
@@ -528,16 +547,38 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
         }
     }
     let scene = args.scene.load()?;
-    // --view-mode reference: the lit frame, the live reference over all of it.
-    let full_reference = args.look.view_mode == ViewModeArg::Reference;
+    // --view-mode reference: the lit frame, the live reference over all of
+    // it; --view-mode error: the error map against it, over all of it.
+    let error_map = args.look.view_mode == ViewModeArg::Error;
+    let full_reference = args.look.view_mode == ViewModeArg::Reference || error_map;
     let mut look = args.look.clone();
     if full_reference {
         if args.compare.is_some() {
-            bail!("--view-mode reference shows the reference alone; for a split use --compare reference");
+            bail!("--view-mode reference|error shows the whole view against the reference; for a split use --compare reference");
         }
         look.view_mode = ViewModeArg::Lit;
     }
-    let settings = look.settings(EffectArg::Gi)?;
+    let mut settings = look.settings(EffectArg::Gi)?;
+    if error_map {
+        if settings.learned.is_none() && settings.screen_space.is_none() {
+            bail!("--view-mode error: needs an effect on (--effect ao|gi|sss) to compare with the reference");
+        }
+        settings.view_mode = ViewMode::Error;
+    }
+    let live_reference = full_reference || args.compare == Some(CompareArg::Reference);
+    if args.exit_at_spp.is_some() && !live_reference {
+        bail!("--exit-at-spp: needs the live reference (--view-mode reference|error or --compare reference)");
+    }
+    if args.reference_out.is_some() && !live_reference {
+        bail!("--reference-out: needs the live reference (--view-mode reference|error or --compare reference)");
+    }
+    if args.screenshot.is_some() && args.exit_after_frames.is_none() && args.exit_at_spp.is_none() {
+        bail!("--screenshot: needs --exit-after-frames or --exit-at-spp (the frame it saves is the last)");
+    }
+    if let Some(dir) = &args.reference_out {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("--reference-out {}: cannot create the folder", dir.display()))?;
+    }
     let compare = args.compare.map(|c| match c {
         CompareArg::Ours => CompareMethod::Learned(Variant::Ours),
         CompareArg::TwoDOnly => CompareMethod::Learned(Variant::TwoDOnly),
@@ -554,9 +595,12 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
     if let Some(c) = compare {
         check_compare(&scene, &settings, c)?;
     }
-    let paused_at = (args.frame.frame.is_some() || args.frame.time.is_some())
-        .then(|| args.frame.time(&scene))
-        .transpose()?;
+    // --exit-at-spp holds the animation still (at time 0 unless --frame/--time).
+    let paused_at = (args.frame.frame.is_some()
+        || args.frame.time.is_some()
+        || args.exit_at_spp.is_some())
+    .then(|| args.frame.time(&scene))
+    .transpose()?;
     viewer::run(ViewerOptions {
         scene,
         width: args.size.0,
@@ -570,6 +614,8 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
         compare,
         full_reference,
         paused_at,
+        exit_at_spp: args.exit_at_spp,
+        reference_out: args.reference_out,
     })
 }
 

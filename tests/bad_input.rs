@@ -936,7 +936,7 @@ fn command_line_values() {
     );
     assert_clean_failure(
         &deeplight(&["view", "--screenshot", png]),
-        "the following required arguments were not provided: --exit-after-frames",
+        "--screenshot: needs --exit-after-frames or --exit-at-spp",
     );
     // Out-of-range numbers.
     assert_clean_failure(
@@ -966,6 +966,24 @@ fn command_line_values() {
     );
     assert_clean_failure(&render(&["--time=-1"]), "--time -1");
     assert_clean_failure(&render(&["--repeat", "0"]), "--repeat 0");
+    // The viewer's live-reference options, refused before a window opens.
+    assert_clean_failure(
+        &render(&["--effect", "ao", "--view-mode", "error"]),
+        "--view-mode error is the viewer's error map",
+    );
+    assert_clean_failure(
+        &deeplight(&["view", "--effect", "off", "--view-mode", "error"]),
+        "--view-mode error: needs an effect on",
+    );
+    assert_clean_failure(
+        &deeplight(&["view", "--exit-at-spp", "4"]),
+        "--exit-at-spp: needs the live reference",
+    );
+    let live = d.join("live");
+    assert_clean_failure(
+        &deeplight(&["view", "--reference-out", live.to_str().unwrap()]),
+        "--reference-out: needs the live reference",
+    );
     assert_clean_failure(
         &deeplight(&["reference", "--effect", "ao", "--spp", "0", "--out", exr]),
         "--spp 0: must be at least 1",

@@ -644,3 +644,204 @@ fn bad_input_fails_cleanly() {
     // Nothing was written by any failing command.
     assert!(!d.join("out.png").exists());
 }
+
+/// The live reference through the window converges to the CLI's ground
+/// truth: every refinement the viewer showed (written by --reference-out)
+/// of the still scene is compared with a dense `deeplight reference` of the
+/// same frame, and the error falls from the coarse image to 4 spp to 32.
+#[test]
+fn viewer_reference_converges_to_the_cli_reference() {
+    let dir = TempDir::new("cli-view-converge");
+    let live = dir.path("live");
+    let scene = assets().join("scenes").join("static.toml");
+    let scene = scene.to_str().unwrap();
+    let o = deeplight_under_xvfb(
+        "640x480x24",
+        &[
+            "--scene",
+            scene,
+            "--effect",
+            "ao",
+            "--view-mode",
+            "reference",
+            "--size",
+            "96x72",
+            "--exit-at-spp",
+            "32",
+            "--reference-out",
+            live.to_str().unwrap(),
+        ],
+    );
+    assert_ok(&o);
+    let dense = dir.path("dense.exr");
+    assert_ok(&deeplight(&[
+        "reference",
+        "--scene",
+        scene,
+        "--effect",
+        "ao",
+        "--size",
+        "96x72",
+        "--spp",
+        "512",
+        "--seed",
+        "7",
+        "--out",
+        dense.to_str().unwrap(),
+    ]));
+    let truth = deeplight::app::eval::read_rgb_exr(&dense).unwrap();
+    let rmse = |path: &Path| {
+        let img = deeplight::app::eval::read_rgb_exr(path)
+            .unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+        assert_eq!((img.width, img.height), (96, 72));
+        let sum: f64 = img
+            .data
+            .iter()
+            .zip(&truth.data)
+            .map(|(a, b)| ((a - b) as f64).powi(2))
+            .sum();
+        (sum / img.data.len() as f64).sqrt()
+    };
+    // The refinements the frame loop saw (a fast pass may be skipped).
+    let mut written: Vec<(u32, f64)> = std::fs::read_dir(&live)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "exr"))
+        .map(|p| {
+            let name = p.file_name().unwrap().to_str().unwrap().to_string();
+            let spp = name
+                .strip_prefix("reference-")
+                .and_then(|n| n.strip_suffix("spp.exr"))
+                .unwrap_or_else(|| panic!("unexpected file {name}"))
+                .parse()
+                .unwrap();
+            (spp, rmse(&p))
+        })
+        .collect();
+    written.sort_by_key(|w| w.0);
+    let report = format!("(spp, RMSE): {written:?}");
+    assert_eq!(written[0].0, 0, "no coarse image: {report}");
+    assert!(written.len() >= 3, "too few refinements: {report}");
+    let (coarse, first, last) = (written[0], written[1], written[written.len() - 1]);
+    assert!(last.0 >= 32, "{report}");
+    assert!(coarse.1 > first.1, "the coarse image is not the worst: {report}");
+    // Monte Carlo: the error falls as 1/sqrt(spp) (with some slack).
+    let expected = first.1 * (first.0 as f64 / last.0 as f64).sqrt();
+    assert!(
+        last.1 < 1.3 * expected && last.1 < first.1,
+        "no convergence: {report}"
+    );
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("reference: 1 restarts"), "a still view restarted: {out}");
+}
+
+/// `--view-mode error`: the scene shows the FLIP map of the learned AO
+/// against the live reference in false colour. The printed mean is the
+/// eval's FLIP of the same two images (the headless render's effect buffer
+/// and the reference the viewer wrote), and the window's pixels are that
+/// map's colours.
+#[test]
+fn viewer_error_map_is_the_flip_of_the_method_against_the_reference() {
+    let dir = TempDir::new("cli-view-error");
+    let live = dir.path("live");
+    let shot = dir.path("shot.png");
+    let scene = assets().join("scenes").join("static.toml");
+    let scene = scene.to_str().unwrap();
+    // 600 px wide: the panel docks (300 px) and the scene is the other 300.
+    let o = deeplight_under_xvfb(
+        "800x600x24",
+        &[
+            "--scene",
+            scene,
+            "--effect",
+            "ao",
+            "--samples",
+            "6000",
+            "--view-mode",
+            "error",
+            "--size",
+            "600x160",
+            "--exit-at-spp",
+            "16",
+            "--reference-out",
+            live.to_str().unwrap(),
+            "--screenshot",
+            shot.to_str().unwrap(),
+        ],
+    );
+    assert_ok(&o);
+    let out = String::from_utf8_lossy(&o.stdout);
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("error map: mean FLIP "))
+        .unwrap_or_else(|| panic!("no error map line:\n{out}"));
+    let words: Vec<&str> = line.split_whitespace().collect();
+    let mean: f64 = words[4].parse().unwrap();
+    let spp: u32 = words[9].parse().unwrap();
+    assert!(spp >= 16, "{line}");
+    assert!(mean > 0.0 && mean < 0.5, "{line}");
+
+    let effect = dir.path("effect.exr");
+    assert_ok(&deeplight(&[
+        "render",
+        "--scene",
+        scene,
+        "--effect",
+        "ao",
+        "--samples",
+        "6000",
+        "--size",
+        "300x160",
+        "--out",
+        dir.path("render.png").to_str().unwrap(),
+        "--exr",
+        effect.to_str().unwrap(),
+    ]));
+    let rgba = |path: &Path| -> Vec<f32> {
+        let img = deeplight::app::eval::read_rgb_exr(path).unwrap();
+        assert_eq!((img.width, img.height), (300, 160), "{}", path.display());
+        img.data
+            .chunks_exact(3)
+            .flat_map(|c| [c[0], c[1], c[2], 1.0])
+            .collect()
+    };
+    let method = rgba(&effect);
+    let reference = rgba(&live.join("error-map-reference.exr"));
+    // Visible surface: where the reference sees any occlusion-free sky.
+    let position_id: Vec<f32> = reference
+        .chunks_exact(4)
+        .flat_map(|p| [0.0, 0.0, 0.0, if p[0] > 0.0 { 1.0 } else { 0.0 }])
+        .collect();
+    let map =
+        deeplight::app::error_map::error_map(300, 160, &method, &reference, &position_id).unwrap();
+    assert!(
+        (map.mean_flip - mean).abs() < 0.1 * mean,
+        "viewer mean FLIP {mean} vs {} recomputed",
+        map.mean_flip
+    );
+    let s = image::open(&shot).unwrap().to_rgb8();
+    assert_eq!(s.dimensions(), (600, 160));
+    let (mut surface, mut close) = (0, 0);
+    for y in 0..160 {
+        for x in 0..300 {
+            if position_id[(y * 300 + x) * 4 + 3] == 0.0 {
+                continue;
+            }
+            surface += 1;
+            let want = &map.rgba[(y * 300 + x) * 4..][..3];
+            let got = s.get_pixel(300 + x as u32, y as u32).0;
+            if got
+                .iter()
+                .zip(want)
+                .all(|(g, w)| (*g as f32 - w * 255.0).abs() <= 12.0)
+            {
+                close += 1;
+            }
+        }
+    }
+    assert!(surface > 10_000, "{surface} surface pixels");
+    assert!(
+        close as f64 > 0.9 * surface as f64,
+        "{close} of {surface} surface pixels show the recomputed map's colour"
+    );
+}

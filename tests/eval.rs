@@ -121,12 +121,24 @@ fn miniature_eval_writes_a_complete_report() {
         let s = per_scene.iter().find(|s| s.method == r.method).unwrap();
         assert_eq!(s.mse_2d, r.mse_2d, "one scene: the mean is the scene");
     }
-    // Temporal: every method, deterministic renders (static flicker 0).
+    // Temporal: every method on the clip, deterministic renders (static
+    // flicker 0), the reference's own floor (4 spp: noisy), the eps-flicker.
     assert_eq!(report.temporal.len(), 4);
     for t in &report.temporal {
+        assert_eq!(t.scene.as_deref(), Some("default"), "{t:?}");
         assert!(t.temporal_error.is_finite() && t.reference_flicker.unwrap() > 0.0);
         assert_eq!(t.static_flicker, Some(0.0), "{t:?}");
+        assert!(t.reference_floor.unwrap() > 0.0, "{t:?}");
+        let eps: Vec<f64> = t.eps_flicker.iter().map(|e| e[0]).collect();
+        assert_eq!(eps, [0.5, 0.05, 0.005], "{t:?}");
+        assert!(t.eps_flicker.iter().all(|e| e[1].is_finite() && e[1] >= 0.0));
     }
+    // Both seeds' references are cached.
+    assert!(
+        cache_files(&cache).iter().any(|f| f.contains("-seed1-")),
+        "{:?}",
+        cache_files(&cache)
+    );
     // The curve: 3 learned methods x 2 r0, 2 screen-space presets, up to
     // 3 sizes of ours (32/4 = 8 is the smallest allowed).
     assert_eq!(report.curve.len(), 3 * 2 + 2 + 3, "{:?}", report.curve);
@@ -193,6 +205,20 @@ fn miniature_eval_writes_a_complete_report() {
     );
     assert!(out.join("curve-ao.png").is_file());
     assert_eq!(std::fs::read_to_string(&md).unwrap(), copy);
+
+    // --temporal-only: the same temporal rows from the cached references,
+    // nothing else.
+    let only = tmp.path("temporal");
+    let mut args_only: Vec<&str> = args.to_vec();
+    let at = args_only.iter().position(|a| *a == out.to_str().unwrap()).unwrap();
+    args_only[at] = only.to_str().unwrap();
+    args_only.retain(|a| *a != "--markdown" && *a != md.to_str().unwrap());
+    args_only.push("--temporal-only");
+    let stdout = ok_stdout(&deeplight(&args_only));
+    assert!(stdout.contains("references: 0 rendered"), "{stdout}");
+    let t = Report::read_json(&only.join("results.json")).unwrap();
+    assert!(t.accuracy.is_empty() && t.timings.is_empty() && t.curve.is_empty());
+    assert_eq!(t.temporal, again.temporal);
 }
 
 #[test]

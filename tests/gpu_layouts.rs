@@ -141,6 +141,7 @@ fn shared_constants_agree() {
     );
     assert_eq!(get("VIEW_SHADOW"), ViewMode::Shadow as u32);
     assert_eq!(get("VIEW_EFFECT"), ViewMode::Effect as u32);
+    assert_eq!(get("VIEW_ERROR"), ViewMode::Error as u32);
     use deeplight::render::uniforms::{EFFECT_AO, EFFECT_GI, EFFECT_OFF, EFFECT_SSS};
     assert_eq!(get("EFFECT_OFF"), EFFECT_OFF);
     assert_eq!(get("EFFECT_AO"), EFFECT_AO);

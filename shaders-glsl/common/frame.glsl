@@ -17,6 +17,8 @@
 #define VIEW_DIRECT_IRRADIANCE 3u
 #define VIEW_SHADOW 4u
 #define VIEW_EFFECT 5u
+// The compare buffer shown as display colour (the viewer's FLIP error map).
+#define VIEW_ERROR 6u
 
 #define EFFECT_OFF 0u
 #define EFFECT_AO 1u

@@ -146,6 +146,10 @@ pub struct EvalArgs {
     /// Resolution of the temporal clip (default: half of --size).
     #[arg(long, value_parser = crate::util::parse_size)]
     pub temporal_size: Option<(u32, u32)>,
+    /// Only the temporal table (every animated scene, the reference's own
+    /// floor, the eps-flicker): no still images, timings or sweeps.
+    #[arg(long)]
+    pub temporal_only: bool,
     /// Reference samples per pixel.
     #[arg(long, default_value_t = 512)]
     pub spp: u32,
@@ -336,7 +340,14 @@ impl ReferenceCache {
         })
     }
 
-    fn key(scene: &Scene, effect: EvalEffect, t: f32, size: (u32, u32), spp: u32) -> String {
+    fn key(
+        scene: &Scene,
+        effect: EvalEffect,
+        t: f32,
+        size: (u32, u32),
+        spp: u32,
+        seed: u64,
+    ) -> String {
         let mut h = Fnv64::new();
         h.write(&REFERENCE_CACHE_VERSION.to_le_bytes());
         if let Some(src) = &scene.source {
@@ -356,8 +367,15 @@ impl ReferenceCache {
         h.write(&size.0.to_le_bytes());
         h.write(&size.1.to_le_bytes());
         h.write(&spp.to_le_bytes());
+        // Seed 0 keeps the names of caches written before seeds existed.
+        let seed_tag = if seed == 0 {
+            String::new()
+        } else {
+            h.write(&seed.to_le_bytes());
+            format!("-seed{seed}")
+        };
         format!(
-            "{}-{}-{}x{}-{}spp-{:016x}.exr",
+            "{}-{}-{}x{}-{}spp{seed_tag}-{:016x}.exr",
             scene.object_name,
             effect.reference().name(),
             size.0,
@@ -374,10 +392,11 @@ impl ReferenceCache {
         frame: usize,
         size: (u32, u32),
         spp: u32,
+        seed: u64,
         progress: &Progress,
     ) -> Result<ImageRgb> {
         let t = scene.time_of_frame(frame);
-        let path = self.dir.join(Self::key(scene, effect, t, size, spp));
+        let path = self.dir.join(Self::key(scene, effect, t, size, spp, seed));
         if path.is_file() {
             match read_rgb_exr(&path) {
                 Ok(img) if (img.width, img.height) == size => {
@@ -397,7 +416,7 @@ impl ReferenceCache {
             spp,
             width: size.0,
             height: size.1,
-            seed: 0,
+            seed,
             sampler: SamplerKind::Sobol,
             ao_radius: scene.ao_radius,
         };
@@ -581,10 +600,19 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
         .zip(&scenes)
         .map(|(_, sc)| {
             let learned = a.methods.iter().filter(|m| m.variant().is_some()).count() as u64;
+            let animated = sc.iter().filter(|s| s.scene.is_animated()).count() as u64;
+            let clips = if temporal {
+                animated * (a.methods.len() as u64 + 1)
+            } else {
+                0
+            };
+            if a.temporal_only {
+                return clips;
+            }
             sc.len() as u64 * (1 + a.methods.len() as u64) // references + method renders
                 + a.methods.len() as u64 // timings
                 + a.r0_sweep.len() as u64 * learned.max(1) + 2 // sweep + size sweep
-                + if temporal { a.methods.len() as u64 + 1 } else { 0 }
+                + clips
                 + learned // 3D MSE
         })
         .sum();
@@ -626,6 +654,28 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
     }
     progress.main.finish_and_clear();
     let temporal_size = a.temporal_size.unwrap_or((a.size.0 / 2, a.size.1 / 2));
+    let temporal_note = if temporal {
+        format!(
+            "Temporal stability: keyframes {}..{} of every animated scene at {}x{}, references              at {} spp. Reference floor: the temporal error of a second reference of the same              frames (another seed) against the first — the reference's own noise, which adds              to every method's temporal error alike. Eps-flicker: mean |change| of the method's              output when only the animation time advances by {:?} keyframes (static camera              and light; no reference needed).",
+            a.frame,
+            a.frame + a.frames - 1,
+            temporal_size.0,
+            temporal_size.1,
+            a.spp,
+            EPS_KEYFRAMES
+        )
+    } else {
+        "Temporal stability: not measured (--frames < 2).".to_string()
+    };
+    if a.temporal_only {
+        report.meta.title = "deeplight evaluation: temporal stability".into();
+        report.meta.notes.push(temporal_note);
+        report.meta.notes.push(format!(
+            "Learned methods at r0 {} with {} surface samples; screen space at the paper's settings.",
+            a.r0,
+            LearnedSettings::DEFAULT_SAMPLES
+        ));
+    } else {
     report.meta.notes.extend([
         format!(
             "Reference: the CPU path tracer (`deeplight reference`), {} spp per pixel, one ray \
@@ -665,19 +715,9 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
             LearnedSettings::DEFAULT_SAMPLES
         ),
         "Table 2 and the curve: scene 1 of each effect.".to_string(),
-        if temporal {
-            format!(
-                "Temporal stability: keyframes {}..{} of scene 1 of each effect at {}x{}; the \
-                 reference's own noise adds to every method's temporal error alike.",
-                a.frame,
-                a.frame + a.frames - 1,
-                temporal_size.0,
-                temporal_size.1
-            )
-        } else {
-            "Temporal stability: not measured (--frames < 2).".to_string()
-        },
+        temporal_note,
     ]);
+    }
     if let (Some(start), Some(end)) = (load_at_start, load_average()) {
         report.meta.notes.push(format!(
             "Machine load (1-minute load average) at the start and end of the run: \
@@ -779,7 +819,13 @@ fn eval_effect(
     let mut sums: Vec<[f64; 4]> = vec![[0.0; 4]; a.methods.len()];
     for (si, sc) in scenes.iter().enumerate() {
         progress.step(format!("{ename} {}: reference", sc.name));
-        let reference = cache.get(&sc.scene, effect, a.frame, a.size, a.spp, progress)?;
+        if a.temporal_only {
+            if a.frames >= 2 && sc.scene.is_animated() {
+                temporal_rows(a, ctx, effect, sc, cache, progress, report)?;
+            }
+            continue;
+        }
+        let reference = cache.get(&sc.scene, effect, a.frame, a.size, a.spp, 0, progress)?;
         progress.done();
         let mut tiles = Vec::new();
         let mut mask0: Option<Mask> = None;
@@ -855,10 +901,14 @@ fn eval_effect(
             timings_and_sweeps(
                 a, ctx, effect, sc, &reference, &mask, cache, progress, report,
             )?;
-            if a.frames >= 2 {
-                temporal_rows(a, ctx, effect, sc, cache, progress, report)?;
-            }
         }
+        // Every animated clip (on a still one every method scores 0).
+        if a.frames >= 2 && sc.scene.is_animated() {
+            temporal_rows(a, ctx, effect, sc, cache, progress, report)?;
+        }
+    }
+    if a.temporal_only {
+        return Ok(());
     }
     // Scene means, with the 3D MSE of the learned variants.
     let n = scenes.len() as f64;
@@ -1154,7 +1204,7 @@ fn timings_and_sweeps(
             if size.0 < 8 || size.1 < 8 {
                 continue;
             }
-            let reference = cache.get(&sc.scene, effect, a.frame, size, a.spp, progress)?;
+            let reference = cache.get(&sc.scene, effect, a.frame, size, a.spp, 0, progress)?;
             let (f, timed) = sweep_point(a, ctx, &sc.scene, effect, EvalMethod::Ours, a.r0, size)?;
             report.curve.push(CurvePoint {
                 effect: ename.into(),
@@ -1202,7 +1252,12 @@ fn ss_quality_name(q: SsQuality) -> &'static str {
     }
 }
 
-/// Temporal error and flicker over the clip, and the static flicker.
+/// Animation steps of the reference-free flicker, in keyframes.
+pub const EPS_KEYFRAMES: [f64; 3] = [0.5, 0.05, 0.005];
+
+/// Temporal error and flicker over the clip, the reference's own floor (a
+/// second reference of the same frames with another seed, scored as a
+/// method), the eps-flicker and the static flicker.
 fn temporal_rows(
     a: &EvalArgs,
     ctx: &Arc<Context>,
@@ -1215,31 +1270,52 @@ fn temporal_rows(
     let ename = effect.net().name();
     let size = a.temporal_size.unwrap_or((a.size.0 / 2, a.size.1 / 2));
     let size = (size.0.max(8), size.1.max(8));
-    progress.step(format!("{ename} {}: temporal references", sc.name));
+    progress.step(format!("{ename} {}: temporal references (2 seeds)", sc.name));
     let mut refs = Vec::new();
+    let mut refs_b = Vec::new();
     for k in 0..a.frames {
-        refs.push(cache.get(&sc.scene, effect, a.frame + k, size, a.spp, progress)?);
+        refs.push(cache.get(&sc.scene, effect, a.frame + k, size, a.spp, 0, progress)?);
+        refs_b.push(cache.get(&sc.scene, effect, a.frame + k, size, a.spp, 1, progress)?);
     }
     progress.done();
+    let mut floor = None;
     for &m in &a.methods {
         progress.step(format!("{ename} {}: temporal clip, {}", sc.name, m.name()));
         let frames = time_frames(ctx, &sc.scene, effect, m, a.r0, size, a.frame, 0, a.frames)?;
         let images: Vec<ImageRgb> = frames.iter().map(|f| f.effect.clone()).collect();
         let masks: Vec<Mask> = frames.iter().map(|f| f.mask.clone()).collect();
         let t = temporal_metrics(&images, &refs, &masks)?;
-        // Static: the same frame twice with one renderer.
+        // The masks are the G-buffer's, the same for every method.
+        let floor = *floor.get_or_insert(temporal_metrics(&refs_b, &refs, &masks)?.temporal_error);
+        // Static camera and light: the animation advanced by eps keyframes.
         let o = options(&sc.scene, effect, m, a.r0, size, a.frame);
         let mut r = new_renderer(ctx, &sc.scene, &o)?;
-        let f1 = render_method(ctx, &mut r, &sc.scene, &o, m)?;
-        let f2 = render_method(ctx, &mut r, &sc.scene, &o, m)?;
-        let static_flicker = crate::eval::flicker(&[f1.effect, f2.effect], &[f1.mask])?;
+        r.set_latent_reuse(false);
+        let base = render_method(ctx, &mut r, &sc.scene, &o, m)?;
+        let mut eps_flicker = Vec::new();
+        for eps in EPS_KEYFRAMES {
+            let oe = HeadlessOptions {
+                time: o.time + (eps / sc.scene.fps as f64) as f32,
+                ..o.clone()
+            };
+            let f = render_method(ctx, &mut r, &sc.scene, &oe, m)?;
+            let fl = crate::eval::flicker(&[base.effect.clone(), f.effect], &[base.mask.clone()])?;
+            eps_flicker.push([eps, fl]);
+        }
+        // Static: the same frame twice with one renderer.
+        let again = render_method(ctx, &mut r, &sc.scene, &o, m)?;
+        let static_flicker =
+            crate::eval::flicker(&[base.effect.clone(), again.effect], &[base.mask.clone()])?;
         report.temporal.push(TemporalRow {
             effect: ename.into(),
             method: m.name().into(),
+            scene: Some(sc.name.clone()),
             temporal_error: t.temporal_error,
             flicker: t.flicker,
             reference_flicker: Some(t.reference_flicker),
             static_flicker: Some(static_flicker),
+            reference_floor: Some(floor),
+            eps_flicker,
         });
         progress.done();
     }
@@ -1269,7 +1345,7 @@ mod tests {
     #[test]
     fn cache_keys_change_with_every_input() {
         let scene = Scene::load(&Scene::default_path()).unwrap();
-        let k = |e, t, s, spp| ReferenceCache::key(&scene, e, t, s, spp);
+        let k = |e, t, s, spp| ReferenceCache::key(&scene, e, t, s, spp, 0);
         let base = k(EvalEffect::Ao, 0.0, (32, 32), 16);
         assert_eq!(base, k(EvalEffect::Ao, 0.0, (32, 32), 16));
         for other in [
@@ -1277,6 +1353,7 @@ mod tests {
             k(EvalEffect::Ao, 0.5, (32, 32), 16),
             k(EvalEffect::Ao, 0.0, (32, 16), 16),
             k(EvalEffect::Ao, 0.0, (32, 32), 17),
+            ReferenceCache::key(&scene, EvalEffect::Ao, 0.0, (32, 32), 16, 1),
         ] {
             assert_ne!(base, other);
         }
@@ -1284,7 +1361,7 @@ mod tests {
         moved.camera.position.x += 0.01;
         assert_ne!(
             base,
-            ReferenceCache::key(&moved, EvalEffect::Ao, 0.0, (32, 32), 16)
+            ReferenceCache::key(&moved, EvalEffect::Ao, 0.0, (32, 32), 16, 0)
         );
     }
 

@@ -9,6 +9,7 @@
 use crate::reference::{render_image, Effect, RenderSettings, SamplerKind, TraceScene};
 use crate::scene::{Camera, Scene};
 use glam::Vec3;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
@@ -64,11 +65,18 @@ pub const MAX_SPP: u32 = 1024;
 
 impl LiveReference {
     pub fn new(scene: Scene) -> LiveReference {
+        LiveReference::with_output(scene, None)
+    }
+
+    /// As [`LiveReference::new`], also writing the coarse image and every
+    /// refinement at a power-of-two spp as `output/reference-NNNNspp.exr`
+    /// (the current view's; a restart writes them again).
+    pub fn with_output(scene: Scene, output: Option<PathBuf>) -> LiveReference {
         let shared = Arc::new(Shared::default());
         let worker = shared.clone();
         let thread = std::thread::Builder::new()
             .name("live reference".into())
-            .spawn(move || run(&worker, &scene))
+            .spawn(move || run(&worker, &scene, output.as_deref()))
             .expect("spawning the live reference thread");
         LiveReference {
             shared,
@@ -143,7 +151,7 @@ impl Drop for LiveReference {
     }
 }
 
-fn run(shared: &Shared, scene: &Scene) {
+fn run(shared: &Shared, scene: &Scene, output: Option<&Path>) {
     let mut traced: Option<(f32, TraceScene)> = None;
     let mut current: Option<(ReferenceView, u64)> = None;
     // Running sum of the full-resolution passes and their samples.
@@ -239,7 +247,14 @@ fn run(shared: &Shared, scene: &Scene) {
             sum.iter().map(|s| *s / spp as f32).collect()
         };
         pass += 1;
-        let rgba = mean.iter().flat_map(|p| [p.x, p.y, p.z, 1.0]).collect();
+        let rgba: Vec<f32> = mean.iter().flat_map(|p| [p.x, p.y, p.z, 1.0]).collect();
+        if let Some(dir) = output.filter(|_| spp == 0 || spp.is_power_of_two()) {
+            let path = dir.join(format!("reference-{spp:04}spp.exr"));
+            if let Err(e) = super::headless::write_rgb_exr(&path, view.width, view.height, &rgba) {
+                fail(shared, format!("live reference: {e:#}"));
+                return;
+            }
+        }
         *shared.latest.lock().unwrap_or_else(|e| e.into_inner()) = Some(ReferenceFrame {
             view,
             spp,

@@ -2,6 +2,7 @@
 //! egui) and the headless renderer.
 
 pub mod bench;
+pub mod error_map;
 pub mod eval;
 pub mod headless;
 pub mod learn;

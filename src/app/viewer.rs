@@ -3,7 +3,8 @@
 //! exposure, per-pass GPU times). `--exit-after-frames N --screenshot F`
 //! renders N frames, saves the last one (egui panel included) and exits.
 
-use super::headless::write_rgba8_png;
+use super::error_map::ErrorMapJob;
+use super::headless::{copy_to_buffer, write_rgb_exr, write_rgba8_png};
 use super::live_reference::{LiveReference, ReferenceView};
 use super::shader_warmup::ShaderWarmup;
 use super::swapchain::{color_range, Swapchain};
@@ -46,6 +47,11 @@ pub struct ViewerOptions {
     pub full_reference: bool,
     /// Start paused at this animation time (seconds).
     pub paused_at: Option<f32>,
+    /// Exit at the first frame showing the live reference (or the error
+    /// map) at this many samples per pixel or more.
+    pub exit_at_spp: Option<u32>,
+    /// Every refinement of the live reference written here as EXR.
+    pub reference_out: Option<PathBuf>,
 }
 
 /// The stress mode's settings for frame `i`: a different effect, method or
@@ -117,6 +123,9 @@ pub fn run(options: ViewerOptions) -> anyhow::Result<()> {
             live.restarts(),
             live.spp().unwrap_or(0)
         );
+    }
+    if let Some((mean, spp)) = app.state.as_ref().and_then(|s| s.error_mean) {
+        println!("error map: mean FLIP {mean:.4} against the reference at {spp} spp");
     }
     drop(app.state.take());
     if let Some(path) = &app.options.capture {
@@ -217,9 +226,19 @@ struct ViewerState {
     compare: Option<CompareMethod>,
     split: f32,
     /// The CPU path tracer behind the "reference" method, and the
-    /// (restart, pass, light gain) of the refinement last uploaded.
+    /// (restart, pass, light gain, error map?) of the refinement last
+    /// uploaded, and its samples per pixel.
     live: Option<LiveReference>,
-    uploaded: Option<(u64, u32, u32)>,
+    uploaded: Option<UploadKey>,
+    shown_spp: Option<u32>,
+    /// The error map view: the method's effect and G-buffer copied out
+    /// this frame, then the map computed on a worker thread; the mean FLIP
+    /// and the spp of the map shown.
+    error_readback: Option<ErrorReadback>,
+    error_job: Option<ErrorMapJob<UploadKey>>,
+    error_mean: Option<(f64, u32)>,
+    /// --exit-at-spp reached: this frame is the last.
+    finished: bool,
     /// The reference over the whole scene (until another comparison is picked).
     full_reference: bool,
     /// The start's effect while its shaders compile on a worker thread.
@@ -242,6 +261,21 @@ struct ViewerState {
     minimised_since: Option<Instant>,
     ctx: Arc<Context>,
     window: Arc<Window>,
+}
+
+/// What the compare buffer holds: (restart, pass, light gain bits, error map?).
+type UploadKey = (u64, u32, u32, bool);
+
+/// The method's effect buffer and the G-buffer's position/id of one frame,
+/// copied for the error map against the reference refinement `reference`.
+struct ErrorReadback {
+    key: UploadKey,
+    spp: u32,
+    reference: Vec<f32>,
+    effect: Buffer,
+    position_id: Buffer,
+    /// The copies are in a submitted frame (readable once it retires).
+    recorded: bool,
 }
 
 struct FrameSync {
@@ -336,6 +370,9 @@ impl ApplicationHandler for ViewerApp {
                     if self.frames >= limit {
                         event_loop.exit();
                     }
+                }
+                if state.finished {
+                    event_loop.exit();
                 }
             }
             WindowEvent::MouseInput {
@@ -495,6 +532,11 @@ impl ViewerState {
             split: if options.full_reference { 0.0 } else { 0.5 },
             live: None,
             uploaded: None,
+            shown_spp: None,
+            error_readback: None,
+            error_job: None,
+            error_mean: None,
+            finished: false,
             full_reference: options.full_reference,
             warmup,
             abandoned: Vec::new(),
@@ -672,6 +714,15 @@ impl ViewerState {
             level_counts: self.level_counts,
             learned_error: self.learned_error.as_deref(),
             size_error: self.size_error.as_deref(),
+            error_map: (self.renderer.settings.view_mode == ViewMode::Error).then(|| {
+                match (self.error_mean, self.live.as_ref().and_then(|l| l.spp())) {
+                    (Some((mean, spp)), _) => {
+                        format!("mean FLIP {mean:.3} against the reference at {spp} spp")
+                    }
+                    (None, Some(spp)) => format!("computing the FLIP map ({spp} spp)..."),
+                    (None, None) => "tracing the reference...".into(),
+                }
+            }),
             compiling: self.warmup.as_ref().map(|w| {
                 let (k, n) = w.progress();
                 let what = w.settings.learned.map_or("ss", |l| l.variant.name());
@@ -736,6 +787,13 @@ impl ViewerState {
         });
         self.split = split;
         self.orbit = orbit;
+        if settings.view_mode == ViewMode::Error && self.renderer.settings.view_mode != ViewMode::Error
+        {
+            // The error map is against the live reference, over the whole view.
+            compare = Some(CompareMethod::Reference);
+            self.full_reference = true;
+            self.split = 0.0;
+        }
         if options.stress {
             stress_settings(&mut settings, options, frame_index);
         }
@@ -819,6 +877,10 @@ impl ViewerState {
             self.split = 0.5;
         }
         self.compare = compare;
+        if settings.view_mode == ViewMode::Error && compare != Some(CompareMethod::Reference) {
+            // Another comparison picked, or the effect switched off.
+            settings.view_mode = ViewMode::Lit;
+        }
         let width = self.renderer.extent().width;
         self.renderer
             .set_split((self.split * width as f32).round() as u32);
@@ -844,10 +906,15 @@ impl ViewerState {
         textures.clear();
         uploaded?;
 
+        self.update_live_reference(&self.orbit.camera(), options)?;
+        self.finished = options
+            .exit_at_spp
+            .is_some_and(|n| self.shown_spp.is_some_and(|spp| spp >= n));
         let take_screenshot = options.screenshot.is_some()
-            && options
-                .exit_after_frames
-                .is_some_and(|n| frame_index + 1 == n);
+            && (self.finished
+                || options
+                    .exit_after_frames
+                    .is_some_and(|n| frame_index + 1 == n));
         let extent = self.swapchain.extent;
         if take_screenshot {
             if !self.swapchain.supports_transfer_src {
@@ -872,9 +939,18 @@ impl ViewerState {
                 .vk("vkBeginCommandBuffer")?;
         }
         let camera = self.orbit.camera();
-        self.update_live_reference(&camera, options)?;
         self.renderer
             .record(cmd, scene, self.playback.time, &camera)?;
+        if let Some(r) = self.error_readback.as_mut().filter(|r| !r.recorded) {
+            copy_to_buffer(&self.ctx, cmd, self.renderer.effect(), &r.effect);
+            copy_to_buffer(
+                &self.ctx,
+                cmd,
+                self.renderer.gbuffer_position(),
+                &r.position_id,
+            );
+            r.recorded = true;
+        }
 
         // Blit the display image into the swapchain image, then draw egui on top.
         transition(
@@ -1099,8 +1175,9 @@ impl ViewerState {
 impl ViewerState {
     /// While the reference is compared: traces this frame's view in the
     /// background and uploads its newest refinement (GI and SSS scaled by
-    /// the light control: both are linear in the light). The previous frame
-    /// has retired, so the upload buffer is free.
+    /// the light control: both are linear in the light) or, in the error
+    /// map view, the FLIP map of the method against it. The previous frame
+    /// has retired, so the upload buffer and any readback are free.
     fn update_live_reference(
         &mut self,
         camera: &Camera,
@@ -1117,12 +1194,20 @@ impl ViewerState {
                 println!("reference: {} restarts", live.restarts());
             }
             self.uploaded = None;
+            self.shown_spp = None;
+            self.error_readback = None;
+            self.error_job = None;
+            self.error_mean = None;
             return Ok(());
         };
-        let live = self
-            .live
-            .get_or_insert_with(|| LiveReference::new(options.scene.clone()));
+        let live = self.live.get_or_insert_with(|| {
+            LiveReference::with_output(options.scene.clone(), options.reference_out.clone())
+        });
         if let Some(err) = live.error() {
+            if options.reference_out.is_some() {
+                // A test asked for the files: a failure must not pass silently.
+                anyhow::bail!("{err} (--reference-out)");
+            }
             self.learned_error = Some(err);
         }
         let extent = self.renderer.extent();
@@ -1142,14 +1227,17 @@ impl ViewerState {
             width: extent.width,
             height: extent.height,
         });
+        let restarts = live.restarts();
         let gain = self.renderer.settings.light_gain;
+        let error_mode = self.renderer.settings.view_mode == ViewMode::Error;
+        let busy = self.error_readback.is_some() || self.error_job.is_some();
         let fresh = live
             .status()
-            .map(|(pass, _)| (live.restarts(), pass, gain.to_bits()))
-            .filter(|key| self.uploaded != Some(*key));
+            .map(|(pass, _)| (restarts, pass, gain.to_bits(), error_mode))
+            .filter(|key| self.uploaded != Some(*key) && !(error_mode && busy));
         // Only a new refinement (or light gain) copies the pixels.
         if let Some(frame) = fresh.and_then(|_| live.latest()) {
-            let key = (live.restarts(), frame.pass, gain.to_bits());
+            let key = (restarts, frame.pass, gain.to_bits(), error_mode);
             let mut rgba = frame.rgba;
             if effect != Effect::Ao && gain != 1.0 {
                 for (i, v) in rgba.iter_mut().enumerate() {
@@ -1158,10 +1246,79 @@ impl ViewerState {
                     }
                 }
             }
-            self.renderer
-                .set_compare_effect(&rgba)
-                .context("showing the live reference")?;
-            self.uploaded = Some(key);
+            if error_mode {
+                // The method's side of this very view is copied out in this
+                // frame; the map follows on a worker thread.
+                let bytes = extent.width as u64 * extent.height as u64 * 16;
+                let readback = |name| {
+                    Buffer::new(
+                        &self.ctx,
+                        name,
+                        bytes,
+                        vk::BufferUsageFlags::TRANSFER_DST,
+                        MemoryLocation::GpuToCpu,
+                    )
+                };
+                self.error_readback = Some(ErrorReadback {
+                    key,
+                    spp: frame.spp,
+                    reference: rgba,
+                    effect: readback("error map: effect readback")?,
+                    position_id: readback("error map: position/id readback")?,
+                    recorded: false,
+                });
+            } else {
+                self.renderer
+                    .set_compare_effect(&rgba)
+                    .context("showing the live reference")?;
+                self.uploaded = Some(key);
+                self.shown_spp = Some(frame.spp);
+            }
+        }
+        if !error_mode {
+            self.error_readback = None;
+            self.error_job = None;
+            self.error_mean = None;
+            return Ok(());
+        }
+        if let Some(r) = self.error_readback.take_if(|r| r.recorded) {
+            if let Some(dir) = &options.reference_out {
+                // The exact reference of the map (for tests and bug reports).
+                let path = dir.join("error-map-reference.exr");
+                write_rgb_exr(&path, extent.width, extent.height, &r.reference)
+                    .with_context(|| format!("--reference-out: writing {}", path.display()))?;
+            }
+            let floats =
+                |b: &Buffer| -> GpuResult<Vec<f32>> { Ok(bytemuck::cast_slice(b.read_bytes()?).to_vec()) };
+            self.error_job = Some(ErrorMapJob::spawn(
+                r.key,
+                r.spp,
+                (extent.width, extent.height),
+                floats(&r.effect)?,
+                r.reference,
+                floats(&r.position_id)?,
+            )?);
+        }
+        if let Some(job) = self.error_job.take_if(|j| j.is_finished()) {
+            let (key, spp, map) = job.join();
+            // A map of an older view or size is dropped (the next follows).
+            let current = key.0 == restarts && key.2 == gain.to_bits();
+            match map {
+                Ok(map) if current && map.rgba.len() == (extent.width * extent.height * 4) as usize => {
+                    self.renderer
+                        .set_compare_effect(&map.rgba)
+                        .context("showing the error map")?;
+                    self.uploaded = Some(key);
+                    self.shown_spp = Some(spp);
+                    self.error_mean = Some((map.mean_flip, spp));
+                }
+                Ok(_) => {}
+                Err(e) => {
+                    // Shown in the panel; not retried for this refinement.
+                    self.learned_error = Some(format!("error map: {e:#}"));
+                    self.uploaded = Some(key);
+                }
+            }
         }
         Ok(())
     }
@@ -1240,6 +1397,8 @@ struct PanelState<'a> {
     level_counts: Option<([u32; 5], bool)>,
     learned_error: Option<&'a str>,
     size_error: Option<&'a str>,
+    /// The error map view's status (mean FLIP and spp, or what it waits for).
+    error_map: Option<String>,
     /// "compiling shaders k/n" while the start's effect warms up.
     compiling: Option<String>,
 }
@@ -1324,6 +1483,9 @@ fn panel(
                     ui.selectable_value(&mut settings.view_mode, m, m.label());
                 }
             });
+        if let Some(text) = &s.error_map {
+            ui.label(text);
+        }
         ui.add(
             egui::Slider::new(&mut settings.exposure, 0.05..=16.0)
                 .logarithmic(true)

@@ -124,6 +124,9 @@ pub struct AccuracyRow {
 pub struct TemporalRow {
     pub effect: String,
     pub method: String,
+    /// The clip (None in reports written before every clip was measured).
+    #[serde(default)]
+    pub scene: Option<String>,
     pub temporal_error: f64,
     pub flicker: f64,
     /// Flicker of the reference sequence (what the method should match).
@@ -132,6 +135,15 @@ pub struct TemporalRow {
     /// and light), where the reference has none.
     #[serde(default)]
     pub static_flicker: Option<f64>,
+    /// Temporal error of a second reference (another seed) against the
+    /// first: the part of every method's temporal error that is the
+    /// reference's own noise.
+    #[serde(default)]
+    pub reference_floor: Option<f64>,
+    /// (eps in keyframes, mean |change|) with only the animation time
+    /// advanced by eps (static camera and light).
+    #[serde(default)]
+    pub eps_flicker: Vec<[f64; 2]>,
 }
 
 /// One point of the speed/accuracy curve (one series per effect and
@@ -212,7 +224,10 @@ impl Report {
             chk(format!("{k} FLIP"), r.flip);
         }
         for r in &self.temporal {
-            let k = format!("temporal {}/{}", r.effect, r.method);
+            let k = match &r.scene {
+                Some(sc) => format!("temporal {}/{} ({sc})", r.effect, r.method),
+                None => format!("temporal {}/{}", r.effect, r.method),
+            };
             chk(format!("{k} error"), r.temporal_error);
             chk(format!("{k} flicker"), r.flicker);
             if let Some(v) = r.reference_flicker {
@@ -220,6 +235,12 @@ impl Report {
             }
             if let Some(v) = r.static_flicker {
                 chk(format!("{k} static flicker"), v);
+            }
+            if let Some(v) = r.reference_floor {
+                chk(format!("{k} reference floor"), v);
+            }
+            for [eps, v] in &r.eps_flicker {
+                chk(format!("{k} eps-flicker at {eps}"), *v);
             }
         }
         for p in &self.curve {
@@ -503,24 +524,42 @@ impl Report {
         } else {
             s.push_str(
                 "Mean over frames t >= 1, masked pixels and channels, on linear values: temporal \
-                 error `|(I_t - I_{t-1}) - (R_t - R_{t-1})|` (lower is better, best per effect in \
-                 bold); flicker `|I_t - I_{t-1}|` (compare with the reference's); static flicker: \
-                 the same between two renders of one frame, where the reference has none.\n\n\
-                 | Effect | Method | Temporal error | Flicker | Reference flicker | Static flicker |\n\
-                 |---|---|--:|--:|--:|--:|\n",
+                 error `|(I_t - I_{t-1}) - (R_t - R_{t-1})|` (lower is better, best per effect and \
+                 clip in bold); reference floor: the same for a second reference (another seed), \
+                 the reference's own share of every method's error; flicker `|I_t - I_{t-1}|` \
+                 (compare with the reference's); eps-flicker: mean |change| when only the \
+                 animation time advances by eps keyframes (it should shrink with eps); static \
+                 flicker: two renders of one frame.\n\n\
+                 | Effect | Clip | Method | Temporal error | Reference floor | Flicker | Reference flicker | Eps-flicker | Static flicker |\n\
+                 |---|---|---|--:|--:|--:|--:|---|--:|\n",
             );
             let rows = &self.temporal;
             for r in rows {
-                let best =
-                    best_in_group(rows, |x| x.effect == r.effect, |x| Some(x.temporal_error));
+                let best = best_in_group(
+                    rows,
+                    |x| x.effect == r.effect && x.scene == r.scene,
+                    |x| Some(x.temporal_error),
+                );
+                let eps = if r.eps_flicker.is_empty() {
+                    "–".to_string()
+                } else {
+                    r.eps_flicker
+                        .iter()
+                        .map(|[e, f]| format!("{e}: {}", sci(*f)))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                };
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {} | {} | {} | {} |",
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                     md(&r.effect),
+                    md(r.scene.as_deref().unwrap_or("–")),
                     md(&r.method),
                     cell(Some(r.temporal_error), best, sci),
+                    r.reference_floor.map_or("–".into(), sci),
                     sci(r.flicker),
                     r.reference_flicker.map_or("–".into(), sci),
+                    eps,
                     r.static_flicker.map_or("–".into(), sci)
                 );
             }
@@ -603,12 +642,16 @@ impl Report {
             for other in self
                 .temporal
                 .iter()
-                .filter(|r| r.effect == ours.effect && r.method != OURS)
+                .filter(|r| r.effect == ours.effect && r.scene == ours.scene && r.method != OURS)
             {
+                let metric = match &ours.scene {
+                    Some(clip) => format!("temporal error ({clip})"),
+                    None => "temporal error".into(),
+                };
                 out.push(Comparison::new(
                     &ours.effect,
                     &other.method,
-                    "temporal error",
+                    &metric,
                     ours.temporal_error,
                     other.temporal_error,
                 ));
@@ -661,18 +704,18 @@ pub const OURS: &str = "ours";
 pub struct Comparison {
     pub effect: String,
     pub other_method: String,
-    pub metric: &'static str,
+    pub metric: String,
     pub ours: f64,
     pub other: f64,
     pub ours_wins: bool,
 }
 
 impl Comparison {
-    fn new(effect: &str, other_method: &str, metric: &'static str, ours: f64, other: f64) -> Self {
+    fn new(effect: &str, other_method: &str, metric: &str, ours: f64, other: f64) -> Self {
         Comparison {
             effect: effect.into(),
             other_method: other_method.into(),
-            metric,
+            metric: metric.into(),
             ours,
             other,
             ours_wins: ours < other,
@@ -874,6 +917,9 @@ mod tests {
             flicker: 0.01,
             reference_flicker: Some(0.0125),
             static_flicker: Some(0.0),
+            scene: None,
+            reference_floor: None,
+            eps_flicker: Vec::new(),
         });
         for (r0, ms, e) in [(0.1, 1.0, 0.01), (0.05, 2.0, 0.004), (0.025, 4.0, 0.001)] {
             r.curve.push(CurvePoint {
@@ -958,7 +1004,8 @@ mod tests {
             "## Table 3: Accuracy",
             "| Effect | Method | 3D MSE | 2D MSE | 2D MSE (tone-mapped) | DSSIM | FLIP |",
             "## Temporal stability",
-            "| Effect | Method | Temporal error | Flicker | Reference flicker | Static flicker |",
+            "| Effect | Clip | Method | Temporal error | Reference floor | Flicker | Reference flicker | Eps-flicker | Static flicker |",
+            "| ao | – | ours | **2.500e-3** | – | 1.000e-2 | 1.250e-2 | – | 0.000e0 |",
             "## Speed/accuracy curve",
             "![speed/accuracy curve, ao](curve-ao.png)",
             "## Images",
@@ -1001,7 +1048,7 @@ mod tests {
         let losses: Vec<_> = c.iter().filter(|c| !c.ours_wins).collect();
         assert_eq!(losses.len(), 1);
         assert_eq!(
-            (losses[0].other_method.as_str(), losses[0].metric),
+            (losses[0].other_method.as_str(), losses[0].metric.as_str()),
             ("3d-only", "DSSIM")
         );
         let md = r.to_markdown();

@@ -34,16 +34,20 @@ pub enum ViewMode {
     /// The learned effect buffer alone: AO in false colour, GI indirect
     /// irradiance, SSS radiance.
     Effect = 5,
+    /// The compare buffer as display colour: the viewer's FLIP error map of
+    /// the method against the live reference (needs the viewer).
+    Error = 6,
 }
 
 impl ViewMode {
-    pub const ALL: [ViewMode; 6] = [
+    pub const ALL: [ViewMode; 7] = [
         ViewMode::Lit,
         ViewMode::Albedo,
         ViewMode::Normal,
         ViewMode::DirectIrradiance,
         ViewMode::Shadow,
         ViewMode::Effect,
+        ViewMode::Error,
     ];
 
     pub fn label(self) -> &'static str {
@@ -54,6 +58,7 @@ impl ViewMode {
             ViewMode::DirectIrradiance => "direct irradiance",
             ViewMode::Shadow => "shadow",
             ViewMode::Effect => "effect buffer",
+            ViewMode::Error => "error map (FLIP vs reference)",
         }
     }
 }

@@ -42,3 +42,21 @@ pub fn assert_clean_failure(o: &Output, needle: &str) {
         "error does not name {needle:?}:\n{err}"
     );
 }
+
+/// Runs the viewer `deeplight ARGS` in an Xvfb screen of `screen`
+/// ("WxHxD"), validation layers on; panics with the install hint when
+/// xvfb-run is missing.
+pub fn deeplight_under_xvfb(screen: &str, args: &[&str]) -> Output {
+    let found = Command::new("sh")
+        .args(["-c", "command -v xvfb-run"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    assert!(found, "xvfb-run not found: install xvfb and xauth (see README)");
+    Command::new("xvfb-run")
+        .args(["-a", "-s", &format!("-screen 0 {screen}")])
+        .arg(env!("CARGO_BIN_EXE_deeplight"))
+        .args(args)
+        .env("DEEPLIGHT_VALIDATION", "1")
+        .output()
+        .expect("running deeplight under xvfb-run")
+}
