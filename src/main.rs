@@ -1,4 +1,5 @@
-//! The `deeplight` command line: view, render, scene export.
+//! The `deeplight` command line: the viewer, headless render, scene export,
+//! reference, bench, bake, dataset, train, infer and eval (README: Command line).
 
 use anyhow::{bail, Context as _};
 use clap::{Args, Parser, Subcommand};
@@ -576,8 +577,12 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
         bail!("--screenshot: needs --exit-after-frames or --exit-at-spp (the frame it saves is the last)");
     }
     if let Some(dir) = &args.reference_out {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("--reference-out {}: cannot create the folder", dir.display()))?;
+        std::fs::create_dir_all(dir).with_context(|| {
+            format!(
+                "--reference-out {}: cannot create the folder",
+                dir.display()
+            )
+        })?;
     }
     let compare = args.compare.map(|c| match c {
         CompareArg::Ours => CompareMethod::Learned(Variant::Ours),
@@ -596,11 +601,10 @@ fn view(args: ViewArgs) -> anyhow::Result<()> {
         check_compare(&scene, &settings, c)?;
     }
     // --exit-at-spp holds the animation still (at time 0 unless --frame/--time).
-    let paused_at = (args.frame.frame.is_some()
-        || args.frame.time.is_some()
-        || args.exit_at_spp.is_some())
-    .then(|| args.frame.time(&scene))
-    .transpose()?;
+    let paused_at =
+        (args.frame.frame.is_some() || args.frame.time.is_some() || args.exit_at_spp.is_some())
+            .then(|| args.frame.time(&scene))
+            .transpose()?;
     viewer::run(ViewerOptions {
         scene,
         width: args.size.0,

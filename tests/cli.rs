@@ -724,7 +724,10 @@ fn viewer_reference_converges_to_the_cli_reference() {
     assert!(written.len() >= 3, "too few refinements: {report}");
     let (coarse, first, last) = (written[0], written[1], written[written.len() - 1]);
     assert!(last.0 >= 32, "{report}");
-    assert!(coarse.1 > first.1, "the coarse image is not the worst: {report}");
+    assert!(
+        coarse.1 > first.1,
+        "the coarse image is not the worst: {report}"
+    );
     // Monte Carlo: the error falls as 1/sqrt(spp) (with some slack).
     let expected = first.1 * (first.0 as f64 / last.0 as f64).sqrt();
     assert!(
@@ -732,7 +735,10 @@ fn viewer_reference_converges_to_the_cli_reference() {
         "no convergence: {report}"
     );
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("reference: 1 restarts"), "a still view restarted: {out}");
+    assert!(
+        out.contains("reference: 1 restarts"),
+        "a still view restarted: {out}"
+    );
 }
 
 /// `--view-mode error`: the scene shows the FLIP map of the learned AO

@@ -121,6 +121,17 @@ fn miniature_eval_writes_a_complete_report() {
         let s = per_scene.iter().find(|s| s.method == r.method).unwrap();
         assert_eq!(s.mse_2d, r.mse_2d, "one scene: the mean is the scene");
     }
+    // The reference's own noise floor of the scene (4 spp: clearly > 0).
+    assert_eq!(report.reference_floor.len(), 1);
+    let floor = &report.reference_floor[0];
+    assert_eq!(
+        (floor.effect.as_str(), floor.scene.as_str()),
+        ("ao", "default")
+    );
+    assert!(
+        floor.mse_2d > 0.0 && floor.dssim > 0.0 && floor.flip > 0.0,
+        "{floor:?}"
+    );
     // Temporal: every method on the clip, deterministic renders (static
     // flicker 0), the reference's own floor (4 spp: noisy), the eps-flicker.
     assert_eq!(report.temporal.len(), 4);
@@ -131,7 +142,10 @@ fn miniature_eval_writes_a_complete_report() {
         assert!(t.reference_floor.unwrap() > 0.0, "{t:?}");
         let eps: Vec<f64> = t.eps_flicker.iter().map(|e| e[0]).collect();
         assert_eq!(eps, [0.5, 0.05, 0.005], "{t:?}");
-        assert!(t.eps_flicker.iter().all(|e| e[1].is_finite() && e[1] >= 0.0));
+        assert!(t
+            .eps_flicker
+            .iter()
+            .all(|e| e[1].is_finite() && e[1] >= 0.0));
     }
     // Both seeds' references are cached.
     assert!(
@@ -164,6 +178,7 @@ fn miniature_eval_writes_a_complete_report() {
         "## Table 2",
         "## Table 3",
         "### Per scene",
+        "### Reference noise floor",
         "## Temporal stability",
         "## Speed/accuracy curve",
         "![AO on default",
@@ -210,7 +225,10 @@ fn miniature_eval_writes_a_complete_report() {
     // nothing else.
     let only = tmp.path("temporal");
     let mut args_only: Vec<&str> = args.to_vec();
-    let at = args_only.iter().position(|a| *a == out.to_str().unwrap()).unwrap();
+    let at = args_only
+        .iter()
+        .position(|a| *a == out.to_str().unwrap())
+        .unwrap();
     args_only[at] = only.to_str().unwrap();
     args_only.retain(|a| *a != "--markdown" && *a != md.to_str().unwrap());
     args_only.push("--temporal-only");
@@ -227,10 +245,37 @@ fn eval_rejects_bad_input_before_any_work() {
     let out = tmp.path("r");
     let o = out.to_str().unwrap();
     let plain = assets().join("scenes/default.toml");
+    let still = assets().join("scenes/static.toml");
     for (args, needle) in [
         (
             vec!["eval", "--effect", "ao", "--spp", "0", "--out", o],
             "--spp 0",
+        ),
+        (
+            vec![
+                "eval",
+                "--effect",
+                "ao",
+                "--temporal-only",
+                "--scenes",
+                still.to_str().unwrap(),
+                "--out",
+                o,
+            ],
+            "none of the ao scenes is animated",
+        ),
+        (
+            vec![
+                "eval",
+                "--effect",
+                "ao",
+                "--temporal-only",
+                "--frames",
+                "1",
+                "--out",
+                o,
+            ],
+            "--temporal-only with --frames 1",
         ),
         // --replot needs a report to redraw.
         (vec!["eval", "--replot", "--out", o], "results.json"),

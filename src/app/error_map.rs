@@ -164,7 +164,11 @@ mod tests {
             )
             .unwrap();
             assert!((map.mean_flip - expected).abs() < 1e-12, "bias {bias}");
-            assert!(map.mean_flip > last, "bias {bias}: {} <= {last}", map.mean_flip);
+            assert!(
+                map.mean_flip > last,
+                "bias {bias}: {} <= {last}",
+                map.mean_flip
+            );
             last = map.mean_flip;
         }
     }

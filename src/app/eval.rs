@@ -9,7 +9,7 @@ use super::headless::{new_renderer, render_with, HeadlessFrame, HeadlessOptions}
 use super::learn::{cancel_flag, dataset_effect, split_mse};
 use crate::eval::grid::Tile;
 use crate::eval::report::{
-    AccuracyRow, CurvePoint, LevelRow, Report, ReportMeta, TemporalRow, TimingRow,
+    AccuracyRow, CurvePoint, FloorRow, LevelRow, Report, ReportMeta, TemporalRow, TimingRow,
 };
 use crate::eval::tonemap::ToneMap;
 use crate::eval::{dssim, flip, mse, mse_tonemapped, temporal_metrics, ImageRgb, Mask};
@@ -588,6 +588,20 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
     for &e in &effects {
         scenes.push(load_scenes(e, &a.scenes)?);
     }
+    if a.temporal_only {
+        ensure!(
+            a.frames >= 2,
+            "--temporal-only with --frames {}: a clip needs at least 2 keyframes",
+            a.frames
+        );
+        for (e, sc) in effects.iter().zip(&scenes) {
+            ensure!(
+                sc.iter().any(|s| s.scene.is_animated()),
+                "--temporal-only: none of the {} scenes is animated (give --scenes with an animation)",
+                e.net().name()
+            );
+        }
+    }
     let ctx = Arc::new(Context::headless().context("initialising Vulkan")?);
     let load_at_start = load_average();
     let mut cache = ReferenceCache::new(a.cache.clone())?;
@@ -676,8 +690,8 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
             LearnedSettings::DEFAULT_SAMPLES
         ));
     } else {
-    report.meta.notes.extend([
-        format!(
+        report.meta.notes.extend([
+            format!(
             "Reference: the CPU path tracer (`deeplight reference`), {} spp per pixel, one ray \
              through each pixel centre; {} rendered this run, {} from the cache {}.",
             a.spp,
@@ -685,7 +699,7 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
             cache.reused,
             cache.dir.display()
         ),
-        format!(
+            format!(
             "Images of keyframe {} at {}x{}; learned methods at r0 {} with {} surface samples; \
              screen space at the paper's settings (SSAO 16 directions x 32 steps, SSGI/SSSS \
              54 x 54 px).",
@@ -695,7 +709,7 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
             a.r0,
             LearnedSettings::DEFAULT_SAMPLES
         ),
-        format!(
+            format!(
             "Table 1: GPU ms of each method's own passes (point cloud, hierarchy, f3D, f2D; or \
              the screen-space pass), median of {} frames of the animation after {} warm-up \
              frames; direct light (shadow maps, G-buffer, light at the points, composite) is \
@@ -703,20 +717,20 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
              method adds to the renderer with the effect off.",
             a.timing_frames, a.warmup
         ),
-        format!(
-            "Image grids: tiles box-filtered to at most {} px a side (the metrics use the \
+            format!(
+                "Image grids: tiles box-filtered to at most {} px a side (the metrics use the \
              full images); the error row is FLIP on the shown tiles.",
-            a.grid_max
-        ),
-        format!(
-            "Table 2 and the curve list the Poisson radius the passes used: a requested r0 \
+                a.grid_max
+            ),
+            format!(
+                "Table 2 and the curve list the Poisson radius the passes used: a requested r0 \
              below what the {} fixed surface samples support is raised to it \
              (docs/learned-shading.md, min_r0).",
-            LearnedSettings::DEFAULT_SAMPLES
-        ),
-        "Table 2 and the curve: scene 1 of each effect.".to_string(),
-        temporal_note,
-    ]);
+                LearnedSettings::DEFAULT_SAMPLES
+            ),
+            "Table 2 and the curve: scene 1 of each effect.".to_string(),
+            temporal_note,
+        ]);
     }
     if let (Some(start), Some(end)) = (load_at_start, load_average()) {
         report.meta.notes.push(format!(
@@ -818,14 +832,15 @@ fn eval_effect(
     // Accuracy sums over scenes: (2D MSE, tone-mapped, DSSIM, FLIP).
     let mut sums: Vec<[f64; 4]> = vec![[0.0; 4]; a.methods.len()];
     for (si, sc) in scenes.iter().enumerate() {
-        progress.step(format!("{ename} {}: reference", sc.name));
         if a.temporal_only {
             if a.frames >= 2 && sc.scene.is_animated() {
                 temporal_rows(a, ctx, effect, sc, cache, progress, report)?;
             }
             continue;
         }
+        progress.step(format!("{ename} {}: reference", sc.name));
         let reference = cache.get(&sc.scene, effect, a.frame, a.size, a.spp, 0, progress)?;
+        let second = cache.get(&sc.scene, effect, a.frame, a.size, a.spp, 1, progress)?;
         progress.done();
         let mut tiles = Vec::new();
         let mut mask0: Option<Mask> = None;
@@ -870,6 +885,18 @@ fn eval_effect(
             });
         }
         let mask = mask0.context("no method rendered")?;
+        report.reference_floor.push(FloorRow {
+            effect: ename.into(),
+            scene: sc.name.clone(),
+            mse_2d: mse(&reference, &second, &mask)?,
+            dssim: dssim(&reference, &second, &mask)?,
+            flip: flip(
+                &tone(&reference, &reference, &mask)?,
+                &tone(&reference, &second, &mask)?,
+                &mask,
+                crate::eval::FLIP_DEFAULT_PPD,
+            )?,
+        });
         tiles.push(Tile {
             label: format!("reference ({} spp)", a.spp),
             image: tone(&reference, &reference, &mask)?,
@@ -1270,7 +1297,10 @@ fn temporal_rows(
     let ename = effect.net().name();
     let size = a.temporal_size.unwrap_or((a.size.0 / 2, a.size.1 / 2));
     let size = (size.0.max(8), size.1.max(8));
-    progress.step(format!("{ename} {}: temporal references (2 seeds)", sc.name));
+    progress.step(format!(
+        "{ename} {}: temporal references (2 seeds)",
+        sc.name
+    ));
     let mut refs = Vec::new();
     let mut refs_b = Vec::new();
     for k in 0..a.frames {

@@ -769,7 +769,11 @@ impl ViewerState {
                 docked,
             );
             if let Some(method) = compare {
+                let error_map = settings.view_mode == ViewMode::Error;
                 let second = match (method, reference_spp) {
+                    (CompareMethod::Reference, Some(spp)) if error_map => {
+                        format!("FLIP error vs reference  {spp} spp")
+                    }
                     (CompareMethod::Reference, Some(spp)) => format!("reference  {spp} spp"),
                     (CompareMethod::Reference, None) => "reference  tracing...".into(),
                     (m, _) => m.label().to_string(),
@@ -787,7 +791,8 @@ impl ViewerState {
         });
         self.split = split;
         self.orbit = orbit;
-        if settings.view_mode == ViewMode::Error && self.renderer.settings.view_mode != ViewMode::Error
+        if settings.view_mode == ViewMode::Error
+            && self.renderer.settings.view_mode != ViewMode::Error
         {
             // The error map is against the live reference, over the whole view.
             compare = Some(CompareMethod::Reference);
@@ -1288,8 +1293,9 @@ impl ViewerState {
                 write_rgb_exr(&path, extent.width, extent.height, &r.reference)
                     .with_context(|| format!("--reference-out: writing {}", path.display()))?;
             }
-            let floats =
-                |b: &Buffer| -> GpuResult<Vec<f32>> { Ok(bytemuck::cast_slice(b.read_bytes()?).to_vec()) };
+            let floats = |b: &Buffer| -> GpuResult<Vec<f32>> {
+                Ok(bytemuck::cast_slice(b.read_bytes()?).to_vec())
+            };
             self.error_job = Some(ErrorMapJob::spawn(
                 r.key,
                 r.spp,
@@ -1304,7 +1310,9 @@ impl ViewerState {
             // A map of an older view or size is dropped (the next follows).
             let current = key.0 == restarts && key.2 == gain.to_bits();
             match map {
-                Ok(map) if current && map.rgba.len() == (extent.width * extent.height * 4) as usize => {
+                Ok(map)
+                    if current && map.rgba.len() == (extent.width * extent.height * 4) as usize =>
+                {
                     self.renderer
                         .set_compare_effect(&map.rgba)
                         .context("showing the error map")?;

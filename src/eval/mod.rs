@@ -25,7 +25,8 @@ pub use metrics::{
     temporal_metrics, TemporalMetrics, SSIM_K1, SSIM_K2, SSIM_L, SSIM_SIGMA, SSIM_WINDOW,
 };
 pub use report::{
-    AccuracyRow, CurvePoint, GridEntry, LevelRow, Report, ReportMeta, TemporalRow, TimingRow,
+    AccuracyRow, CurvePoint, FloorRow, GridEntry, LevelRow, Report, ReportMeta, TemporalRow,
+    TimingRow,
 };
 pub use tonemap::{ToneMap, TONEMAP_GAMMA, TONEMAP_PERCENTILE, TONEMAP_TARGET};
 

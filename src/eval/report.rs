@@ -175,9 +175,23 @@ pub struct Report {
     pub timings: Vec<TimingRow>,
     pub levels: Vec<LevelRow>,
     pub accuracy: Vec<AccuracyRow>,
+    /// The reference's own noise per scene: a second reference (another
+    /// seed) scored against the first, as a method would be.
+    #[serde(default)]
+    pub reference_floor: Vec<FloorRow>,
     pub temporal: Vec<TemporalRow>,
     pub curve: Vec<CurvePoint>,
     pub grids: Vec<GridEntry>,
+}
+
+/// The metrics of Table 3 for a second reference against the first.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FloorRow {
+    pub effect: String,
+    pub scene: String,
+    pub mse_2d: f64,
+    pub dssim: f64,
+    pub flip: f64,
 }
 
 impl Report {
@@ -222,6 +236,12 @@ impl Report {
             }
             chk(format!("{k} DSSIM"), r.dssim);
             chk(format!("{k} FLIP"), r.flip);
+        }
+        for f in &self.reference_floor {
+            let k = format!("reference floor {}/{}", f.effect, f.scene);
+            chk(format!("{k} 2D MSE"), f.mse_2d);
+            chk(format!("{k} DSSIM"), f.dssim);
+            chk(format!("{k} FLIP"), f.flip);
         }
         for r in &self.temporal {
             let k = match &r.scene {
@@ -515,6 +535,37 @@ impl Report {
         if !per_scene.is_empty() {
             s.push_str("### Per scene\n\n");
             accuracy_table(&mut s, &per_scene, true);
+        }
+        if !self.reference_floor.is_empty() {
+            s.push_str(
+                "### Reference noise floor\n\n\
+                 A second reference of each scene (another seed) scored against the first: the \
+                 part of every method's error that is the reference's own noise. Where ours' \
+                 value is not well above it (ours / floor), the reference needs more samples.\n\n\
+                 | Effect | Scene | 2D MSE | DSSIM | FLIP | ours / floor (2D MSE) | ours / floor (DSSIM) |\n\
+                 |---|---|--:|--:|--:|--:|--:|\n",
+            );
+            for f in &self.reference_floor {
+                let ours = per_scene.iter().find(|r| {
+                    r.effect == f.effect && r.method == OURS && r.scene.as_deref() == Some(&f.scene)
+                });
+                let ratio = |a: Option<f64>, b: f64| match a {
+                    Some(a) if b > 0.0 => format!("{:.1}", a / b),
+                    _ => "–".into(),
+                };
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | {} | {} | {} | {} |",
+                    md(&f.effect),
+                    md(&f.scene),
+                    sci(f.mse_2d),
+                    sci(f.dssim),
+                    sci(f.flip),
+                    ratio(ours.map(|r| r.mse_2d), f.mse_2d),
+                    ratio(ours.map(|r| r.dssim), f.dssim)
+                );
+            }
+            s.push('\n');
         }
 
         // Temporal.

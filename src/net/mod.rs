@@ -1,4 +1,4 @@
-//! The network of DESIGN.md section 4 in candle: Monte Carlo convolution,
+//! The network (docs/learned-shading.md) in candle: Monte Carlo convolution,
 //! the f3D encoder-decoder, the f2D gather, the ablations, parameters,
 //! training and the weights file.
 

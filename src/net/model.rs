@@ -1,7 +1,7 @@
 //! The networks: f3D (MC-conv encoder-decoder on the point hierarchy, giving
 //! a latent code per L0 point) and f2D (the 3D-to-2D gather convolution from
 //! L0 to query points — surface points in training, pixels when rendering),
-//! plus the 2D-only and 3D-only ablations. Numbers: DESIGN.md section 4.
+//! plus the 2D-only and 3D-only ablations. Numbers: docs/learned-shading.md.
 
 use super::layers::{lrelu, BatchNorm, Dense, Linear};
 use super::mcconv::McConv;

@@ -51,7 +51,10 @@ pub fn deeplight_under_xvfb(screen: &str, args: &[&str]) -> Output {
         .args(["-c", "command -v xvfb-run"])
         .output()
         .is_ok_and(|o| o.status.success());
-    assert!(found, "xvfb-run not found: install xvfb and xauth (see README)");
+    assert!(
+        found,
+        "xvfb-run not found: install xvfb and xauth (see README)"
+    );
     Command::new("xvfb-run")
         .args(["-a", "-s", &format!("-screen 0 {screen}")])
         .arg(env!("CARGO_BIN_EXE_deeplight"))
