@@ -237,6 +237,26 @@ fn miniature_eval_writes_a_complete_report() {
     let t = Report::read_json(&only.join("results.json")).unwrap();
     assert!(t.accuracy.is_empty() && t.timings.is_empty() && t.curve.is_empty());
     assert_eq!(t.temporal, again.temporal);
+
+    // --replot --temporal-from: the full report takes that run's temporal
+    // table (here edited, to see it move) and keeps everything else.
+    let mut edited = t.clone();
+    edited.temporal[0].temporal_error = 0.123;
+    edited.write(&only).unwrap();
+    ok_stdout(&deeplight(&[
+        "eval",
+        "--replot",
+        "--out",
+        out.to_str().unwrap(),
+        "--temporal-from",
+        only.to_str().unwrap(),
+    ]));
+    let merged = Report::read_json(&out.join("results.json")).unwrap();
+    assert_eq!(merged.temporal, edited.temporal);
+    assert_eq!(merged.accuracy, again.accuracy);
+    let text = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(text.contains("Measured in a separate run"), "{text}");
+    assert!(text.contains("1.230e-1"), "{text}");
 }
 
 #[test]

@@ -118,6 +118,11 @@ pub struct EvalArgs {
     /// --markdown) from its results.json, e.g. after a change of the plots.
     #[arg(long)]
     pub replot: bool,
+    /// With --replot: take the temporal table (and its note) from the
+    /// report in this folder (a `--temporal-only` run), writing the merged
+    /// results.json.
+    #[arg(long, requires = "replot", value_name = "REPORT_DIR")]
+    pub temporal_from: Option<PathBuf>,
     /// Scene files (default: the shipped test scenes of each effect; a
     /// scene without a medium is skipped for SSS).
     #[arg(long, num_args = 1..)]
@@ -306,6 +311,14 @@ impl Progress {
 /// Path-traced references, cached as EXR files named by a hash of the
 /// scene (file, geometry at the time, light, camera), effect, time, size,
 /// samples and seed.
+/// Samples per pixel and seed of one reference (seed 0: the reference; 1:
+/// the second one that measures its noise floor).
+#[derive(Clone, Copy)]
+struct RefSamples {
+    spp: u32,
+    seed: u64,
+}
+
 struct ReferenceCache {
     dir: PathBuf,
     rendered: u32,
@@ -391,8 +404,7 @@ impl ReferenceCache {
         effect: EvalEffect,
         frame: usize,
         size: (u32, u32),
-        spp: u32,
-        seed: u64,
+        RefSamples { spp, seed }: RefSamples,
         progress: &Progress,
     ) -> Result<ImageRgb> {
         let t = scene.time_of_frame(frame);
@@ -774,7 +786,26 @@ fn replot(a: &EvalArgs) -> Result<()> {
         json.display(),
         a.out.display()
     );
-    let report = Report::read_json(&json)?;
+    let mut report = Report::read_json(&json)?;
+    if let Some(dir) = &a.temporal_from {
+        let from = dir.join(crate::eval::report::RESULTS_JSON);
+        let other = Report::read_json(&from)
+            .with_context(|| format!("--temporal-from {}", dir.display()))?;
+        ensure!(
+            !other.temporal.is_empty(),
+            "--temporal-from {}: its report has no temporal table",
+            dir.display()
+        );
+        let is_temporal = |n: &String| n.starts_with("Temporal stability");
+        report.meta.notes.retain(|n| !is_temporal(n));
+        report.temporal = other.temporal;
+        for n in other.meta.notes.iter().filter(|n| is_temporal(n)) {
+            report.meta.notes.push(format!(
+                "{n} Measured in a separate run (`eval --temporal-only`, {} scenes) on {}.",
+                other.meta.scene, other.meta.device
+            ));
+        }
+    }
     report.write(&a.out)?;
     if let Some(md) = &a.markdown {
         let prefix = link_prefix(md, &a.out);
@@ -839,8 +870,28 @@ fn eval_effect(
             continue;
         }
         progress.step(format!("{ename} {}: reference", sc.name));
-        let reference = cache.get(&sc.scene, effect, a.frame, a.size, a.spp, 0, progress)?;
-        let second = cache.get(&sc.scene, effect, a.frame, a.size, a.spp, 1, progress)?;
+        let reference = cache.get(
+            &sc.scene,
+            effect,
+            a.frame,
+            a.size,
+            RefSamples {
+                spp: a.spp,
+                seed: 0,
+            },
+            progress,
+        )?;
+        let second = cache.get(
+            &sc.scene,
+            effect,
+            a.frame,
+            a.size,
+            RefSamples {
+                spp: a.spp,
+                seed: 1,
+            },
+            progress,
+        )?;
         progress.done();
         let mut tiles = Vec::new();
         let mut mask0: Option<Mask> = None;
@@ -1231,7 +1282,17 @@ fn timings_and_sweeps(
             if size.0 < 8 || size.1 < 8 {
                 continue;
             }
-            let reference = cache.get(&sc.scene, effect, a.frame, size, a.spp, 0, progress)?;
+            let reference = cache.get(
+                &sc.scene,
+                effect,
+                a.frame,
+                size,
+                RefSamples {
+                    spp: a.spp,
+                    seed: 0,
+                },
+                progress,
+            )?;
             let (f, timed) = sweep_point(a, ctx, &sc.scene, effect, EvalMethod::Ours, a.r0, size)?;
             report.curve.push(CurvePoint {
                 effect: ename.into(),
@@ -1304,8 +1365,28 @@ fn temporal_rows(
     let mut refs = Vec::new();
     let mut refs_b = Vec::new();
     for k in 0..a.frames {
-        refs.push(cache.get(&sc.scene, effect, a.frame + k, size, a.spp, 0, progress)?);
-        refs_b.push(cache.get(&sc.scene, effect, a.frame + k, size, a.spp, 1, progress)?);
+        refs.push(cache.get(
+            &sc.scene,
+            effect,
+            a.frame + k,
+            size,
+            RefSamples {
+                spp: a.spp,
+                seed: 0,
+            },
+            progress,
+        )?);
+        refs_b.push(cache.get(
+            &sc.scene,
+            effect,
+            a.frame + k,
+            size,
+            RefSamples {
+                spp: a.spp,
+                seed: 1,
+            },
+            progress,
+        )?);
     }
     progress.done();
     let mut floor = None;
@@ -1329,13 +1410,18 @@ fn temporal_rows(
                 ..o.clone()
             };
             let f = render_method(ctx, &mut r, &sc.scene, &oe, m)?;
-            let fl = crate::eval::flicker(&[base.effect.clone(), f.effect], &[base.mask.clone()])?;
+            let fl = crate::eval::flicker(
+                &[base.effect.clone(), f.effect],
+                std::slice::from_ref(&base.mask),
+            )?;
             eps_flicker.push([eps, fl]);
         }
         // Static: the same frame twice with one renderer.
         let again = render_method(ctx, &mut r, &sc.scene, &o, m)?;
-        let static_flicker =
-            crate::eval::flicker(&[base.effect.clone(), again.effect], &[base.mask.clone()])?;
+        let static_flicker = crate::eval::flicker(
+            &[base.effect.clone(), again.effect],
+            std::slice::from_ref(&base.mask),
+        )?;
         report.temporal.push(TemporalRow {
             effect: ename.into(),
             method: m.name().into(),
