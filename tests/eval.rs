@@ -236,6 +236,7 @@ fn miniature_eval_writes_a_complete_report() {
     assert!(stdout.contains("references: 0 rendered"), "{stdout}");
     let t = Report::read_json(&only.join("results.json")).unwrap();
     assert!(t.accuracy.is_empty() && t.timings.is_empty() && t.curve.is_empty());
+    assert_eq!((t.meta.width, t.meta.height), (16, 16), "the clips' size");
     assert_eq!(t.temporal, again.temporal);
 
     // --replot --temporal-from: the full report takes that run's temporal

@@ -682,7 +682,7 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
     let temporal_size = a.temporal_size.unwrap_or((a.size.0 / 2, a.size.1 / 2));
     let temporal_note = if temporal {
         format!(
-            "Temporal stability: keyframes {}..{} of every animated scene at {}x{}, references              at {} spp. Reference floor: the temporal error of a second reference of the same              frames (another seed) against the first — the reference's own noise, which adds              to every method's temporal error alike. Eps-flicker: mean |change| of the method's              output when only the animation time advances by {:?} keyframes (static camera              and light; no reference needed).",
+            "Temporal stability: keyframes {}..{} of every animated scene at {}x{}, references at {} spp. Reference floor: the temporal error of a second reference of the same frames (another seed) against the first — the reference's own noise, which adds to every method's temporal error alike. Eps-flicker: mean |change| of the method's output when only the animation time advances by {:?} keyframes (static camera and light; no reference needed).",
             a.frame,
             a.frame + a.frames - 1,
             temporal_size.0,
@@ -695,6 +695,7 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
     };
     if a.temporal_only {
         report.meta.title = "deeplight evaluation: temporal stability".into();
+        (report.meta.width, report.meta.height) = (temporal_size.0.max(8), temporal_size.1.max(8));
         report.meta.notes.push(temporal_note);
         report.meta.notes.push(format!(
             "Learned methods at r0 {} with {} surface samples; screen space at the paper's settings.",
@@ -801,8 +802,9 @@ fn replot(a: &EvalArgs) -> Result<()> {
         report.temporal = other.temporal;
         for n in other.meta.notes.iter().filter(|n| is_temporal(n)) {
             report.meta.notes.push(format!(
-                "{n} Measured in a separate run (`eval --temporal-only`, {} scenes) on {}.",
-                other.meta.scene, other.meta.device
+                "{n} Measured in a separate run (`eval --temporal-only --out {}`) on {}.",
+                dir.display(),
+                other.meta.device
             ));
         }
     }

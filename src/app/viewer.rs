@@ -1727,7 +1727,7 @@ fn divider(
         );
     }
     // The reference's time is the CPU's (not a GPU pass): its spp instead.
-    let second = if second_label.starts_with("reference") {
+    let second = if second_label.contains("reference") {
         second_label.to_string()
     } else {
         format!("{second_label}  {second:.1} ms")
