@@ -96,17 +96,12 @@ fn which(cmd: &str) -> bool {
 /// and r0).
 #[test]
 fn viewer_opens_on_learned_gi_and_captures_timings() {
-    assert!(
-        which("xvfb-run"),
-        "xvfb-run not found: install xvfb and xauth (see README)"
-    );
     let dir = TempDir::new("cli-view-gi");
     let shot = dir.path("s.png");
     let capture = dir.path("t.csv");
-    let o = Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 640x480x24"])
-        .arg(env!("CARGO_BIN_EXE_deeplight"))
-        .args([
+    let o = deeplight_under_xvfb(
+        "640x480x24",
+        &[
             "--size",
             "320x240",
             "--samples",
@@ -114,13 +109,11 @@ fn viewer_opens_on_learned_gi_and_captures_timings() {
             "--exit-after-frames",
             "8",
             "--screenshot",
-        ])
-        .arg(&shot)
-        .arg("--capture")
-        .arg(&capture)
-        .env("DEEPLIGHT_VALIDATION", "1")
-        .output()
-        .unwrap();
+            shot.to_str().unwrap(),
+            "--capture",
+            capture.to_str().unwrap(),
+        ],
+    );
     assert_ok(&o);
     let csv = std::fs::read_to_string(&capture).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
@@ -317,33 +310,24 @@ fn viewer_under_xvfb_renders_scene_and_panel() {
 /// passes timed under its own names.
 #[test]
 fn viewer_compare_shows_the_second_method_right_of_the_divider() {
-    assert!(
-        which("xvfb-run"),
-        "xvfb-run not found: install xvfb and xauth (see README)"
-    );
     let dir = TempDir::new("cli-view-compare");
     let run = |shot: &Path, extra: &[&str]| {
-        let o = Command::new("xvfb-run")
-            .args(["-a", "-s", "-screen 0 800x400x24"])
-            .arg(env!("CARGO_BIN_EXE_deeplight"))
-            .args([
-                "--effect",
-                "ao",
-                "--view-mode",
-                "effect",
-                "--size",
-                "700x300",
-                "--samples",
-                "6000",
-                "--exit-after-frames",
-                "3",
-                "--screenshot",
-            ])
-            .arg(shot)
-            .args(extra)
-            .env("DEEPLIGHT_VALIDATION", "1")
-            .output()
-            .unwrap();
+        let mut args = vec![
+            "--effect",
+            "ao",
+            "--view-mode",
+            "effect",
+            "--size",
+            "700x300",
+            "--samples",
+            "6000",
+            "--exit-after-frames",
+            "3",
+            "--screenshot",
+            shot.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = deeplight_under_xvfb("800x400x24", &args);
         assert_ok(&o);
         image::open(shot).unwrap().to_rgb8()
     };
@@ -396,17 +380,12 @@ fn viewer_compare_shows_the_second_method_right_of_the_divider() {
 /// refining (one start).
 #[test]
 fn viewer_reference_view_restarts_when_the_scene_moves() {
-    assert!(
-        which("xvfb-run"),
-        "xvfb-run not found: install xvfb and xauth (see README)"
-    );
     let dir = TempDir::new("cli-view-reference");
     let run = |scene: &str| {
         let shot = dir.path(&format!("{scene}.png"));
-        let o = Command::new("xvfb-run")
-            .args(["-a", "-s", "-screen 0 640x480x24"])
-            .arg(env!("CARGO_BIN_EXE_deeplight"))
-            .args([
+        let o = deeplight_under_xvfb(
+            "640x480x24",
+            &[
                 "--scene",
                 assets().join("scenes").join(scene).to_str().unwrap(),
                 "--effect",
@@ -420,11 +399,9 @@ fn viewer_reference_view_restarts_when_the_scene_moves() {
                 "--exit-after-frames",
                 "5",
                 "--screenshot",
-            ])
-            .arg(&shot)
-            .env("DEEPLIGHT_VALIDATION", "1")
-            .output()
-            .unwrap();
+                shot.to_str().unwrap(),
+            ],
+        );
         assert_ok(&o);
         let out = String::from_utf8_lossy(&o.stdout).to_string();
         let line = out
