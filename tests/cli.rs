@@ -623,9 +623,10 @@ fn bad_input_fails_cleanly() {
 }
 
 /// The live reference through the window converges to the CLI's ground
-/// truth: every refinement the viewer showed (written by --reference-out)
-/// of the still scene is compared with a dense `deeplight reference` of the
-/// same frame, and the error falls from the coarse image to 4 spp to 32.
+/// truth: the coarse image and the power-of-two refinements the tracer
+/// wrote (--reference-out) of the still scene are compared with a dense
+/// `deeplight reference` of the same frame; the error falls from the
+/// coarse image to the first refinement to 32 spp.
 #[test]
 fn viewer_reference_converges_to_the_cli_reference() {
     let dir = TempDir::new("cli-view-converge");

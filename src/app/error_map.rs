@@ -6,9 +6,10 @@
 //! grey). It runs on a worker thread: a FLIP of a window-sized image takes
 //! about a second on the CPU, and the frame loop must not wait for it.
 
+use crate::eval::flip::flip_masked;
 use crate::eval::grid::false_colour;
 use crate::eval::tonemap::ToneMap;
-use crate::eval::{flip_map, ImageRgb, Mask, FLIP_DEFAULT_PPD};
+use crate::eval::{ImageRgb, Mask, FLIP_DEFAULT_PPD};
 use anyhow::{Context, Result};
 use std::thread::JoinHandle;
 
@@ -44,18 +45,16 @@ pub fn error_map(
         });
     }
     let tone = ToneMap::from_reference(&reference, &mask)?;
-    let (reference, method) = (tone.apply(&reference), tone.apply(&method));
-    let test = crate::eval::flip::masked_test(&reference, &method, &mask);
-    let map = flip_map(&reference, &test, FLIP_DEFAULT_PPD)?;
-    let (sum, n) = map
-        .iter()
-        .zip(&mask.bits)
-        .filter(|(_, &m)| m)
-        .fold((0.0, 0usize), |(s, n), (v, _)| (s + v, n + 1));
+    let (map, mean_flip) = flip_masked(
+        &tone.apply(&reference),
+        &tone.apply(&method),
+        &mask,
+        FLIP_DEFAULT_PPD,
+    )?;
     let colours = false_colour(&map, width, height, 1.0, Some(&mask))?;
     Ok(ErrorMap {
         rgba: with_alpha(&colours),
-        mean_flip: sum / n as f64,
+        mean_flip,
     })
 }
 

@@ -326,6 +326,30 @@ struct ReferenceCache {
 }
 
 impl ReferenceCache {
+    /// The reference (seed 0) and the second one that measures its noise
+    /// floor (seed 1) of one frame.
+    fn get_pair(
+        &mut self,
+        scene: &Scene,
+        effect: EvalEffect,
+        frame: usize,
+        size: (u32, u32),
+        spp: u32,
+        progress: &Progress,
+    ) -> Result<(ImageRgb, ImageRgb)> {
+        let mut get = |seed| {
+            self.get(
+                scene,
+                effect,
+                frame,
+                size,
+                RefSamples { spp, seed },
+                progress,
+            )
+        };
+        Ok((get(0)?, get(1)?))
+    }
+
     fn new(dir: Option<PathBuf>) -> Result<ReferenceCache> {
         let dir = match dir {
             Some(d) => d,
@@ -872,28 +896,8 @@ fn eval_effect(
             continue;
         }
         progress.step(format!("{ename} {}: reference", sc.name));
-        let reference = cache.get(
-            &sc.scene,
-            effect,
-            a.frame,
-            a.size,
-            RefSamples {
-                spp: a.spp,
-                seed: 0,
-            },
-            progress,
-        )?;
-        let second = cache.get(
-            &sc.scene,
-            effect,
-            a.frame,
-            a.size,
-            RefSamples {
-                spp: a.spp,
-                seed: 1,
-            },
-            progress,
-        )?;
+        let (reference, second) =
+            cache.get_pair(&sc.scene, effect, a.frame, a.size, a.spp, progress)?;
         progress.done();
         let mut tiles = Vec::new();
         let mut mask0: Option<Mask> = None;
@@ -1367,28 +1371,9 @@ fn temporal_rows(
     let mut refs = Vec::new();
     let mut refs_b = Vec::new();
     for k in 0..a.frames {
-        refs.push(cache.get(
-            &sc.scene,
-            effect,
-            a.frame + k,
-            size,
-            RefSamples {
-                spp: a.spp,
-                seed: 0,
-            },
-            progress,
-        )?);
-        refs_b.push(cache.get(
-            &sc.scene,
-            effect,
-            a.frame + k,
-            size,
-            RefSamples {
-                spp: a.spp,
-                seed: 1,
-            },
-            progress,
-        )?);
+        let (r, r_b) = cache.get_pair(&sc.scene, effect, a.frame + k, size, a.spp, progress)?;
+        refs.push(r);
+        refs_b.push(r_b);
     }
     progress.done();
     let mut floor = None;

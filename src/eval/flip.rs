@@ -302,6 +302,17 @@ fn flip_map_unchecked(reference: &ImageRgb, test: &ImageRgb, ppd: f64) -> Vec<f6
 /// then computed over the whole image (border replicated) and averaged over
 /// the mask. `ppd`: pixels per degree, usually [`FLIP_DEFAULT_PPD`].
 pub fn flip(reference: &ImageRgb, test: &ImageRgb, mask: &Mask, ppd: f64) -> Result<f64> {
+    Ok(flip_masked(reference, test, mask, ppd)?.1)
+}
+
+/// [`flip`]'s per-pixel map (row-major, masked as described there) and its
+/// mean over the mask.
+pub fn flip_masked(
+    reference: &ImageRgb,
+    test: &ImageRgb,
+    mask: &Mask,
+    ppd: f64,
+) -> Result<(Vec<f64>, f64)> {
     check_ppd(ppd)?;
     check_inputs(reference, test, mask)?;
     let map = flip_map_unchecked(reference, &masked_test(reference, test, mask), ppd);
@@ -310,7 +321,7 @@ pub fn flip(reference: &ImageRgb, test: &ImageRgb, mask: &Mask, ppd: f64) -> Res
         .zip(&mask.bits)
         .filter(|(_, &m)| m)
         .fold((0.0, 0usize), |(s, n), (v, _)| (s + v, n + 1));
-    Ok(sum / n as f64)
+    Ok((map, sum / n as f64))
 }
 
 /// `test` where the mask is set, `reference` elsewhere.
