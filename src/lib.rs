@@ -3,6 +3,7 @@
 
 pub mod app;
 pub mod bake;
+pub mod core;
 pub mod eval;
 pub mod fuzzing;
 pub mod gpu;

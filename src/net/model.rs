@@ -12,180 +12,15 @@ use candle_core::{DType, Device, Result, Tensor};
 use glam::Vec3;
 use rayon::prelude::*;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Effect {
-    Ao,
-    Gi,
-    Sss,
-}
+pub use crate::core::{Effect, NetConfig, OutputActivation, Variant};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Variant {
-    /// f3D encoder-decoder + f2D gather (the paper's method).
-    Ours,
-    /// No encoder-decoder: f2D gathers the raw L0 attributes.
-    #[value(name = "2d-only")]
-    TwoDOnly,
-    /// f3D predicts per L0 point; splatted to the queries.
-    #[value(name = "3d-only")]
-    ThreeDOnly,
-}
-
-impl Effect {
-    /// The 3D-only splat's value at a query with no L0 point in reach:
-    /// the effect with no geometry nearby (AO: unoccluded; no indirect
-    /// light, no subsurface light). Never NaN.
-    pub fn empty_splat_value(self) -> f32 {
-        match self {
-            Effect::Ao => 1.0,
-            Effect::Gi | Effect::Sss => 0.0,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Effect::Ao => "ao",
-            Effect::Gi => "gi",
-            Effect::Sss => "sss",
-        }
-    }
-
-    /// Colour channels the single-channel network runs over.
-    pub fn channels(self) -> usize {
-        match self {
-            Effect::Ao => 1,
-            Effect::Gi | Effect::Sss => 3,
-        }
-    }
-
-    /// Per-point input attributes of f3D, per channel: AO normal; GI normal,
-    /// direct irradiance, albedo; SSS GI's + sigma_a, sigma_s, ior.
-    pub fn point_inputs(self) -> usize {
-        match self {
-            Effect::Ao => 3,
-            Effect::Gi => 5,
-            Effect::Sss => 8,
-        }
-    }
-
-    /// Per-query attributes concatenated in f2D: normal; SSS also the medium.
-    pub fn query_inputs(self) -> usize {
-        match self {
-            Effect::Ao | Effect::Gi => 3,
-            Effect::Sss => 6,
-        }
-    }
-}
-
-/// The output layer's activation (`NetConfig::bounded_output`); the GPU's
-/// net_gather.comp and net_point.comp mirror it (their `OUTPUT` constant).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum OutputActivation {
-    Linear = 0,
-    Sigmoid = 1,
-    Softplus = 2,
-}
-
-impl OutputActivation {
-    pub fn name(self) -> &'static str {
-        match self {
-            OutputActivation::Linear => "linear",
-            OutputActivation::Sigmoid => "sigmoid",
-            OutputActivation::Softplus => "softplus",
-        }
-    }
-
-    pub fn apply(self, y: &Tensor) -> Result<Tensor> {
-        match self {
-            OutputActivation::Linear => Ok(y.clone()),
-            OutputActivation::Sigmoid => candle_nn::ops::sigmoid(y),
-            // max(y, 0) + ln(1 + e^-|y|): no overflow for large |y|.
-            OutputActivation::Softplus => y.relu()? + (y.abs()?.neg()?.exp()? + 1.0)?.log()?,
-        }
-    }
-}
-
-impl NetConfig {
-    /// The activation a bounded output of this effect uses.
-    pub fn output_activation_when_bounded(&self) -> OutputActivation {
-        match self.effect {
-            Effect::Ao => OutputActivation::Sigmoid,
-            _ => OutputActivation::Softplus,
-        }
-    }
-
-    pub fn output_activation(&self) -> OutputActivation {
-        match (self.bounded_output, self.effect) {
-            (false, _) => OutputActivation::Linear,
-            (true, Effect::Ao) => OutputActivation::Sigmoid,
-            (true, _) => OutputActivation::Softplus,
-        }
-    }
-}
-
-impl Variant {
-    pub fn name(self) -> &'static str {
-        match self {
-            Variant::Ours => "ours",
-            Variant::TwoDOnly => "2d-only",
-            Variant::ThreeDOnly => "3d-only",
-        }
-    }
-}
-
-/// Radii and sizes of the architecture (world units of the unit-size scene).
-#[derive(Debug, Clone, PartialEq)]
-pub struct NetConfig {
-    pub effect: Effect,
-    pub variant: Variant,
-    /// Kernel-MLP block size B.
-    pub block: usize,
-    /// Latent channels nc.
-    pub latent: usize,
-    /// KDE bandwidth (relative to the conv radius) in f3D and in f2D.
-    pub h3d: f32,
-    pub h2d: f32,
-    /// Poisson radii of L1, L2, L3 (L0's radius r0 is a run-time knob).
-    pub level_radii: [f32; 3],
-    /// The L0 conv radius is this multiple of r0 (0.025 at r0 = 0.01).
-    pub conv0_factor: f32,
-    /// Radii of: pool L0->L1, conv L1, pool L1->L2, conv L2, pool L2->L3,
-    /// conv L3, up L3->L2, up L2->L1, up L1->L0.
-    pub conv_radii: [f32; 9],
-    /// Receptive radius of the gather f2D (and of the 3D-only splat).
-    pub gather_radius: f32,
-    /// The gather's kernel is multiplied by (1 - |d|²)² (d: the offset over
-    /// the radius), so a point's term fades to 0 as it reaches the radius
-    /// and f2D is a continuous function of the pixel's position. Weights
-    /// trained before the window existed have none (false).
-    pub gather_window: bool,
-    /// Side of the ground square the training points covered: the renderer
-    /// samples the same patch ([`crate::points::GROUND_PATCH`]).
-    pub ground_patch: f32,
-    /// The output layer keeps the effect physically valid: AO through a
-    /// sigmoid (in (0, 1)), GI and SSS through a softplus (>= 0), so
-    /// training sees the bound instead of a clamp hiding the error after
-    /// it. Weights from before it have a linear output (false).
-    pub bounded_output: bool,
-}
-
-impl NetConfig {
-    pub fn new(effect: Effect, variant: Variant) -> NetConfig {
-        NetConfig {
-            effect,
-            variant,
-            block: 8,
-            latent: 8,
-            h3d: 0.25,
-            h2d: 0.2,
-            level_radii: [0.05, 0.15, 0.5],
-            conv0_factor: 2.5,
-            conv_radii: [0.05, 0.1, 0.2, 0.2, 0.4, 1.0, 0.4, 0.2, 0.1],
-            gather_radius: 0.05,
-            gather_window: true,
-            ground_patch: crate::points::GROUND_PATCH,
-            bounded_output: true,
-        }
+/// The output layer's activation on a tensor (the GPU's `OUTPUT` constant).
+pub fn apply_output(activation: OutputActivation, y: &Tensor) -> Result<Tensor> {
+    match activation {
+        OutputActivation::Linear => Ok(y.clone()),
+        OutputActivation::Sigmoid => candle_nn::ops::sigmoid(y),
+        // max(y, 0) + ln(1 + e^-|y|): no overflow for large |y|.
+        OutputActivation::Softplus => y.relu()? + (y.abs()?.neg()?.exp()? + 1.0)?.log()?,
     }
 }
 
@@ -424,12 +259,7 @@ impl NetGeometry {
     }
 }
 
-/// The weight of the no-geometry value (`Effect::empty_splat_value`) in
-/// the 3D-only splat's average, against point weights of at most 1: small
-/// enough to be invisible where L0 points are in reach (a splat's total is
-/// of order 1), and it makes the splat continuous where the last point
-/// leaves the radius (a switch to the fallback would jump).
-pub const SPLAT_FALLBACK_WEIGHT: f32 = 1e-3;
+pub use crate::core::SPLAT_FALLBACK_WEIGHT;
 
 /// The 3D-only splat: normal-aware weighted average of the L0 values within
 /// `r`: w = max(0, n_q . n_j)² (1 - d / r)², averaged together with the
@@ -654,7 +484,7 @@ impl Network {
                 let latent = self.f3d.as_ref().unwrap().forward(x0, g, train)?;
                 let (d, out) = self.point_head.as_ref().unwrap();
                 let v = out.forward(&d.forward(&Tensor::cat(&[&latent, x0], 1)?, train)?)?;
-                let v = self.config.output_activation().apply(&v)?;
+                let v = apply_output(self.config.output_activation(), &v)?;
                 // Fixed, normalised splat weights: a weighted average.
                 let vals = v.index_select(&g.gather.neighbour, 0)?;
                 let w = if g.gather.channels > 1 {
@@ -692,7 +522,7 @@ impl Network {
                 let gathered = lrelu(&self.gather_bn.as_ref().unwrap().forward(&gathered, train)?)?;
                 let (d, out) = self.head.as_ref().unwrap();
                 let y = out.forward(&d.forward(&Tensor::cat(&[&gathered, q], 1)?, train)?)?;
-                self.config.output_activation().apply(&y)
+                apply_output(self.config.output_activation(), &y)
             }
         }
     }

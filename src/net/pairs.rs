@@ -5,6 +5,7 @@
 //! through positions or densities.
 
 use super::fused::{PairGeometry, PairIndex};
+pub use crate::core::{gather_window, kernel_width};
 use crate::points::{kde_density, HashGrid};
 use std::sync::Arc;
 
@@ -22,20 +23,6 @@ pub fn normalised_density(positions: &[Vec3], r: f32, sigma: f32) -> Vec<f32> {
         .into_iter()
         .map(|rho| rho * area)
         .collect()
-}
-
-/// The kernel width of a convolution of radius `r` with relative bandwidth
-/// `h` over a level of Poisson radius `level_radius`: h r, but never below
-/// the level's point spacing (else the estimate sees no neighbours).
-pub fn kernel_width(r: f32, h: f32, level_radius: f32) -> f32 {
-    (h * r).max(level_radius)
-}
-
-/// The gather's kernel window at squared relative distance `d2` (mirrored
-/// by net_gather.comp).
-pub fn gather_window(d2: f32) -> f32 {
-    let t = (1.0 - d2).max(0.0);
-    t * t
 }
 
 /// CPU-side pairs (also what the GPU port is checked against).

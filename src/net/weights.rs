@@ -4,17 +4,16 @@
 //! block size, radii, normalisation, training provenance). The GPU side
 //! reads the same file.
 
-use super::model::{Effect, NetConfig, Network, Variant};
+use super::model::{Effect, Network, Variant};
+use crate::core::weights_file::{self, config_metadata};
+pub use crate::core::weights_file::{ARCHITECTURE_VERSION, FORMAT};
 use super::params::Params;
 use crate::util::tensorfile::{read_tensors, write_tensors, NamedTensor, TensorMap};
 use anyhow::{anyhow, bail, Context as _};
 use candle_core::{DType, Device, Tensor};
+use std::borrow::Cow;
 use std::collections::{BTreeMap, HashSet};
 use std::path::Path;
-
-pub const FORMAT: &str = "deeplight-weights";
-/// Bump whenever the architecture or the input normalisation changes.
-pub const ARCHITECTURE_VERSION: &str = "2";
 
 fn tensor_data(t: &Tensor) -> anyhow::Result<NamedTensor> {
     Ok(NamedTensor::new(
@@ -72,39 +71,6 @@ pub fn fold(net: &Network, params: &Params) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn config_metadata(c: &NetConfig) -> BTreeMap<String, String> {
-    let list = |v: &[f32]| {
-        v.iter()
-            .map(|x| x.to_string())
-            .collect::<Vec<_>>()
-            .join(",")
-    };
-    let mut m = BTreeMap::new();
-    m.insert("format".into(), FORMAT.into());
-    m.insert("architecture_version".into(), ARCHITECTURE_VERSION.into());
-    m.insert("effect".into(), c.effect.name().into());
-    m.insert("variant".into(), c.variant.name().into());
-    m.insert("block".into(), c.block.to_string());
-    m.insert("latent".into(), c.latent.to_string());
-    m.insert("h3d".into(), c.h3d.to_string());
-    m.insert("h2d".into(), c.h2d.to_string());
-    m.insert("level_radii".into(), list(&c.level_radii));
-    m.insert("conv0_factor".into(), c.conv0_factor.to_string());
-    m.insert("conv_radii".into(), list(&c.conv_radii));
-    m.insert("gather_radius".into(), c.gather_radius.to_string());
-    m.insert("ground_patch".into(), c.ground_patch.to_string());
-    m.insert("output".into(), c.output_activation().name().into());
-    m.insert(
-        "gather_window".into(),
-        if c.gather_window { "quartic" } else { "none" }.into(),
-    );
-    m.insert(
-        "input_normalisation".into(),
-        "GI/SSS: direct irradiance and labels divided by the object's mean direct luminance; medium: ln(1+sigma_a), ln(1+sigma_s), ior-1".into(),
-    );
-    m
-}
-
 /// Folds and writes `net`; `extra` (training data, command, losses) is added
 /// to the metadata.
 pub fn export(
@@ -126,18 +92,6 @@ pub fn export(
     write_tensors(path, &tensors, &meta)
 }
 
-fn parse_effect(s: &str) -> Option<Effect> {
-    [Effect::Ao, Effect::Gi, Effect::Sss]
-        .into_iter()
-        .find(|e| e.name() == s)
-}
-
-fn parse_variant(s: &str) -> Option<Variant> {
-    [Variant::Ours, Variant::TwoDOnly, Variant::ThreeDOnly]
-        .into_iter()
-        .find(|v| v.name() == s)
-}
-
 /// A network loaded from a weights file, in inference form.
 pub struct LoadedWeights {
     pub net: Network,
@@ -145,91 +99,31 @@ pub struct LoadedWeights {
     pub metadata: BTreeMap<String, String>,
 }
 
+impl weights_file::WeightsSource for LoadedWeights {
+    /// The tensors as [`export`] would write them (batch norms folded away).
+    fn weights_file(&self) -> Cow<'_, weights_file::WeightsFile> {
+        let skip = folded_away(&self.net);
+        let tensors = self
+            .params
+            .named()
+            .filter(|(name, _)| !skip.contains(*name))
+            .map(|(name, var)| Ok((name.to_string(), tensor_data(var.as_tensor())?)))
+            .collect::<anyhow::Result<TensorMap>>()
+            .expect("an f32 copy of a CPU tensor");
+        Cow::Owned(weights_file::WeightsFile {
+            source: format!("{} {} network", self.net.config.effect.name(), self.net.config.variant.name()),
+            config: self.net.config.clone(),
+            metadata: self.metadata.clone(),
+            tensors,
+        })
+    }
+}
+
 /// Loads and validates a weights file; `expect` checks effect and variant.
 pub fn load(path: &Path, expect: Option<(Effect, Variant)>) -> anyhow::Result<LoadedWeights> {
     let p = path.display();
-    let (tensors, metadata) = read_tensors(path)?;
-    let field = |k: &str| {
-        metadata
-            .get(k)
-            .ok_or_else(|| anyhow!("{p}: metadata '{k}' missing: not a deeplight weights file?"))
-    };
-    if field("format")? != FORMAT {
-        bail!("{p}: format {:?}, expected {FORMAT}", field("format")?);
-    }
-    let version = field("architecture_version")?;
-    if version != ARCHITECTURE_VERSION {
-        bail!("{p}: architecture version {version}, this build needs {ARCHITECTURE_VERSION}: retrain or use matching weights");
-    }
-    let effect = parse_effect(field("effect")?)
-        .ok_or_else(|| anyhow!("{p}: unknown effect {:?}", metadata["effect"]))?;
-    let variant = parse_variant(field("variant")?)
-        .ok_or_else(|| anyhow!("{p}: unknown variant {:?}", metadata["variant"]))?;
-    if let Some((e, v)) = expect {
-        if (e, v) != (effect, variant) {
-            bail!(
-                "{p}: holds {} {} weights, but {} {} were asked for",
-                effect.name(),
-                variant.name(),
-                e.name(),
-                v.name()
-            );
-        }
-    }
-    let mut config = NetConfig::new(effect, variant);
-    let num = |k: &str| -> anyhow::Result<f32> {
-        field(k)?
-            .parse()
-            .map_err(|_| anyhow!("{p}: metadata '{k}' is not a number"))
-    };
-    let nums = |k: &str| -> anyhow::Result<Vec<f32>> {
-        field(k)?
-            .split(',')
-            .map(|x| {
-                x.parse()
-                    .map_err(|_| anyhow!("{p}: metadata '{k}' is not a list of numbers"))
-            })
-            .collect()
-    };
-    config.block = num("block")? as usize;
-    config.latent = num("latent")? as usize;
-    config.h3d = num("h3d")?;
-    config.h2d = num("h2d")?;
-    config.conv0_factor = num("conv0_factor")?;
-    config.gather_radius = num("gather_radius")?;
-    config.level_radii = nums("level_radii")?
-        .try_into()
-        .map_err(|_| anyhow!("{p}: level_radii needs 3 values"))?;
-    config.conv_radii = nums("conv_radii")?
-        .try_into()
-        .map_err(|_| anyhow!("{p}: conv_radii needs 9 values"))?;
-    config.ground_patch = match metadata.get("ground_patch") {
-        None => crate::points::LEGACY_GROUND_PATCH,
-        Some(v) => v
-            .parse::<f32>()
-            .ok()
-            .filter(|x| x.is_finite() && *x > 0.0)
-            .ok_or_else(|| anyhow!("{p}: metadata 'ground_patch' is not a positive number"))?,
-    };
-    // Files from before the bounded output have no such key: linear.
-    config.bounded_output = match metadata.get("output").map(String::as_str) {
-        None | Some("linear") => false,
-        Some(o) if o == config.output_activation_when_bounded().name() => true,
-        Some(other) => bail!(
-            "{p}: output {other:?} does not fit a {} network (linear or {})",
-            effect.name(),
-            config.output_activation_when_bounded().name()
-        ),
-    };
-    // Files from before the window have no such key: no window.
-    config.gather_window = match metadata.get("gather_window").map(String::as_str) {
-        None | Some("none") => false,
-        Some("quartic") => true,
-        Some(other) => bail!("{p}: unknown gather_window {other:?} (quartic or none)"),
-    };
-    if config.block == 0 || config.latent == 0 {
-        bail!("{p}: block and latent must be positive");
-    }
+    let file = weights_file::load(path, expect)?;
+    let (config, metadata, tensors) = (file.config, file.metadata, file.tensors);
     let mut params = Params::new(DType::F32, 0);
     let net = Network::new(config, &mut params)?;
     for d in net.denses() {
@@ -253,9 +147,6 @@ pub fn load(path: &Path, expect: Option<(Effect, Variant)>) -> anyhow::Result<Lo
                 "{p}: tensor '{name}' has shape {:?}, expected {want:?}",
                 t.shape
             );
-        }
-        if let Some(i) = t.data.iter().position(|x| !x.is_finite()) {
-            bail!("{p}: tensor '{name}' has a non-finite value at element {i}");
         }
         var.set(&Tensor::from_vec(t.data.clone(), want, &Device::Cpu)?)?;
         used.insert(name.to_string());

@@ -10,7 +10,7 @@ use super::point_hierarchy::PointHierarchyPass;
 use super::point_light::PointLightPass;
 use super::screen_space::{ScreenSpacePass, SsQuality};
 use crate::gpu::{Image, PassTime};
-use crate::net::{Effect, Variant};
+use crate::core::{Effect, Variant};
 
 /// The method shown right of the divider.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -19,7 +19,7 @@ use super::uniforms::{
     FrameUniforms, ViewMode, EFFECT_AO, EFFECT_GI, EFFECT_OFF, EFFECT_SSS, MAX_LIGHTS,
 };
 use crate::gpu::{Buffer, Context, GpuError, GpuResult, GpuTimer, PassTime};
-use crate::net::Effect;
+use crate::core::Effect;
 use crate::scene::{Camera, Scene};
 use ash::vk;
 use glam::{UVec4, Vec4};
@@ -408,7 +408,7 @@ impl Renderer {
         }
         let settings = first_learned.unwrap_or(LearnedSettings {
             effect,
-            variant: crate::net::Variant::Ours,
+            variant: crate::core::Variant::Ours,
             r0: LearnedSettings::DEFAULT_R0,
             samples: LearnedSettings::DEFAULT_SAMPLES,
         });

@@ -14,7 +14,7 @@ use super::point_light::PointLightPass;
 use super::scene_geometry::SceneGeometry;
 use super::shadow_map::ShadowMapPass;
 use crate::gpu::{memory_barrier, Buffer, Context, GpuError, GpuResult, GpuTimer, Image};
-use crate::net::{weights, Effect, NetConfig, Variant};
+use crate::core::{weights_file, Effect, NetConfig, Variant};
 use crate::scene::Scene;
 use ash::vk;
 use gpu_allocator::MemoryLocation;
@@ -110,10 +110,10 @@ impl LearnedShading {
         let path = weights_file
             .map(Path::to_path_buf)
             .unwrap_or_else(|| weights_path(settings.effect, settings.variant));
-        let loaded = weights::load(&path, Some((settings.effect, settings.variant)))
+        let loaded = weights_file::load(&path, Some((settings.effect, settings.variant)))
             .map_err(|e| GpuError::Other(format!("{e:#}")))?;
         // The ground patch the weights were trained on.
-        let patch = loaded.net.config.ground_patch;
+        let patch = loaded.config.ground_patch;
         let samples = scene_samples(scene, settings.samples.max(1) as usize, SAMPLE_SEED, patch);
         let point_cloud = PointCloudPass::create(ctx, geometry, &samples)?;
         let rest_cloud = Buffer::with_data(
@@ -157,7 +157,7 @@ impl LearnedShading {
             point_cloud,
             rest_cloud,
             selected: None,
-            config: loaded.net.config.clone(),
+            config: loaded.config.clone(),
             settings,
             weights_file: path,
         })

@@ -15,7 +15,7 @@ use crate::gpu::{
     memory_barrier, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuError,
     GpuResult,
 };
-use crate::net::NetConfig;
+use crate::core::NetConfig;
 use crate::shaders;
 use ash::vk;
 use bytemuck::{Pod, Zeroable};

@@ -11,7 +11,7 @@
 
 use super::point_layouts::CloudPoint;
 use crate::gpu::{Buffer, Context, GpuResult};
-use crate::net::NetConfig;
+use crate::core::NetConfig;
 use ash::vk;
 use bytemuck::{Pod, Zeroable};
 use glam::{IVec3, Vec3};

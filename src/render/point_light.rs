@@ -10,7 +10,7 @@ use super::uniforms::{EFFECT_AO, EFFECT_GI, EFFECT_SSS};
 use crate::gpu::{
     memory_barrier, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuResult,
 };
-use crate::net::Effect;
+use crate::core::Effect;
 use crate::scene::Medium;
 use crate::shaders;
 use ash::vk;

@@ -28,9 +28,8 @@ use crate::gpu::{
     compute_bindings, memory_barrier, Buffer, Context, DescriptorSets, DescriptorWriter, GpuError,
     GpuResult, GpuTimer,
 };
-use crate::net::pairs::kernel_width;
-use crate::net::weights::LoadedWeights;
-use crate::net::{Effect, NetConfig, Variant};
+use crate::core::weights_file::WeightsSource;
+use crate::core::{kernel_width, Effect, NetConfig, Variant};
 use crate::shaders;
 use ash::vk;
 use bytemuck::{Pod, Zeroable};
@@ -244,7 +243,7 @@ impl NetworkPass {
     #[allow(clippy::too_many_arguments)]
     pub fn create(
         ctx: &Arc<Context>,
-        weights: &LoadedWeights,
+        weights: &impl WeightsSource,
         levels: &PointLevels,
         x0: &Buffer,
         light_scale: &Buffer,
@@ -253,7 +252,9 @@ impl NetworkPass {
         output: vk::ImageView,
         extent: vk::Extent2D,
     ) -> GpuResult<NetworkPass> {
-        let config = weights.net.config.clone();
+        let weights = weights.weights_file();
+        let weights = weights.as_ref();
+        let config = weights.config.clone();
         let effect = config.effect;
         let variant = config.variant;
         let tag = format!("{} {}", effect.name(), variant.name());
@@ -601,7 +602,7 @@ impl NetworkPass {
                     colours,
                     effect.empty_splat_value().to_bits(),
                     (effect == Effect::Sss) as u32,
-                    crate::net::model::SPLAT_FALLBACK_WEIGHT.to_bits(),
+                    crate::core::SPLAT_FALLBACK_WEIGHT.to_bits(),
                 ],
             )?;
             (pool, pipeline, set)
@@ -651,6 +652,7 @@ impl NetworkPass {
             (pool, pipeline, set)
         };
 
+        gpu_weights.check_all_requested()?;
         let mut pass = NetworkPass {
             config,
             colours,

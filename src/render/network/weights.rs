@@ -12,10 +12,11 @@
 //! constants in every network (GI and SSS share their compiled encoder).
 
 use crate::gpu::{one_shot, Buffer, Context, GpuError, GpuResult};
-use crate::net::weights::LoadedWeights;
+use crate::core::weights_file::WeightsFile;
 use ash::vk;
 use gpu_allocator::MemoryLocation;
-use std::collections::{BTreeMap, HashSet};
+use std::cell::RefCell;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 
 /// Where one tensor lies in the weights buffer (row-major, f32).
@@ -41,53 +42,34 @@ pub struct GpuWeights {
     pub buffer: Buffer,
     pub table: BTreeMap<String, TensorSlot>,
     pub floats: usize,
+    /// The weights file, for messages.
+    source: String,
+    /// The tensors the passes asked for: the rest is an architecture
+    /// mismatch ([`GpuWeights::check_all_requested`]).
+    requested: RefCell<BTreeSet<String>>,
 }
 
 /// Alignment of every tensor, in floats.
 pub const TENSOR_ALIGN: usize = 64;
 
-fn candle_err(e: candle_core::Error) -> GpuError {
-    GpuError::Other(format!("network weights: {e}"))
-}
-
 impl GpuWeights {
-    /// Flattens every parameter of `weights` (except the batch norms folded
-    /// into the 1x1 layers, which are not in the file) and uploads them.
-    pub fn upload(ctx: &Arc<Context>, weights: &LoadedWeights) -> GpuResult<GpuWeights> {
-        let folded: HashSet<String> = weights
-            .net
-            .denses()
-            .iter()
-            .flat_map(|d| {
-                [
-                    format!("{}.gamma", d.bn.name),
-                    format!("{}.beta", d.bn.name),
-                ]
-            })
-            .collect();
+    /// Uploads every tensor of `weights` (batch norms already folded into
+    /// the 1x1 layers by the exporter), in the file's (sorted) order.
+    pub fn upload(ctx: &Arc<Context>, weights: &WeightsFile) -> GpuResult<GpuWeights> {
         let mut data: Vec<f32> = Vec::new();
         let mut table = BTreeMap::new();
-        for (name, var) in weights.params.named() {
-            if folded.contains(name) {
-                continue;
-            }
-            let t = var.as_tensor();
-            let values: Vec<f32> = t
-                .to_dtype(candle_core::DType::F32)
-                .and_then(|t| t.flatten_all())
-                .and_then(|t| t.to_vec1())
-                .map_err(candle_err)?;
+        for (name, t) in &weights.tensors {
             data.resize(data.len().next_multiple_of(TENSOR_ALIGN), 0.0);
             table.insert(
                 name.to_string(),
                 TensorSlot {
                     offset: data.len() as u32,
-                    shape: t.dims().to_vec(),
+                    shape: t.shape.clone(),
                 },
             );
-            data.extend_from_slice(&values);
+            data.extend_from_slice(&t.data);
         }
-        let config = &weights.net.config;
+        let config = &weights.config;
         let name = format!(
             "network weights {} {}",
             config.effect.name(),
@@ -128,6 +110,8 @@ impl GpuWeights {
             buffer,
             table,
             floats: data.len(),
+            source: weights.source.clone(),
+            requested: RefCell::new(BTreeSet::new()),
         })
     }
 
@@ -137,6 +121,7 @@ impl GpuWeights {
             .table
             .get(name)
             .ok_or_else(|| GpuError::Other(format!("network weights: tensor '{name}' missing")))?;
+        self.requested.borrow_mut().insert(name.to_string());
         if slot.shape != shape {
             return Err(GpuError::Other(format!(
                 "network weights: tensor '{name}' has shape {:?}, the GPU network expects {shape:?}",
@@ -153,6 +138,18 @@ impl GpuWeights {
             buffer: self.buffer.buffer,
             offset: offset as u64 * 4,
             range: vk::WHOLE_SIZE,
+        }
+    }
+
+    /// Fails on the first tensor of the file that no pass asked for.
+    pub fn check_all_requested(&self) -> GpuResult<()> {
+        let requested = self.requested.borrow();
+        match self.table.keys().find(|k| !requested.contains(*k)) {
+            Some(extra) => Err(GpuError::Other(format!(
+                "{}: unexpected tensor '{extra}' (architecture mismatch?)",
+                self.source
+            ))),
+            None => Ok(()),
         }
     }
 

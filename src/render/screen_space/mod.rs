@@ -26,7 +26,7 @@ use crate::gpu::{
     memory_barrier, transition, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter,
     GpuResult, Image, ImageDesc, Transition,
 };
-use crate::net::Effect;
+use crate::core::Effect;
 use crate::scene::Medium;
 use ash::vk;
 use gpu_allocator::MemoryLocation;

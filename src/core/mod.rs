@@ -1,0 +1,11 @@
+//! The vocabulary every layer shares — the effects, the network variants,
+//! the architecture numbers and the weights file — as plain data: no
+//! Vulkan and no training framework, so the renderer, the CPU oracles, the
+//! trainer and the evaluation all depend on this and not on each other.
+
+pub mod effect;
+pub mod net_config;
+pub mod weights_file;
+
+pub use effect::{Effect, Variant};
+pub use net_config::{gather_window, kernel_width, NetConfig, OutputActivation, SPLAT_FALLBACK_WEIGHT};

@@ -1,0 +1,122 @@
+//! The network's architecture numbers ([`NetConfig`]: radii, sizes, the
+//! gather window, the output activation) and the small formulas the CPU
+//! network and the GPU passes must agree on. Plain data: the renderer reads
+//! it without the training framework.
+
+use super::effect::{Effect, Variant};
+
+/// The output layer's activation (`NetConfig::bounded_output`); the GPU's
+/// net_gather.comp and net_point.comp mirror it (their `OUTPUT` constant).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutputActivation {
+    Linear = 0,
+    Sigmoid = 1,
+    Softplus = 2,
+}
+
+impl OutputActivation {
+    pub fn name(self) -> &'static str {
+        match self {
+            OutputActivation::Linear => "linear",
+            OutputActivation::Sigmoid => "sigmoid",
+            OutputActivation::Softplus => "softplus",
+        }
+    }
+
+}
+
+impl NetConfig {
+    /// The activation a bounded output of this effect uses.
+    pub fn output_activation_when_bounded(&self) -> OutputActivation {
+        match self.effect {
+            Effect::Ao => OutputActivation::Sigmoid,
+            _ => OutputActivation::Softplus,
+        }
+    }
+
+    pub fn output_activation(&self) -> OutputActivation {
+        match (self.bounded_output, self.effect) {
+            (false, _) => OutputActivation::Linear,
+            (true, Effect::Ao) => OutputActivation::Sigmoid,
+            (true, _) => OutputActivation::Softplus,
+        }
+    }
+}
+
+/// Radii and sizes of the architecture (world units of the unit-size scene).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetConfig {
+    pub effect: Effect,
+    pub variant: Variant,
+    /// Kernel-MLP block size B.
+    pub block: usize,
+    /// Latent channels nc.
+    pub latent: usize,
+    /// KDE bandwidth (relative to the conv radius) in f3D and in f2D.
+    pub h3d: f32,
+    pub h2d: f32,
+    /// Poisson radii of L1, L2, L3 (L0's radius r0 is a run-time knob).
+    pub level_radii: [f32; 3],
+    /// The L0 conv radius is this multiple of r0 (0.025 at r0 = 0.01).
+    pub conv0_factor: f32,
+    /// Radii of: pool L0->L1, conv L1, pool L1->L2, conv L2, pool L2->L3,
+    /// conv L3, up L3->L2, up L2->L1, up L1->L0.
+    pub conv_radii: [f32; 9],
+    /// Receptive radius of the gather f2D (and of the 3D-only splat).
+    pub gather_radius: f32,
+    /// The gather's kernel is multiplied by (1 - |d|²)² (d: the offset over
+    /// the radius), so a point's term fades to 0 as it reaches the radius
+    /// and f2D is a continuous function of the pixel's position. Weights
+    /// trained before the window existed have none (false).
+    pub gather_window: bool,
+    /// Side of the ground square the training points covered: the renderer
+    /// samples the same patch ([`crate::points::GROUND_PATCH`]).
+    pub ground_patch: f32,
+    /// The output layer keeps the effect physically valid: AO through a
+    /// sigmoid (in (0, 1)), GI and SSS through a softplus (>= 0), so
+    /// training sees the bound instead of a clamp hiding the error after
+    /// it. Weights from before it have a linear output (false).
+    pub bounded_output: bool,
+}
+
+impl NetConfig {
+    pub fn new(effect: Effect, variant: Variant) -> NetConfig {
+        NetConfig {
+            effect,
+            variant,
+            block: 8,
+            latent: 8,
+            h3d: 0.25,
+            h2d: 0.2,
+            level_radii: [0.05, 0.15, 0.5],
+            conv0_factor: 2.5,
+            conv_radii: [0.05, 0.1, 0.2, 0.2, 0.4, 1.0, 0.4, 0.2, 0.1],
+            gather_radius: 0.05,
+            gather_window: true,
+            ground_patch: crate::points::GROUND_PATCH,
+            bounded_output: true,
+        }
+    }
+}
+
+
+/// The kernel width of a convolution of radius `r` with relative bandwidth
+/// `h` over a level of Poisson radius `level_radius`: h r, but never below
+/// the level's point spacing (else the estimate sees no neighbours).
+pub fn kernel_width(r: f32, h: f32, level_radius: f32) -> f32 {
+    (h * r).max(level_radius)
+}
+
+/// The gather's kernel window at squared relative distance `d2` (mirrored
+/// by net_gather.comp).
+pub fn gather_window(d2: f32) -> f32 {
+    let t = (1.0 - d2).max(0.0);
+    t * t
+}
+
+/// The weight of the no-geometry value (`Effect::empty_splat_value`) in
+/// the 3D-only splat's average, against point weights of at most 1: small
+/// enough to be invisible where L0 points are in reach (a splat's total is
+/// of order 1), and it makes the splat continuous where the last point
+/// leaves the radius (a switch to the fallback would jump).
+pub const SPLAT_FALLBACK_WEIGHT: f32 = 1e-3;
