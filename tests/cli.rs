@@ -667,9 +667,9 @@ fn viewer_reference_converges_to_the_cli_reference() {
         "--out",
         dense.to_str().unwrap(),
     ]));
-    let truth = deeplight::app::eval::read_rgb_exr(&dense).unwrap();
+    let truth = deeplight::eval::run::read_rgb_exr(&dense).unwrap();
     let rmse = |path: &Path| {
-        let img = deeplight::app::eval::read_rgb_exr(path)
+        let img = deeplight::eval::run::read_rgb_exr(path)
             .unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
         assert_eq!((img.width, img.height), (96, 72));
         let sum: f64 = img
@@ -782,7 +782,7 @@ fn viewer_error_map_is_the_flip_of_the_method_against_the_reference() {
         effect.to_str().unwrap(),
     ]));
     let rgba = |path: &Path| -> Vec<f32> {
-        let img = deeplight::app::eval::read_rgb_exr(path).unwrap();
+        let img = deeplight::eval::run::read_rgb_exr(path).unwrap();
         assert_eq!((img.width, img.height), (300, 160), "{}", path.display());
         img.data
             .chunks_exact(3)
@@ -796,8 +796,8 @@ fn viewer_error_map_is_the_flip_of_the_method_against_the_reference() {
         .chunks_exact(4)
         .flat_map(|p| [0.0, 0.0, 0.0, if p[0] > 0.0 { 1.0 } else { 0.0 }])
         .collect();
-    let map =
-        deeplight::app::error_map::error_map(300, 160, &method, &reference, &position_id).unwrap();
+    let map = deeplight::viewer::error_map::error_map(300, 160, &method, &reference, &position_id)
+        .unwrap();
     assert!(
         (map.mean_flip - mean).abs() < 0.1 * mean,
         "viewer mean FLIP {mean} vs {} recomputed",

@@ -6,7 +6,7 @@
 mod common;
 
 use common::*;
-use deeplight::app::headless::{new_renderer, render_with, HeadlessFrame, HeadlessOptions};
+use deeplight::headless::{new_renderer, render_with, HeadlessFrame, HeadlessOptions};
 use deeplight::net::{Effect, Variant};
 use deeplight::render::compare::CompareMethod;
 use deeplight::render::learned::LearnedSettings;

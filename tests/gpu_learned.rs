@@ -9,8 +9,8 @@ use deeplight::util::f16_to_f32;
 
 use ash::vk;
 use common::*;
-use deeplight::app::headless::{new_renderer, render_with, HeadlessOptions};
 use deeplight::gpu::{one_shot, Buffer, Context};
+use deeplight::headless::{new_renderer, render_with, HeadlessOptions};
 use deeplight::net::{weights, Effect, NetConfig, NetGeometry, Network, Params, Variant};
 use deeplight::points::{Level, PointHierarchy};
 use deeplight::reference::{SurfacePoint, TraceParams, TraceScene};
@@ -434,7 +434,7 @@ fn assert_matches_cpu_network(
         )
         .unwrap();
         one_shot(ctx, |cmd| {
-            deeplight::app::headless::copy_to_buffer(ctx, cmd, img, &buf);
+            deeplight::headless::copy_to_buffer(ctx, cmd, img, &buf);
             Ok(())
         })
         .unwrap();

@@ -10,8 +10,8 @@
 mod common;
 
 use common::*;
-use deeplight::app::headless::{new_renderer, render_with, HeadlessFrame, HeadlessOptions};
 use deeplight::gpu::{live_gpu_bytes, Context};
+use deeplight::headless::{new_renderer, render_with, HeadlessFrame, HeadlessOptions};
 use deeplight::net::{Effect, Variant};
 use deeplight::render::learned::LearnedSettings;
 use deeplight::render::screen_space::SsQuality;
@@ -478,7 +478,7 @@ fn a_static_scene_reuses_its_latents_until_something_changes() {
         gpu_ms(&f1),
         gpu_ms(&f2)
     );
-    let rec = deeplight::app::timings::FrameRecord::new(
+    let rec = deeplight::headless::timings::FrameRecord::new(
         2,
         false,
         "dev",

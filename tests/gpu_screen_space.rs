@@ -12,8 +12,8 @@ mod common;
 
 use ash::vk;
 use common::*;
-use deeplight::app::headless::copy_to_buffer;
 use deeplight::gpu::{one_shot, Buffer, Context, GpuTimer, Image};
+use deeplight::headless::copy_to_buffer;
 use deeplight::net::Effect;
 use deeplight::reference::sss::fresnel_dielectric;
 use deeplight::render::composite::CompositePass;

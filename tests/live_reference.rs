@@ -6,8 +6,8 @@
 mod common;
 
 use common::*;
-use deeplight::app::live_reference::{LiveReference, ReferenceFrame, ReferenceView};
 use deeplight::reference::{render_image, Effect, RenderSettings, SamplerKind, TraceScene};
+use deeplight::viewer::live_reference::{LiveReference, ReferenceFrame, ReferenceView};
 
 const W: u32 = 40;
 const H: u32 = 30;

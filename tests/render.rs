@@ -5,7 +5,7 @@
 mod common;
 
 use common::*;
-use deeplight::app::headless::{render_frame, HeadlessFrame, HeadlessOptions};
+use deeplight::headless::{render_frame, HeadlessFrame, HeadlessOptions};
 use deeplight::render::{RenderSettings, ViewMode};
 use deeplight::scene::{Light, Scene};
 use glam::Vec3;

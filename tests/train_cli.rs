@@ -6,7 +6,7 @@ mod common;
 
 use common::cli::{assert_clean_failure, assert_ok, deeplight, stderr};
 use common::TempDir;
-use deeplight::app::learn::reached_plateau;
+use deeplight::cli::train::reached_plateau;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};

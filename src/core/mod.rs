@@ -8,4 +8,6 @@ pub mod net_config;
 pub mod weights_file;
 
 pub use effect::{Effect, Variant};
-pub use net_config::{gather_window, kernel_width, NetConfig, OutputActivation, SPLAT_FALLBACK_WEIGHT};
+pub use net_config::{
+    gather_window, kernel_width, NetConfig, OutputActivation, SPLAT_FALLBACK_WEIGHT,
+};

@@ -22,7 +22,6 @@ impl OutputActivation {
             OutputActivation::Softplus => "softplus",
         }
     }
-
 }
 
 impl NetConfig {
@@ -98,7 +97,6 @@ impl NetConfig {
         }
     }
 }
-
 
 /// The kernel width of a convolution of radius `r` with relative bandwidth
 /// `h` over a level of Poisson radius `level_radius`: h r, but never below

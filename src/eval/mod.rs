@@ -14,6 +14,8 @@ pub mod flip;
 pub mod grid;
 pub mod metrics;
 pub mod report;
+pub mod run;
+pub mod split_mse;
 pub mod tonemap;
 
 pub use flip::{flip, flip_map, FLIP_DEFAULT_PPD};

@@ -9,6 +9,7 @@ mod context;
 mod debug;
 mod memory;
 mod pipeline;
+pub mod swapchain;
 mod timing;
 
 pub use budget::{format_bytes, parse_size, MemoryBudget, LIMIT_VAR as MEMORY_LIMIT_VAR};

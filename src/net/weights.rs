@@ -5,9 +5,9 @@
 //! reads the same file.
 
 use super::model::{Effect, Network, Variant};
+use super::params::Params;
 use crate::core::weights_file::{self, config_metadata};
 pub use crate::core::weights_file::{ARCHITECTURE_VERSION, FORMAT};
-use super::params::Params;
 use crate::util::tensorfile::{read_tensors, write_tensors, NamedTensor, TensorMap};
 use anyhow::{anyhow, bail, Context as _};
 use candle_core::{DType, Device, Tensor};
@@ -111,7 +111,11 @@ impl weights_file::WeightsSource for LoadedWeights {
             .collect::<anyhow::Result<TensorMap>>()
             .expect("an f32 copy of a CPU tensor");
         Cow::Owned(weights_file::WeightsFile {
-            source: format!("{} {} network", self.net.config.effect.name(), self.net.config.variant.name()),
+            source: format!(
+                "{} {} network",
+                self.net.config.effect.name(),
+                self.net.config.variant.name()
+            ),
             config: self.net.config.clone(),
             metadata: self.metadata.clone(),
             tensors,

@@ -9,8 +9,8 @@ use super::point_cloud::PointCloudPass;
 use super::point_hierarchy::PointHierarchyPass;
 use super::point_light::PointLightPass;
 use super::screen_space::{ScreenSpacePass, SsQuality};
-use crate::gpu::{Image, PassTime};
 use crate::core::{Effect, Variant};
+use crate::gpu::{Image, PassTime};
 
 /// The method shown right of the divider.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -18,8 +18,8 @@ use super::shadow_map::ShadowMapPass;
 use super::uniforms::{
     FrameUniforms, ViewMode, EFFECT_AO, EFFECT_GI, EFFECT_OFF, EFFECT_SSS, MAX_LIGHTS,
 };
-use crate::gpu::{Buffer, Context, GpuError, GpuResult, GpuTimer, PassTime};
 use crate::core::Effect;
+use crate::gpu::{Buffer, Context, GpuError, GpuResult, GpuTimer, PassTime};
 use crate::scene::{Camera, Scene};
 use ash::vk;
 use glam::{UVec4, Vec4};

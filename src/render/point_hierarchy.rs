@@ -11,11 +11,11 @@ use super::point_layouts::CloudPoint;
 use super::point_levels::{
     bucket_count, grid_cell_sizes, GridParams, PointLevels, SetCounts, POINT_GROUP, POINT_SETS,
 };
+use crate::core::NetConfig;
 use crate::gpu::{
     memory_barrier, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuError,
     GpuResult,
 };
-use crate::core::NetConfig;
 use crate::shaders;
 use ash::vk;
 use bytemuck::{Pod, Zeroable};

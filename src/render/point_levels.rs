@@ -10,8 +10,8 @@
 //! samples): memory scales with the points, never with the scene's volume.
 
 use super::point_layouts::CloudPoint;
-use crate::gpu::{Buffer, Context, GpuResult};
 use crate::core::NetConfig;
+use crate::gpu::{Buffer, Context, GpuResult};
 use ash::vk;
 use bytemuck::{Pod, Zeroable};
 use glam::{IVec3, Vec3};

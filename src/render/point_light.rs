@@ -7,10 +7,10 @@
 use super::point_levels::PointLevels;
 use super::shadow_map::ShadowMapPass;
 use super::uniforms::{EFFECT_AO, EFFECT_GI, EFFECT_SSS};
+use crate::core::Effect;
 use crate::gpu::{
     memory_barrier, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuResult,
 };
-use crate::core::Effect;
 use crate::scene::Medium;
 use crate::shaders;
 use ash::vk;

@@ -1,5 +1,6 @@
 //! Small helpers shared across the crate.
 
+pub mod cancel;
 pub mod plot;
 pub mod rng;
 pub mod tensorfile;

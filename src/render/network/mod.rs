@@ -24,12 +24,12 @@ use self::layers::{ConvSpec, DenseSpec, Features, Step, LEVEL_STRIDES};
 use self::pipeline::NetPipeline;
 use self::weights::GpuWeights;
 use super::point_levels::{GridParams, PointLevels, POINT_SETS};
+use crate::core::weights_file::WeightsSource;
+use crate::core::{kernel_width, Effect, NetConfig, Variant};
 use crate::gpu::{
     compute_bindings, memory_barrier, Buffer, Context, DescriptorSets, DescriptorWriter, GpuError,
     GpuResult, GpuTimer,
 };
-use crate::core::weights_file::WeightsSource;
-use crate::core::{kernel_width, Effect, NetConfig, Variant};
 use crate::shaders;
 use ash::vk;
 use bytemuck::{Pod, Zeroable};

@@ -11,8 +11,8 @@
 //! to that: layers of the same shape then have the same specialisation
 //! constants in every network (GI and SSS share their compiled encoder).
 
-use crate::gpu::{one_shot, Buffer, Context, GpuError, GpuResult};
 use crate::core::weights_file::WeightsFile;
+use crate::gpu::{one_shot, Buffer, Context, GpuError, GpuResult};
 use ash::vk;
 use gpu_allocator::MemoryLocation;
 use std::cell::RefCell;

@@ -22,11 +22,11 @@ pub use ssss::{SssProfile, SsssParams, GAUSSIANS};
 use super::composite::EFFECT_FORMAT;
 use super::gbuffer::GBuffer;
 use super::shadow_map::ShadowMapPass;
+use crate::core::Effect;
 use crate::gpu::{
     memory_barrier, transition, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter,
     GpuResult, Image, ImageDesc, Transition,
 };
-use crate::core::Effect;
 use crate::scene::Medium;
 use ash::vk;
 use gpu_allocator::MemoryLocation;

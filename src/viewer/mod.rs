@@ -3,12 +3,16 @@
 //! exposure, per-pass GPU times). `--exit-after-frames N --screenshot F`
 //! renders N frames, saves the last one (egui panel included) and exits.
 
-use super::error_map::ErrorMapJob;
-use super::headless::{copy_to_buffer, write_rgb_exr, write_rgba8_png};
-use super::live_reference::{LiveReference, ReferenceView};
-use super::shader_warmup::ShaderWarmup;
-use super::swapchain::{color_range, Swapchain};
+pub mod error_map;
+pub mod live_reference;
+pub mod shader_warmup;
+
+use self::error_map::ErrorMapJob;
+use self::live_reference::{LiveReference, ReferenceView};
+use self::shader_warmup::ShaderWarmup;
+use crate::gpu::swapchain::{color_range, Swapchain};
 use crate::gpu::{transition, Buffer, Context, GpuResult, PassTime, Transition, VkContext};
+use crate::headless::{copy_to_buffer, write_rgb_exr, write_rgba8_png};
 use crate::render::compare::{is_compare_pass, CompareMethod};
 use crate::render::{RenderSettings, Renderer, ViewMode};
 use crate::scene::{Camera, Scene};
@@ -129,7 +133,7 @@ pub fn run(options: ViewerOptions) -> anyhow::Result<()> {
     }
     drop(app.state.take());
     if let Some(path) = &app.options.capture {
-        super::timings::write(path, &records)
+        crate::headless::timings::write(path, &records)
             .with_context(|| format!("writing the capture {}", path.display()))?;
         eprintln!("captured {} frames to {}", records.len(), path.display());
     }
@@ -217,7 +221,7 @@ struct ViewerState {
     learned_error: Option<String>,
     /// Why the renderer stayed smaller than the window (memory budget).
     size_error: Option<String>,
-    records: Vec<super::timings::FrameRecord>,
+    records: Vec<crate::headless::timings::FrameRecord>,
     /// Where the scene is drawn in the window: x offset and extent (right
     /// of the docked panel, or the whole window under a floating one).
     viewport: (u32, vk::Extent2D),
@@ -608,16 +612,17 @@ impl ViewerState {
             }
             if options.capture.is_some() {
                 let extent = self.renderer.extent();
-                self.records.push(super::timings::FrameRecord::new(
-                    frame_index - 1,
-                    frame_index - 1 < CAPTURE_WARMUP,
-                    &self.ctx.device_name,
-                    (extent.width, extent.height),
-                    &self.last_settings,
-                    self.level_counts.map(|c| c.0),
-                    dt as f64 * 1000.0,
-                    &self.pass_times,
-                ));
+                self.records
+                    .push(crate::headless::timings::FrameRecord::new(
+                        frame_index - 1,
+                        frame_index - 1 < CAPTURE_WARMUP,
+                        &self.ctx.device_name,
+                        (extent.width, extent.height),
+                        &self.last_settings,
+                        self.level_counts.map(|c| c.0),
+                        dt as f64 * 1000.0,
+                        &self.pass_times,
+                    ));
             }
         }
         for id in std::mem::take(&mut self.pending_free) {

@@ -7,8 +7,8 @@
 //! scene meanwhile and switches the effect on when the worker is done; its
 //! own pipeline creation then hits the caches.
 
-use super::headless::{render_with, HeadlessOptions};
 use crate::gpu::Context;
+use crate::headless::{render_with, HeadlessOptions};
 use crate::render::compare::CompareMethod;
 use crate::render::{RenderSettings, Renderer};
 use crate::scene::Scene;

@@ -250,7 +250,7 @@ fn run(shared: &Shared, scene: &Scene, output: Option<&Path>) {
         let rgba: Vec<f32> = mean.iter().flat_map(|p| [p.x, p.y, p.z, 1.0]).collect();
         if let Some(dir) = output.filter(|_| spp == 0 || spp.is_power_of_two()) {
             let path = dir.join(format!("reference-{spp:04}spp.exr"));
-            if let Err(e) = super::headless::write_rgb_exr(&path, view.width, view.height, &rgba) {
+            if let Err(e) = crate::headless::write_rgb_exr(&path, view.width, view.height, &rgba) {
                 fail(shared, format!("live reference: {e:#}"));
                 return;
             }

@@ -5,8 +5,7 @@
 //! temporal stability — written as a report (src/eval/report.rs).
 //! References are cached on disk, keyed by everything they depend on.
 
-use super::headless::{new_renderer, render_with, HeadlessFrame, HeadlessOptions};
-use super::learn::{cancel_flag, dataset_effect, split_mse};
+use super::split_mse::{dataset_effect, split_mse};
 use crate::eval::grid::Tile;
 use crate::eval::report::{
     AccuracyRow, CurvePoint, FloorRow, LevelRow, Report, ReportMeta, TemporalRow, TimingRow,
@@ -14,12 +13,14 @@ use crate::eval::report::{
 use crate::eval::tonemap::ToneMap;
 use crate::eval::{dssim, flip, mse, mse_tonemapped, temporal_metrics, ImageRgb, Mask};
 use crate::gpu::{live_gpu_bytes, Context, PassTime};
+use crate::headless::{new_renderer, render_with, HeadlessFrame, HeadlessOptions};
 use crate::net::{Effect, Variant};
 use crate::reference::{self, SamplerKind, TraceScene};
 use crate::render::learned::{weights_path, LearnedSettings};
 use crate::render::screen_space::{ScreenSpacePass, SsQuality};
 use crate::render::RenderSettings;
 use crate::scene::Scene;
+use crate::util::cancel::cancel_flag;
 use anyhow::{bail, ensure, Context as _, Result};
 use clap::{Args, ValueEnum};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};

@@ -3,8 +3,8 @@
 //! (geometry, forward, backward, update). Same options as `train`, so
 //! two binaries can be compared side by side on the same data.
 
-use super::learn::{effect_of, load_split};
 use crate::bake::baker::Manifest;
+use crate::bake::dataset::{effect_of, load_split};
 use crate::net::{Effect, NetConfig, StepTimes, TrainOptions, Trainer, Variant};
 use anyhow::bail;
 use candle_core::DType;

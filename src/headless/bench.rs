@@ -2,8 +2,8 @@
 //! renderer and reports the GPU time of each pass (median, min, max after a
 //! warm-up) and the wall-clock time per frame.
 
-use super::headless::{new_renderer, render_with, HeadlessOptions};
 use super::timings::FrameRecord;
+use super::{new_renderer, render_with, HeadlessOptions};
 use crate::gpu::Context;
 use crate::render::RenderSettings;
 use crate::scene::Scene;

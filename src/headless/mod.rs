@@ -1,6 +1,10 @@
 //! Headless rendering: one frame into offscreen images, read back to the
 //! host, written as PNG (display) and EXR (linear radiance). No window
-//! system is needed.
+//! system is needed. Also the frame benchmark and the timing records that
+//! the viewer's capture shares.
+
+pub mod bench;
+pub mod timings;
 
 use crate::gpu::{one_shot, Buffer, Context, GpuResult, Image, PassTime};
 use crate::render::{RenderSettings, Renderer};

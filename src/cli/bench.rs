@@ -1,0 +1,146 @@
+//! `deeplight bench frame|trace|train|ground-reach`: the measurements.
+
+use super::args::{EffectArg, FrameArg, LookArgs, SceneArg};
+use crate::gpu::Context;
+use crate::headless::timings;
+use crate::util::parse_size;
+use anyhow::{bail, Context as _};
+use clap::{Args, Subcommand};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// GPU time per pass over many frames of the animation (median/min/max).
+    Frame(BenchFrameArgs),
+    /// CPU path tracer: incoherent AO and GI rays per second, variance per spp.
+    Trace(BenchTraceArgs),
+    /// Training steps per second on a baked dataset, and where a step's time goes.
+    Train(super::bench_train::BenchTrainArgs),
+    /// GI on the object and next to it against the ground's size (path tracer).
+    GroundReach(BenchReachArgs),
+}
+
+#[derive(Args)]
+pub struct BenchReachArgs {
+    #[command(flatten)]
+    pub scene: SceneArg,
+    /// Ground square sides to compare (comma-separated).
+    #[arg(long, default_value = "1,1.5,2,3,4,6,8,16", value_delimiter = ',')]
+    pub sizes: Vec<f32>,
+    /// Points on the object (and half as many on the ground next to it).
+    #[arg(long, default_value_t = 2000)]
+    pub points: usize,
+    /// GI paths per point.
+    #[arg(long, default_value_t = 256)]
+    pub spp: u32,
+}
+
+#[derive(Args)]
+pub struct BenchTraceArgs {
+    #[command(flatten)]
+    pub scene: SceneArg,
+    #[command(flatten)]
+    pub frame: FrameArg,
+    /// Query points per scene.
+    #[arg(long, default_value_t = 8192)]
+    pub points: usize,
+    /// AO rays per point.
+    #[arg(long, default_value_t = 256)]
+    pub ao_spp: u32,
+    /// GI paths per point.
+    #[arg(long, default_value_t = 64)]
+    pub gi_spp: u32,
+    /// Points of the variance table (0: skip it).
+    #[arg(long, default_value_t = 32)]
+    pub variance_points: usize,
+    /// Seeds per point of the variance table.
+    #[arg(long, default_value_t = 64)]
+    pub variance_reps: u32,
+}
+
+#[derive(Args)]
+pub struct BenchFrameArgs {
+    #[command(flatten)]
+    pub scene: SceneArg,
+    #[arg(long, default_value = "1024x1024", value_parser = parse_size)]
+    pub size: (u32, u32),
+    /// Frames measured (after the warm-up).
+    #[arg(long, default_value_t = 30)]
+    pub frames: usize,
+    /// Frames rendered first and not measured.
+    #[arg(long, default_value_t = 5)]
+    pub warmup: usize,
+    /// Also write every frame's record (CSV or JSON by extension).
+    #[arg(long)]
+    pub timings: Option<PathBuf>,
+    #[command(flatten)]
+    pub look: LookArgs,
+}
+
+pub fn bench_frame(args: BenchFrameArgs) -> anyhow::Result<()> {
+    let scene = args.scene.load()?;
+    let ctx = Arc::new(Context::headless().context("initialising Vulkan")?);
+    let result = crate::headless::bench::bench_frames(
+        &ctx,
+        &scene,
+        args.size.0,
+        args.size.1,
+        args.look.settings(EffectArg::Off)?,
+        args.look.weights.as_deref(),
+        args.warmup,
+        args.frames,
+    )?;
+    print!("{result}");
+    if let Some(path) = &args.timings {
+        timings::write(path, &result.records)?;
+    }
+    Ok(())
+}
+
+pub fn bench_ground_reach(a: BenchReachArgs) -> anyhow::Result<()> {
+    if a.points == 0 || a.spp == 0 {
+        bail!("--points and --spp must be at least 1");
+    }
+    let scene = a.scene.load()?;
+    let rows = crate::bake::reach::ground_reach(&scene, &a.sizes, a.points, a.spp, 1)?;
+    let last = rows
+        .last()
+        .copied()
+        .context("--sizes: give at least one size")?;
+    println!("ground side | E_indirect on the object | vs the largest | on the ground next to it | vs the largest");
+    for r in &rows {
+        println!(
+            "{:>11} | {:>24.4} | {:>13.1}% | {:>24.4} | {:>13.1}%",
+            r.size,
+            r.object,
+            100.0 * r.object / last.object.max(1e-12),
+            r.ground_near,
+            100.0 * r.ground_near / last.ground_near.max(1e-12)
+        );
+    }
+    Ok(())
+}
+
+pub fn bench_trace(args: BenchTraceArgs) -> anyhow::Result<()> {
+    use crate::reference::bench::{bench_trace, TraceBenchOptions};
+    if args.ao_spp == 0 || args.gi_spp == 0 {
+        bail!("--ao-spp and --gi-spp must be at least 1");
+    }
+    if args.points == 0 {
+        bail!("--points must be at least 1");
+    }
+    let scene = args.scene.load()?;
+    let t = args.frame.time(&scene)?;
+    let opts = TraceBenchOptions {
+        points: args.points,
+        ao_spp: args.ao_spp,
+        gi_spp: args.gi_spp,
+        variance_points: args.variance_points,
+        variance_reps: args.variance_reps.max(2),
+        seed: 1,
+    };
+    let result = bench_trace(&scene, t, &opts)?;
+    print!("{result}");
+    Ok(())
+}
