@@ -1,0 +1,69 @@
+//! Unit tests of the evaluation run's helpers.
+
+use super::*;
+
+#[test]
+fn method_time_leaves_out_direct_light_and_raster_passes() {
+    let p = |name, ms| PassTime { name, ms };
+    let passes = [
+        p("shadow maps", 5.0),
+        p("point hierarchy", 2.0),
+        p(crate::render::point_light::PointLightPass::NAME, 1.0),
+        p("f3D", 10.0),
+        p("f2D", 3.0),
+        p("SSAO", 7.0),
+        p("composite", 4.0),
+    ];
+    assert_eq!(method_gpu_ms(&passes, EvalMethod::Ours), 15.0);
+    assert_eq!(method_gpu_ms(&passes, EvalMethod::Ss), 7.0);
+}
+
+#[test]
+fn cache_keys_change_with_every_input() {
+    let scene = Scene::load(&Scene::default_path()).unwrap();
+    let k = |e, t, s, spp| ReferenceCache::key(&scene, e, t, s, spp, 0);
+    let base = k(EvalEffect::Ao, 0.0, (32, 32), 16);
+    assert_eq!(base, k(EvalEffect::Ao, 0.0, (32, 32), 16));
+    for other in [
+        k(EvalEffect::Gi, 0.0, (32, 32), 16),
+        k(EvalEffect::Ao, 0.5, (32, 32), 16),
+        k(EvalEffect::Ao, 0.0, (32, 16), 16),
+        k(EvalEffect::Ao, 0.0, (32, 32), 17),
+        ReferenceCache::key(&scene, EvalEffect::Ao, 0.0, (32, 32), 16, 1),
+    ] {
+        assert_ne!(base, other);
+    }
+    let mut moved = scene.clone();
+    moved.camera.position.x += 0.01;
+    assert_ne!(
+        base,
+        ReferenceCache::key(&moved, EvalEffect::Ao, 0.0, (32, 32), 16, 0)
+    );
+}
+
+#[test]
+fn grids_shrink_by_box_filtering() {
+    let img = ImageRgb::new(4, 2, (0..24).map(|v| v as f32).collect()).unwrap();
+    let s = shrink(&img, 2);
+    assert_eq!((s.width, s.height), (2, 1));
+    // Block of pixels 0, 1, 4, 5 (channel 0: 0, 3, 12, 15).
+    assert_eq!(s.pixel(0, 0)[0], 7.5);
+    assert_eq!(shrink(&img, 1), img);
+    let m = Mask::new(
+        4,
+        2,
+        vec![true, true, false, false, true, false, false, false],
+    )
+    .unwrap();
+    let sm = shrink_mask(&m, 2).unwrap();
+    assert_eq!(sm.bits, vec![true, false]);
+}
+
+#[test]
+fn markdown_links_point_into_the_report_folder() {
+    assert_eq!(
+        link_prefix(Path::new("docs/results.md"), Path::new("docs/results")),
+        "results/"
+    );
+    assert_eq!(link_prefix(Path::new("r/report2.md"), Path::new("r")), "");
+}
