@@ -1,0 +1,373 @@
+//! Building the network's layers for `NetworkPass::create`: one MC
+//! convolution or Dense layer of f3D, the per-L0-point head and the
+//! per-pixel pass, each with its weights' offsets (specialisation
+//! constants), descriptor set and pipeline.
+
+use super::*;
+
+/// What the layer builders share while `NetworkPass::create` runs.
+#[derive(Clone, Copy)]
+pub(super) struct Builder<'a> {
+    pub ctx: &'a Arc<Context>,
+    pub w: &'a GpuWeights,
+    pub levels: &'a PointLevels,
+    pub x0: &'a Buffer,
+    pub light_scale: &'a Buffer,
+    pub features: &'a [Buffer],
+    pub latent: &'a Buffer,
+    pub predictions: Option<&'a Buffer>,
+    pub densities: &'a Buffer,
+    pub config: &'a NetConfig,
+    pub tag: &'a str,
+    pub colours: u32,
+    pub fin: u32,
+    pub fq: u32,
+    pub nc: u32,
+    pub b: usize,
+}
+
+impl<'a> Builder<'a> {
+    fn buffer_of(&self, f: Features) -> &'a Buffer {
+        match f {
+            Features::X0 => self.x0,
+            Features::Level(l) => &self.features[l],
+            Features::Latent => self.latent,
+        }
+    }
+
+    fn stride_of(&self, f: Features) -> u32 {
+        match f {
+            Features::X0 => self.fin,
+            Features::Level(l) => LEVEL_STRIDES[l],
+            Features::Latent => self.nc,
+        }
+    }
+
+    /// One MC convolution + LeakyReLU of f3D.
+    pub(super) fn conv_layer(
+        &self,
+        conv_pool: &DescriptorSets,
+        spec: ConvSpec,
+    ) -> GpuResult<Layer> {
+        let Builder {
+            ctx,
+            w,
+            levels,
+            densities,
+            tag,
+            colours,
+            b,
+            ..
+        } = *self;
+        let (buffer_of, stride_of) = (|f| self.buffer_of(f), |f| self.stride_of(f));
+        let k = if spec.full {
+            spec.c_in * spec.c_out
+        } else {
+            spec.c_in
+        } as usize;
+        if spec.full && spec.c_out as usize % b != 0 {
+            return Err(GpuError::Other(format!(
+                "network {tag}: kernel-MLP block size {b} does not divide the {} outputs of {}",
+                spec.c_out, spec.name
+            )));
+        }
+        let [bb, nb, mut offsets @ ..] = conv_weights(w, spec.name, k, spec.c_out as usize, b)?;
+        let base = rebase(&mut offsets);
+        let [w1, b1, w2, b2, w3, b3, bias] = offsets;
+        let out_buf = Features::Level(spec.out_level);
+        // Blocks per dispatch (one neighbour search for all of
+        // them). Full mode with B = C_OUT keeps one register
+        // block whatever the group; depthwise groups would
+        // multiply the registers (and llvmpipe's compile time).
+        let group = if spec.full && spec.c_out as usize == b {
+            nb.min(FULL_GROUP)
+        } else {
+            1
+        };
+        let constants = [
+            bb,
+            nb,
+            spec.full as u32,
+            spec.c_in,
+            spec.c_out,
+            colours,
+            stride_of(spec.input),
+            spec.in_col,
+            stride_of(out_buf),
+            spec.out_col,
+            w1,
+            b1,
+            w2,
+            b2,
+            w3,
+            b3,
+            bias,
+            group,
+        ];
+        let set = conv_pool.allocate()?;
+        let input = &levels.sets[set_of(spec.in_level)];
+        DescriptorWriter::default()
+            .buffer(0, STORAGE, &levels.counts)
+            .buffer(1, STORAGE, &input.points)
+            .buffer(2, STORAGE, &input.grid_starts)
+            .buffer(3, STORAGE, &input.grid_entries)
+            .buffer(4, STORAGE, &levels.sets[set_of(spec.out_level)].points)
+            .buffer(6, STORAGE, densities)
+            .buffer(7, STORAGE, buffer_of(spec.input))
+            .buffer(8, STORAGE, buffer_of(out_buf))
+            .buffer(
+                9,
+                STORAGE,
+                &levels.sets[set_of(spec.out_level)].grid_entries,
+            )
+            .write(ctx, set);
+        bind_weights(ctx, w, set, 5, base);
+        let pipeline = NetPipeline::new(
+            ctx,
+            &format!("network {}", spec.name),
+            shaders::NET_CONV_COMP,
+            conv_pool.layout,
+            std::mem::size_of::<ConvConstants>() as u32,
+            &constants,
+        )?;
+        Ok(Layer::Conv {
+            spec,
+            blocks: nb,
+            group,
+            pipeline,
+            set,
+        })
+    }
+
+    /// One 1x1 Dense (batch norm folded) + LeakyReLU of f3D.
+    pub(super) fn dense_layer(
+        &self,
+        dense_pool: &DescriptorSets,
+        spec: DenseSpec,
+    ) -> GpuResult<Layer> {
+        let Builder {
+            ctx,
+            w,
+            levels,
+            colours,
+            ..
+        } = *self;
+        let (buffer_of, stride_of) = (|f| self.buffer_of(f), |f| self.stride_of(f));
+        let (d_in, d_out) = (spec.d_in as usize, spec.d_out as usize);
+        let mut offsets = [
+            w.tensor(&format!("{}.w", spec.name), &[d_in, d_out])?,
+            w.tensor(&format!("{}.b", spec.name), &[d_out])?,
+        ];
+        let base = rebase(&mut offsets);
+        let [dw, db] = offsets;
+        let level = Features::Level(spec.level);
+        let constants = [
+            colours,
+            spec.d_in,
+            spec.d_out,
+            stride_of(level),
+            spec.in_col,
+            stride_of(spec.out),
+            spec.out_col,
+            dw,
+            db,
+        ];
+        let set = dense_pool.allocate()?;
+        DescriptorWriter::default()
+            .buffer(0, STORAGE, &levels.counts)
+            .buffer(2, STORAGE, buffer_of(level))
+            .buffer(3, STORAGE, buffer_of(spec.out))
+            .write(ctx, set);
+        bind_weights(ctx, w, set, 1, base);
+        let pipeline = NetPipeline::new(
+            ctx,
+            &format!("network {}", spec.name),
+            shaders::NET_DENSE_COMP,
+            dense_pool.layout,
+            std::mem::size_of::<PointConstants>() as u32,
+            &constants,
+        )?;
+        Ok(Layer::Dense {
+            spec,
+            pipeline,
+            set,
+        })
+    }
+
+    /// The per-L0-point head of the ablations (2D-only `lift`, 3D-only
+    /// `point_head`); none for ours.
+    pub(super) fn point_head(&self, point_pool: &DescriptorSets) -> GpuResult<Option<PointLayer>> {
+        let Builder {
+            ctx,
+            w,
+            levels,
+            x0,
+            latent,
+            predictions,
+            config,
+            tag,
+            colours,
+            fin,
+            nc,
+            ..
+        } = *self;
+        let variant = config.variant;
+        Ok(match variant {
+            Variant::Ours => None,
+            Variant::TwoDOnly | Variant::ThreeDOnly => {
+                let three = variant == Variant::ThreeDOnly;
+                let (na, d_name, out_buf, out_stride) = if three {
+                    (nc, "point_head.d", predictions.as_ref().unwrap(), 1)
+                } else {
+                    (0, "lift", &latent, nc)
+                };
+                let d_out = if three { 8 } else { nc };
+                let d_out = w
+                    .shape(&format!("{d_name}.b"))
+                    .map(|s| s[0] as u32)
+                    .unwrap_or(d_out);
+                let dw = w.tensor(
+                    &format!("{d_name}.w"),
+                    &[(na + fin) as usize, d_out as usize],
+                )?;
+                let db = w.tensor(&format!("{d_name}.b"), &[d_out as usize])?;
+                let (lw, lb) = if three {
+                    (
+                        w.tensor("point_head.out.w", &[d_out as usize, 1])?,
+                        w.tensor("point_head.out.b", &[1])?,
+                    )
+                } else {
+                    (dw, dw)
+                };
+                let mut offsets = [dw, db, lw, lb];
+                let base = rebase(&mut offsets);
+                let [dw, db, lw, lb] = offsets;
+                if !three && d_out != nc {
+                    return Err(GpuError::Other(format!(
+                        "network {tag}: lift has {d_out} outputs, latent is {nc}"
+                    )));
+                }
+                let set = point_pool.allocate()?;
+                DescriptorWriter::default()
+                    .buffer(0, STORAGE, &levels.counts)
+                    .buffer(1, STORAGE, latent)
+                    .buffer(2, STORAGE, x0)
+                    .buffer(4, STORAGE, out_buf)
+                    .write(ctx, set);
+                bind_weights(ctx, w, set, 3, base);
+                let pipeline = NetPipeline::new(
+                    ctx,
+                    &format!("network {d_name}"),
+                    shaders::NET_POINT_COMP,
+                    point_pool.layout,
+                    std::mem::size_of::<PointConstants>() as u32,
+                    &[
+                        colours,
+                        na,
+                        fin,
+                        d_out,
+                        three as u32,
+                        out_stride,
+                        dw,
+                        db,
+                        lw,
+                        lb,
+                        config.output_activation() as u32,
+                    ],
+                )?;
+                Some(PointLayer { pipeline, set })
+            }
+        })
+    }
+
+    /// The per-pixel pass: f2D's gather, or the 3D-only splat.
+    pub(super) fn pixel_pass(&self) -> GpuResult<(DescriptorSets, NetPipeline, vk::DescriptorSet)> {
+        let Builder {
+            ctx,
+            w,
+            levels,
+            light_scale,
+            latent,
+            predictions,
+            densities,
+            config,
+            colours,
+            fq,
+            nc,
+            b,
+            ..
+        } = *self;
+        let (effect, variant) = (config.effect, config.variant);
+        let l0 = &levels.sets[set_of(0)];
+        Ok(if variant == Variant::ThreeDOnly {
+            let pool = DescriptorSets::new(ctx, "network f2D splat", &compute_bindings(5, 3), 1)?;
+            let set = pool.allocate()?;
+            DescriptorWriter::default()
+                .buffer(0, STORAGE, &l0.points)
+                .buffer(1, STORAGE, &l0.grid_starts)
+                .buffer(2, STORAGE, &l0.grid_entries)
+                .buffer(3, STORAGE, predictions.as_ref().unwrap())
+                .buffer(4, STORAGE, light_scale)
+                .write(ctx, set);
+            let pipeline = NetPipeline::new(
+                ctx,
+                "network f2D splat",
+                shaders::NET_SPLAT_COMP,
+                pool.layout,
+                std::mem::size_of::<SplatConstants>() as u32,
+                // Spec constants are raw 32-bit words: the float's bits.
+                &[
+                    colours,
+                    effect.empty_splat_value().to_bits(),
+                    (effect == Effect::Sss) as u32,
+                    crate::core::SPLAT_FALLBACK_WEIGHT.to_bits(),
+                ],
+            )?;
+            (pool, pipeline, set)
+        } else {
+            let pool = DescriptorSets::new(ctx, "network f2D gather", &compute_bindings(7, 3), 1)?;
+            let set = pool.allocate()?;
+            DescriptorWriter::default()
+                .buffer(0, STORAGE, &l0.points)
+                .buffer(1, STORAGE, &l0.grid_starts)
+                .buffer(2, STORAGE, &l0.grid_entries)
+                .buffer(4, STORAGE, densities)
+                .buffer(5, STORAGE, latent)
+                .buffer(6, STORAGE, light_scale)
+                .write(ctx, set);
+            let [bb, nb, w1, b1, w2, b2, w3, b3, bias] =
+                conv_weights(w, "f2d.gather", nc as usize, nc as usize, b)?;
+            let hid = w.shape("f2d.d.b").map(|s| s[0]).unwrap_or(8);
+            let mut offsets = [
+                w1,
+                b1,
+                w2,
+                b2,
+                w3,
+                b3,
+                bias,
+                w.tensor("f2d.bn.gamma", &[nc as usize])?,
+                w.tensor("f2d.bn.beta", &[nc as usize])?,
+                w.tensor("f2d.d.w", &[(nc + fq) as usize, hid])?,
+                w.tensor("f2d.d.b", &[hid])?,
+                w.tensor("f2d.out.w", &[hid, 1])?,
+                w.tensor("f2d.out.b", &[1])?,
+            ];
+            let base = rebase(&mut offsets);
+            bind_weights(ctx, w, set, 3, base);
+            let mut constants = vec![bb, nb, nc, colours, fq, hid as u32];
+            constants.extend_from_slice(&offsets);
+            constants.push(config.gather_window as u32);
+            constants.push(config.output_activation() as u32);
+            let pipeline = NetPipeline::new(
+                ctx,
+                "network f2D gather",
+                shaders::NET_GATHER_COMP,
+                pool.layout,
+                std::mem::size_of::<GatherConstants>() as u32,
+                &constants,
+            )?;
+            (pool, pipeline, set)
+        })
+    }
+}
