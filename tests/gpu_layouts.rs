@@ -148,3 +148,138 @@ fn shared_constants_agree() {
     assert_eq!(get("EFFECT_GI"), EFFECT_GI);
     assert_eq!(get("EFFECT_SSS"), EFFECT_SSS);
 }
+
+/// (member, byte offset, byte size), in order.
+type Members = Vec<(String, usize, usize)>;
+
+/// A shader's source with its `#include "x.glsl"` lines (from common/)
+/// replaced by the included text, as glslang sees it.
+fn shader_source(file: &str) -> String {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/shaders-glsl/");
+    let src = std::fs::read_to_string(format!("{dir}{file}")).unwrap();
+    src.lines()
+        .map(|l| match l.trim().strip_prefix("#include \"") {
+            Some(inc) => glsl(inc.trim_end_matches('"')),
+            None => l.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// (name, std430 offset, size) of the members of the shader's
+/// `layout(push_constant)` block, and its size; None without one. Member
+/// types: 4-byte scalars, 2- and 4-vectors, mat4, GridParams (points.glsl:
+/// four 4-byte scalars) and arrays of those.
+fn push_constant_members(src: &str) -> Option<(Members, usize)> {
+    // Comments may hold braces.
+    let src: String = src
+        .lines()
+        .map(|l| l.split("//").next().unwrap())
+        .collect::<Vec<_>>()
+        .join("\n");
+    let start = src.find("layout(push_constant)")?;
+    let body = &src[start..];
+    let body = &body[body.find('{').unwrap() + 1..body.find('}').unwrap()];
+    let defs = defines(&src);
+    let mut offset: usize = 0;
+    let mut out = Vec::new();
+    for decl in body.split(';').map(str::trim).filter(|d| !d.is_empty()) {
+        let (ty, rest) = decl.split_once(' ').expect("type and name");
+        let (size, align) = match ty {
+            "uint" | "int" | "float" => (4, 4),
+            "uvec2" | "ivec2" | "vec2" => (8, 8),
+            "uvec4" | "ivec4" | "vec4" => (16, 16),
+            "mat4" => (64, 16),
+            "GridParams" => (16, 4),
+            other => panic!("push-constant member type {other}: add it to this parser"),
+        };
+        let (member, count) = match rest.trim().split_once('[') {
+            Some((m, c)) => {
+                let c = c.trim_end_matches(']');
+                let n = defs.get(c).map_or(c, String::as_str).parse().unwrap();
+                (m.trim().to_string(), n)
+            }
+            None => (rest.trim().to_string(), 1),
+        };
+        offset = offset.div_ceil(align) * align;
+        out.push((member, offset, size * count));
+        offset += size * count;
+    }
+    Some((out, offset))
+}
+
+fn is_padding(name: &str) -> bool {
+    name.trim_start_matches('_').starts_with("pad")
+}
+
+/// Every push-constant block of every shader is filled by exactly one Rust
+/// struct the renderer lists, with the same members at the same offsets
+/// (padding aside) and at least the block's size, within the 128 bytes
+/// every device allows.
+#[test]
+fn every_push_constant_block_agrees_with_its_rust_struct() {
+    let blocks = deeplight::render::push_constant_blocks();
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/shaders-glsl/");
+    let mut shaders: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.ends_with(".comp") || n.ends_with(".vert") || n.ends_with(".frag"))
+        .collect();
+    shaders.sort();
+    let mut checked = 0;
+    for shader in &shaders {
+        let owners: Vec<_> = blocks
+            .iter()
+            .filter(|b| b.shaders.contains(&shader.as_str()))
+            .collect();
+        let Some((glsl_members, glsl_size)) = push_constant_members(&shader_source(shader)) else {
+            assert!(
+                owners.is_empty(),
+                "{shader} has no push constants, but {} is listed for it",
+                owners[0].rust
+            );
+            continue;
+        };
+        assert_eq!(owners.len(), 1, "{shader}: its push-constant block needs exactly one Rust struct in render::push_constant_blocks()");
+        let block = owners[0];
+        let named = |m: Vec<(String, usize, usize)>| -> Vec<(String, usize, usize)> {
+            m.into_iter().filter(|(n, _, _)| !is_padding(n)).collect()
+        };
+        let rust: Vec<(String, usize, usize)> = block
+            .members
+            .iter()
+            .map(|&(n, o, s)| (n.to_string(), o, s))
+            .collect();
+        assert_eq!(
+            named(glsl_members),
+            named(rust.clone()),
+            "{shader} vs {}",
+            block.rust
+        );
+        let rust_end = rust.last().map_or(0, |&(_, o, s)| o + s);
+        assert_eq!(
+            rust_end, block.size,
+            "{}: members do not cover the struct",
+            block.rust
+        );
+        assert!(
+            glsl_size <= block.size,
+            "{shader}: block of {glsl_size} bytes, {} pushes {}",
+            block.rust,
+            block.size
+        );
+        assert!(
+            block.size <= 128,
+            "{}: {} bytes of push constants",
+            block.rust,
+            block.size
+        );
+        checked += 1;
+    }
+    for b in &blocks {
+        for s in b.shaders {
+            assert!(shaders.iter().any(|x| x == s), "{}: no shader {s}", b.rust);
+        }
+    }
+    assert_eq!(checked, 29, "shaders with push constants");
+}

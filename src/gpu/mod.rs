@@ -7,6 +7,7 @@ mod budget;
 mod commands;
 mod context;
 mod debug;
+pub mod layout;
 mod memory;
 mod pipeline;
 pub mod swapchain;
@@ -16,6 +17,7 @@ pub use budget::{format_bytes, parse_size, MemoryBudget, LIMIT_VAR as MEMORY_LIM
 pub use commands::*;
 pub use context::*;
 pub use debug::{validation_error_count, validation_messages};
+pub use layout::{Layout, PushConstantBlock};
 pub use memory::*;
 pub use pipeline::*;
 pub use timing::*;

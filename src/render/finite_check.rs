@@ -283,3 +283,17 @@ impl FiniteCheckPass {
         }
     }
 }
+
+/// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
+pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
+    vec![crate::gpu::PushConstantBlock::of::<Constants>(
+        "finite_check::Constants",
+        &["check_finite.comp"],
+        crate::gpu_layout!(Constants {
+            set_index: u32,
+            items: u32,
+            words_per_item: u32,
+            slot: u32
+        }),
+    )]
+}

@@ -251,3 +251,16 @@ impl GBufferPass {
         transition(d, cmd, &to_general);
     }
 }
+
+/// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
+pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
+    vec![crate::gpu::PushConstantBlock::of::<DrawConstants>(
+        "gbuffer::DrawConstants",
+        &["gbuffer.vert", "gbuffer.frag"],
+        crate::gpu_layout!(DrawConstants {
+            albedo: [f32; 4],
+            id: u32,
+            _pad: [u32; 3]
+        }),
+    )]
+}

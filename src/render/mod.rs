@@ -20,3 +20,18 @@ pub mod uniforms;
 
 pub use frame::{RenderSettings, Renderer, PASS_ORDER};
 pub use uniforms::ViewMode;
+
+/// Every push-constant block the renderer pushes, with the shaders it fills
+/// (tests/gpu_layouts.rs checks each against the GLSL).
+pub fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
+    let mut blocks = Vec::new();
+    blocks.extend(finite_check::push_constant_blocks());
+    blocks.extend(gbuffer::push_constant_blocks());
+    blocks.extend(network::push_constant_blocks());
+    blocks.extend(point_cloud::push_constant_blocks());
+    blocks.extend(point_hierarchy::push_constant_blocks());
+    blocks.extend(point_light::push_constant_blocks());
+    blocks.extend(screen_space::push_constant_blocks());
+    blocks.extend(shadow_map::push_constant_blocks());
+    blocks
+}

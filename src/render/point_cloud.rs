@@ -199,3 +199,15 @@ impl PointCloudPass {
         );
     }
 }
+
+/// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
+pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
+    vec![crate::gpu::PushConstantBlock::of::<Constants>(
+        "point_cloud::Constants",
+        &["point_cloud.comp"],
+        crate::gpu_layout!(Constants {
+            sample_count: u32,
+            pad: [u32; 3]
+        }),
+    )]
+}

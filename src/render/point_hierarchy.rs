@@ -569,3 +569,34 @@ impl PointHierarchyPass {
         self.barrier(cmd);
     }
 }
+
+/// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
+pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
+    vec![crate::gpu::PushConstantBlock::of::<Constants>(
+        "point_hierarchy::Constants",
+        &[
+            "compact_scatter.comp",
+            "grid_count.comp",
+            "grid_scatter.comp",
+            "grid_sort.comp",
+            "hierarchy_ids.comp",
+            "hierarchy_scan_apply.comp",
+            "hierarchy_scan_reduce.comp",
+            "hierarchy_scan_top.comp",
+            "level_refresh.comp",
+            "poisson_accept.comp",
+            "poisson_finish.comp",
+            "poisson_init.comp",
+            "poisson_reject.comp",
+        ],
+        crate::gpu_layout!(Constants {
+            grid: GridParams,
+            radius: f32,
+            set_index: u32,
+            round_index: u32,
+            scan_n: u32,
+            scan_mode: u32,
+            pad: [u32; 3],
+        }),
+    )]
+}

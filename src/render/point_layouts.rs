@@ -22,25 +22,26 @@ pub struct CloudPoint {
     pub normal: [f32; 4],
 }
 
-macro_rules! layout {
-    ($ty:ty, $($name:ident : $field:ty),*) => {
-        vec![$((stringify!($name), std::mem::offset_of!($ty, $name), std::mem::size_of::<$field>())),*]
-    };
-}
-
-/// (member, byte offset, byte size) of each member, in order.
-pub type Layout = Vec<(&'static str, usize, usize)>;
+pub use crate::gpu::Layout;
 
 /// The layout of each mirrored struct, by GLSL struct name.
 pub fn point_layouts() -> Vec<(&'static str, Layout)> {
     vec![
         (
             "SurfaceSample",
-            layout!(SurfaceSample, triangle: u32, u: f32, v: f32, part: u32),
+            crate::gpu_layout!(SurfaceSample {
+                triangle: u32,
+                u: f32,
+                v: f32,
+                part: u32
+            }),
         ),
         (
             "CloudPoint",
-            layout!(CloudPoint, position: [f32; 4], normal: [f32; 4]),
+            crate::gpu_layout!(CloudPoint {
+                position: [f32; 4],
+                normal: [f32; 4]
+            }),
         ),
     ]
 }

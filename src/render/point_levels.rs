@@ -289,19 +289,23 @@ pub fn ids_of(bytes: &[u8], count: usize) -> Vec<u32> {
 
 /// The layouts mirrored in points.glsl (for tests/gpu_layouts.rs).
 pub fn level_layouts() -> Vec<(&'static str, super::point_layouts::Layout)> {
-    macro_rules! layout {
-        ($ty:ty, $($name:ident : $field:ty),*) => {
-            vec![$((stringify!($name), std::mem::offset_of!($ty, $name), std::mem::size_of::<$field>())),*]
-        };
-    }
     vec![
         (
             "SetCounts",
-            layout!(SetCounts, count: [[u32; 4]; 2], dispatch: [[u32; 4]; 5], status: [u32; 4]),
+            crate::gpu_layout!(SetCounts {
+                count: [[u32; 4]; 2],
+                dispatch: [[u32; 4]; 5],
+                status: [u32; 4]
+            }),
         ),
         (
             "GridParams",
-            layout!(GridParams, cell_size: f32, inv_cell: f32, bucket_mask: u32, capacity: u32),
+            crate::gpu_layout!(GridParams {
+                cell_size: f32,
+                inv_cell: f32,
+                bucket_mask: u32,
+                capacity: u32
+            }),
         ),
     ]
 }

@@ -256,3 +256,19 @@ impl PointLightPass {
         compute_to_compute(&self.ctx, cmd);
     }
 }
+
+/// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
+pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
+    vec![crate::gpu::PushConstantBlock::of::<InputConstants>(
+        "point_light::InputConstants",
+        &["point_inputs.comp"],
+        crate::gpu_layout!(InputConstants {
+            effect: u32,
+            colours: u32,
+            inputs: u32,
+            pad: u32,
+            sigma_a: [f32; 4],
+            sigma_s: [f32; 4],
+        }),
+    )]
+}

@@ -85,30 +85,20 @@ pub struct FrameUniforms {
 
 /// (member name, byte offset, byte size) of every member, in order; the
 /// layout test compares this with the std140 layout of frame.glsl.
-pub fn frame_uniforms_layout() -> Vec<(&'static str, usize, usize)> {
-    use std::mem::{offset_of, size_of};
-    macro_rules! member {
-        ($name:ident, $ty:ty) => {
-            (
-                stringify!($name),
-                offset_of!(FrameUniforms, $name),
-                size_of::<$ty>(),
-            )
-        };
-    }
-    vec![
-        member!(view_proj, Mat4),
-        member!(inv_view_proj, Mat4),
-        member!(camera_position, Vec4),
-        member!(light_position, [Vec4; MAX_LIGHTS]),
-        member!(light_intensity, [Vec4; MAX_LIGHTS]),
-        member!(light_shadow, [UVec4; MAX_LIGHTS]),
-        member!(shadow_view_proj, [Mat4; MAX_SHADOW_LAYERS]),
-        member!(object_albedo, Vec4),
-        member!(ground_albedo, Vec4),
-        member!(counts, UVec4),
-        member!(params, Vec4),
-        member!(shading, UVec4),
-        member!(ambient, Vec4),
-    ]
+pub fn frame_uniforms_layout() -> crate::gpu::Layout {
+    crate::gpu_layout!(FrameUniforms {
+        view_proj: Mat4,
+        inv_view_proj: Mat4,
+        camera_position: Vec4,
+        light_position: [Vec4; MAX_LIGHTS],
+        light_intensity: [Vec4; MAX_LIGHTS],
+        light_shadow: [UVec4; MAX_LIGHTS],
+        shadow_view_proj: [Mat4; MAX_SHADOW_LAYERS],
+        object_albedo: Vec4,
+        ground_albedo: Vec4,
+        counts: UVec4,
+        params: Vec4,
+        shading: UVec4,
+        ambient: Vec4,
+    })
 }

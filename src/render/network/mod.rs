@@ -540,3 +540,69 @@ impl NetworkPass {
         }
     }
 }
+
+/// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
+pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
+    use crate::gpu::PushConstantBlock as Block;
+    vec![
+        Block::of::<DensityConstants>(
+            "network::DensityConstants",
+            &["net_density.comp"],
+            crate::gpu_layout!(DensityConstants {
+                grid: GridParams,
+                set_index: u32,
+                offset: u32,
+                support: f32,
+                two_sigma2: f32,
+                norm: f32,
+                plane: f32,
+                pad: [u32; 2],
+            }),
+        ),
+        Block::of::<ConvConstants>(
+            "network::ConvConstants",
+            &["net_conv.comp"],
+            crate::gpu_layout!(ConvConstants {
+                grid: GridParams,
+                out_set: u32,
+                density_offset: u32,
+                radius: f32,
+                area: f32,
+                block: u32,
+                pad: [u32; 3],
+            }),
+        ),
+        Block::of::<PointConstants>(
+            "network::PointConstants",
+            &["net_dense.comp", "net_point.comp"],
+            crate::gpu_layout!(PointConstants {
+                set_index: u32,
+                pad: [u32; 3]
+            }),
+        ),
+        Block::of::<GatherConstants>(
+            "network::GatherConstants",
+            &["net_gather.comp"],
+            crate::gpu_layout!(GatherConstants {
+                grid: GridParams,
+                extent: [u32; 2],
+                radius: f32,
+                area: f32,
+                density_offset: u32,
+                pad: [u32; 3],
+                medium_a: [f32; 4],
+                medium_s: [f32; 4],
+            }),
+        ),
+        Block::of::<SplatConstants>(
+            "network::SplatConstants",
+            &["net_splat.comp"],
+            crate::gpu_layout!(SplatConstants {
+                grid: GridParams,
+                extent: [u32; 2],
+                radius: f32,
+                pad: u32,
+            }),
+        ),
+    ]
+}

@@ -369,3 +369,11 @@ fn compute_to_compute(ctx: &Context, cmd: vk::CommandBuffer) {
         vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::SHADER_STORAGE_WRITE,
     );
 }
+
+/// The push-constant blocks of this module's shaders (tests/gpu_layouts.rs).
+pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
+    let mut blocks = ssao::push_constant_blocks();
+    blocks.extend(ssgi::push_constant_blocks());
+    blocks.extend(ssss::push_constant_blocks());
+    blocks
+}

@@ -53,3 +53,17 @@ pub(super) fn pipeline(
         std::mem::size_of::<Constants>() as u32,
     )
 }
+
+/// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
+pub(super) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
+    vec![crate::gpu::PushConstantBlock::of::<Constants>(
+        "ssao::Constants",
+        &["ss_ao.comp"],
+        crate::gpu_layout!(Constants {
+            radius: f32,
+            directions: u32,
+            steps: u32,
+            pad: u32
+        }),
+    )]
+}

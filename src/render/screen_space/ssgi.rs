@@ -109,3 +109,29 @@ pub(super) fn direct_pipeline(
         std::mem::size_of::<DirectConstants>() as u32,
     )
 }
+
+/// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
+pub(super) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
+    use crate::gpu::PushConstantBlock as Block;
+    vec![
+        Block::of::<Constants>(
+            "ssgi::Constants",
+            &["ss_gi.comp"],
+            crate::gpu_layout!(Constants {
+                grid: u32,
+                stride: f32,
+                vis_steps: u32,
+                pad: u32
+            }),
+        ),
+        Block::of::<DirectConstants>(
+            "ssgi::DirectConstants",
+            &["ss_direct.comp"],
+            crate::gpu_layout!(DirectConstants {
+                mode: u32,
+                ior: f32,
+                pad: [u32; 2]
+            }),
+        ),
+    ]
+}

@@ -338,6 +338,22 @@ pub(super) fn pipeline(
     )
 }
 
+/// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
+pub(super) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
+    vec![crate::gpu::PushConstantBlock::of::<Constants>(
+        "ssss::Constants",
+        &["ss_sss.comp"],
+        crate::gpu_layout!(Constants {
+            inv_two_var: [[f32; 4]; GAUSSIANS],
+            weights: [[f32; 4]; 3],
+            taps: u32,
+            stride: f32,
+            direction: u32,
+            pad: u32,
+        }),
+    )]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

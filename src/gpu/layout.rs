@@ -1,0 +1,36 @@
+//! GPU data layouts as data: (member, byte offset, byte size) lists taken
+//! from the Rust structs themselves, so tests/gpu_layouts.rs can check each
+//! one against the GLSL that mirrors it.
+
+/// (member, byte offset, byte size) of each member, in order.
+pub type Layout = Vec<(&'static str, usize, usize)>;
+
+/// The [`Layout`] of `$ty`, each member named with its type: `offset_of!`
+/// and `size_of` make a misspelt member or a wrong type a compile error.
+#[macro_export]
+macro_rules! gpu_layout {
+    ($ty:ty { $($name:ident : $field:ty),* $(,)? }) => {
+        vec![$((stringify!($name), std::mem::offset_of!($ty, $name), std::mem::size_of::<$field>())),*]
+    };
+}
+
+/// A push-constant block: the Rust struct a pass pushes and the shaders
+/// (files in shaders-glsl/) whose `layout(push_constant)` block it fills.
+pub struct PushConstantBlock {
+    /// The Rust type, for messages.
+    pub rust: &'static str,
+    pub shaders: &'static [&'static str],
+    pub size: usize,
+    pub members: Layout,
+}
+
+impl PushConstantBlock {
+    pub fn of<T>(rust: &'static str, shaders: &'static [&'static str], members: Layout) -> Self {
+        PushConstantBlock {
+            rust,
+            shaders,
+            size: std::mem::size_of::<T>(),
+            members,
+        }
+    }
+}
