@@ -1,0 +1,259 @@
+//! Unit tests of the report: JSON round trip, markdown tables, summary, CSV.
+
+use super::curve::csv_field;
+use super::markdown::md;
+use super::*;
+use crate::eval::grid::Tile;
+use crate::eval::test_util::textured;
+use crate::eval::ImageRgb;
+use crate::eval::Mask;
+
+fn sample() -> Report {
+    let mut r = Report {
+        meta: ReportMeta {
+            title: "Test report".into(),
+            scene: "assets/scenes/bunny.toml".into(),
+            device: "CPU test".into(),
+            width: 16,
+            height: 12,
+            flip_ppd: crate::eval::FLIP_DEFAULT_PPD,
+            curve_metric: "2D MSE".into(),
+            notes: vec!["a note".into()],
+        },
+        ..Default::default()
+    };
+    r.timings
+        .push(TimingRow::from_samples("ao", "ours", &[2.0, 1.0, 4.0, 3.0], Some(120.5)).unwrap());
+    r.timings
+        .push(TimingRow::from_samples("ao", "ss", &[0.5], None).unwrap());
+    r.levels.push(LevelRow {
+        effect: "ao".into(),
+        r0: 0.05,
+        l0_points: 12345,
+        f3d_ms: 1.25,
+        f2d_ms: 0.5,
+    });
+    for (method, m3, m2, d, f) in [
+        ("ss", None, 0.02, 0.1, 0.3),
+        ("ours", Some(0.001), 0.005, 0.05, 0.125),
+        ("3d-only", Some(0.0015), 0.0075, 0.04, 0.25),
+    ] {
+        r.accuracy.push(AccuracyRow {
+            effect: "ao".into(),
+            method: method.into(),
+            scene: None,
+            mse_3d: m3,
+            mse_2d: m2,
+            mse_2d_tonemapped: Some(m2 * 2.0),
+            dssim: d,
+            flip: f,
+        });
+    }
+    r.accuracy.push(AccuracyRow {
+        effect: "gi".into(),
+        method: "ours".into(),
+        scene: None,
+        mse_3d: None,
+        mse_2d: 0.5,
+        mse_2d_tonemapped: None,
+        dssim: 0.5,
+        flip: 0.5,
+    });
+    r.temporal.push(TemporalRow {
+        effect: "ao".into(),
+        method: "ours".into(),
+        temporal_error: 0.0025,
+        flicker: 0.01,
+        reference_flicker: Some(0.0125),
+        static_flicker: Some(0.0),
+        scene: None,
+        reference_floor: None,
+        eps_flicker: Vec::new(),
+    });
+    for (r0, ms, e) in [(0.1, 1.0, 0.01), (0.05, 2.0, 0.004), (0.025, 4.0, 0.001)] {
+        r.curve.push(CurvePoint {
+            effect: "ao".into(),
+            method: "ours".into(),
+            r0: Some(r0),
+            gpu_ms: ms,
+            error: e,
+        });
+    }
+    r
+}
+
+#[test]
+fn timing_rows_summarise_samples() {
+    let t = TimingRow::from_samples("ao", "ours", &[2.0, 1.0, 4.0, 3.0], None).unwrap();
+    assert_eq!(
+        (t.gpu_ms_median, t.gpu_ms_min, t.gpu_ms_max, t.frames),
+        (2.5, 1.0, 4.0, 4)
+    );
+    let t = TimingRow::from_samples("ao", "ours", &[5.0, 1.0, 3.0], None).unwrap();
+    assert_eq!(t.gpu_ms_median, 3.0);
+    assert!(TimingRow::from_samples("ao", "ours", &[], None).is_err());
+    assert!(TimingRow::from_samples("ao", "ours", &[f64::NAN], None).is_err());
+}
+
+#[test]
+fn results_json_round_trips() {
+    let dir = std::env::temp_dir().join(format!("deeplight-report-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut r = sample();
+    let reference = textured(16, 12);
+    let ours = ImageRgb::filled(16, 12, [0.5; 3]).unwrap();
+    let mask = Mask::full(16, 12).unwrap();
+    std::fs::create_dir_all(&dir).unwrap();
+    r.add_comparison_grid(
+        &dir,
+        "grid-ao.png",
+        "AO, frame 0",
+        &[
+            Tile {
+                label: "ours".into(),
+                image: ours,
+            },
+            Tile {
+                label: "reference".into(),
+                image: reference,
+            },
+        ],
+        &mask,
+    )
+    .unwrap();
+    r.write(&dir).unwrap();
+    let back = Report::read_json(&dir.join(RESULTS_JSON)).unwrap();
+    assert_eq!(back, r);
+    for f in [REPORT_MD, CURVE_CSV, "curve-ao.png", "grid-ao.png"] {
+        assert!(dir.join(f).is_file(), "{f} missing");
+    }
+    let csv = std::fs::read_to_string(dir.join(CURVE_CSV)).unwrap();
+    assert_eq!(csv.lines().count(), 4);
+    assert_eq!(csv.lines().nth(1).unwrap(), "ao,ours,0.1,1,0.01");
+    let md = std::fs::read_to_string(dir.join(REPORT_MD)).unwrap();
+    assert!(md.contains("![AO, frame 0](grid-ao.png)"));
+    assert!(md.contains("Row 2, left to right: FLIP error: ours | FLIP scale"));
+    // No temporary files left behind.
+    let names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.contains(".tmp-")), "{names:?}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn markdown_has_every_table_and_bolds_the_best() {
+    let md = sample().to_markdown();
+    for h in [
+        "## Table 1: GPU time and memory",
+        "| Effect | Method | Frames | GPU median (ms) | GPU min (ms) | GPU max (ms) | GPU memory (MB) | Frame median (ms) |",
+        "## Table 2: Point hierarchy and network passes per r0",
+        "| Effect | r0 (world units) | L0 points | f3D (ms) | f2D (ms) |",
+        "## Table 3: Accuracy",
+        "| Effect | Method | 3D MSE | 2D MSE | 2D MSE (tone-mapped) | DSSIM | FLIP |",
+        "## Temporal stability",
+        "| Effect | Clip | Method | Temporal error | Reference floor | Flicker | Reference flicker | Eps-flicker | Static flicker |",
+        "| ao | – | ours | **2.500e-3** | – | 1.000e-2 | 1.250e-2 | – | 0.000e0 |",
+        "## Speed/accuracy curve",
+        "![speed/accuracy curve, ao](curve-ao.png)",
+        "## Images",
+    ] {
+        assert!(md.contains(h), "missing {h}\n{md}");
+    }
+    // AO group: ours best in 3D/2D MSE and FLIP, 3d-only best in DSSIM.
+    assert!(
+        md.contains(
+            "| ao | ours | **1.000e-3** | **5.000e-3** | **1.000e-2** | 0.0500 | **0.1250** |"
+        ),
+        "{md}"
+    );
+    assert!(
+        md.contains("| ao | 3d-only | 1.500e-3 | 7.500e-3 | 1.500e-2 | **0.0400** | 0.2500 |"),
+        "{md}"
+    );
+    assert!(md.contains("| ao | ss | – | 2.000e-2 |"), "{md}");
+    // GI group is its own group: its only row is best.
+    assert!(
+        md.contains("| gi | ours | – | **5.000e-1** | – | **0.5000** | **0.5000** |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| ao | ours | 4 | 2.500 | 1.000 | 4.000 | 120.5 | – |"),
+        "{md}"
+    );
+    assert!(md.contains("### ao\n\n![speed/accuracy curve, ao]"), "{md}");
+    let empty = Report::default().to_markdown();
+    assert!(empty.contains("## Table 3: Accuracy\n\n(no data)"));
+}
+
+#[test]
+fn summary_counts_wins_and_lists_losses() {
+    let mut r = sample();
+    // ao: ours vs ss on 2D MSE, DSSIM, FLIP (ss has no 3D MSE) and vs
+    // 3d-only on all four; gi has only ours.
+    let c = r.comparisons();
+    assert_eq!(c.len(), 7, "{c:?}");
+    let losses: Vec<_> = c.iter().filter(|c| !c.ours_wins).collect();
+    assert_eq!(losses.len(), 1);
+    assert_eq!(
+        (losses[0].other_method.as_str(), losses[0].metric.as_str()),
+        ("3d-only", "DSSIM")
+    );
+    let md = r.to_markdown();
+    assert!(
+        md.contains("Ours is lower (better) in **6 of 7** comparisons"),
+        "{md}"
+    );
+    assert!(
+        md.contains("* ao DSSIM: ours 5.000e-2 vs 3d-only 4.000e-2 (+25.0%)"),
+        "{md}"
+    );
+    // A tie is not a win; per-scene rows do not count and get their own table.
+    r.accuracy[1].dssim = 0.04;
+    let mut scene_row = r.accuracy[1].clone();
+    scene_row.scene = Some("horse".into());
+    scene_row.mse_2d = 1.0;
+    r.accuracy.push(scene_row);
+    assert_eq!(r.comparisons().iter().filter(|c| !c.ours_wins).count(), 1);
+    let md = r.to_markdown();
+    assert!(md.contains("### Per scene"), "{md}");
+    assert!(
+        md.contains("| ao | horse | ours | **1.000e-3** | **1.000e0** |"),
+        "{md}"
+    );
+    assert!(md.contains("the paper's numbers"));
+    // Links can be prefixed for a copy outside the report folder.
+    assert!(r
+        .to_markdown_linked("results/")
+        .contains("](results/curve-ao.png)"));
+}
+
+#[test]
+fn non_finite_values_are_rejected() {
+    let mut r = sample();
+    r.accuracy[1].flip = f64::NAN;
+    let e = r.to_json().unwrap_err().to_string();
+    assert!(e.contains("Table 3 ao/ours FLIP"), "{e}");
+    let dir = std::env::temp_dir().join(format!("deeplight-report-bad-{}", std::process::id()));
+    assert!(r.write(&dir).is_err());
+    assert!(!dir.join(RESULTS_JSON).exists());
+    assert!(Report::from_json("{ not json").is_err());
+    let mut r = sample();
+    assert!(r
+        .add_comparison_grid(
+            &std::env::temp_dir(),
+            "../x.png",
+            "c",
+            &[],
+            &Mask::full(1, 1).unwrap()
+        )
+        .is_err());
+}
+
+#[test]
+fn markdown_escapes_cells_and_csv_quotes() {
+    assert_eq!(md("a|b*c"), "a\\|b\\*c");
+    assert_eq!(csv_field("a,b"), "\"a,b\"");
+    assert_eq!(csv_field("plain"), "plain");
+}
