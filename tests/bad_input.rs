@@ -12,13 +12,6 @@ use std::path::{Path, PathBuf};
 use std::process::Output;
 use std::sync::OnceLock;
 
-fn write(dir: &Path, rel: &str, content: impl AsRef<[u8]>) -> String {
-    let p = dir.join(rel);
-    std::fs::create_dir_all(p.parent().unwrap()).unwrap();
-    std::fs::write(&p, content).unwrap();
-    p.to_str().unwrap().to_string()
-}
-
 fn asset(rel: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("assets")
@@ -1014,10 +1007,9 @@ fn device_memory_budget() {
     let png_path = dir.0.join("x.png");
     let png = png_path.to_str().unwrap();
     let render = |limit: &str, args: &[&str]| {
-        std::process::Command::new(env!("CARGO_BIN_EXE_deeplight"))
+        deeplight_command()
             .args(["render", "--out", png])
             .args(args)
-            .env("DEEPLIGHT_VALIDATION", "1")
             .env("DEEPLIGHT_GPU_MEMORY_LIMIT", limit)
             .output()
             .unwrap()

@@ -83,13 +83,6 @@ fn scene_export_writes_object_and_ground() {
     assert!(text.lines().any(|l| l.starts_with("vn ")));
 }
 
-fn which(cmd: &str) -> bool {
-    Command::new("sh")
-        .args(["-c", &format!("command -v {cmd}")])
-        .output()
-        .is_ok_and(|o| o.status.success())
-}
-
 /// The viewer as a new user starts it: `deeplight` with no subcommand and
 /// no --effect opens on learned GI (ours) — under Xvfb, with the
 /// frame-timing capture (every learned pass by name, warm-up marked, points
@@ -154,10 +147,8 @@ fn viewer_opens_on_learned_gi_and_captures_timings() {
 /// validation and the NaN/Inf check on.
 #[test]
 fn viewer_survives_stress_switching_resizes_and_minimise() {
-    assert!(
-        which("xvfb-run"),
-        "xvfb-run not found: install xvfb and xauth (see README)"
-    );
+    // xvfb_run checks for xvfb-run, before openbox and xprop.
+    let mut xvfb = xvfb_run("640x480x24");
     assert!(
         which("openbox") && which("xprop"),
         "openbox / xprop not found: install openbox and x11-utils (see README)"
@@ -171,8 +162,8 @@ fn viewer_survives_stress_switching_resizes_and_minimise() {
           sleep 0.1; \
         done; \
         \"$0\" \"$@\"; rc=$?; kill $wm; exit $rc";
-    let o = Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 640x480x24", "sh", "-c", with_wm])
+    let o = xvfb
+        .args(["sh", "-c", with_wm])
         .arg(env!("CARGO_BIN_EXE_deeplight"))
         .args([
             "view",
@@ -184,7 +175,6 @@ fn viewer_survives_stress_switching_resizes_and_minimise() {
             "--capture",
         ])
         .arg(&capture)
-        .env("DEEPLIGHT_VALIDATION", "1")
         .env("DEEPLIGHT_CHECK_FINITE", "1")
         .output()
         .unwrap();
@@ -226,17 +216,12 @@ fn viewer_survives_stress_switching_resizes_and_minimise() {
 /// (top left differs from the headless render).
 #[test]
 fn viewer_under_xvfb_renders_scene_and_panel() {
-    assert!(
-        which("xvfb-run"),
-        "xvfb-run not found: install xvfb and xauth (see README)"
-    );
     let dir = TempDir::new("cli-view");
     let shot = dir.path("s.png");
     let headless = dir.path("h.png");
-    let o = Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 1024x768x24"])
-        .arg(env!("CARGO_BIN_EXE_deeplight"))
-        .args([
+    let o = deeplight_under_xvfb(
+        "1024x768x24",
+        &[
             "view",
             "--effect",
             "off",
@@ -245,11 +230,9 @@ fn viewer_under_xvfb_renders_scene_and_panel() {
             "--exit-after-frames",
             "30",
             "--screenshot",
-        ])
-        .arg(&shot)
-        .env("DEEPLIGHT_VALIDATION", "1")
-        .output()
-        .unwrap();
+            shot.to_str().unwrap(),
+        ],
+    );
     assert_ok(&o);
     // The viewer's 30th frame shows keyframe 29; the panel is docked at the
     // left (300 px at Xvfb's scale 1) and the scene framed in the other 500.
@@ -432,15 +415,10 @@ fn viewer_reference_view_restarts_when_the_scene_moves() {
 /// and the pipeline cache is saved under the cache directory.
 #[test]
 fn viewer_draws_while_the_start_effect_compiles() {
-    assert!(
-        which("xvfb-run"),
-        "xvfb-run not found: install xvfb and xauth (see README)"
-    );
     let dir = TempDir::new("cli-view-warmup");
     let capture = dir.path("c.csv");
     let cache = dir.path("cache");
-    let o = Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 640x480x24"])
+    let o = xvfb_run("640x480x24")
         .arg(env!("CARGO_BIN_EXE_deeplight"))
         .args([
             "--size",
@@ -454,7 +432,6 @@ fn viewer_draws_while_the_start_effect_compiles() {
         .arg(&capture)
         .env("DEEPLIGHT_WARMUP", "async")
         .env("DEEPLIGHT_CACHE_DIR", &cache)
-        .env("DEEPLIGHT_VALIDATION", "1")
         .output()
         .unwrap();
     assert_ok(&o);
@@ -486,13 +463,6 @@ fn missing_vulkan_driver_is_a_clear_error() {
         .unwrap();
     assert_clean_failure(&o, "mesa-vulkan-drivers");
     assert!(!out.exists());
-}
-
-fn write(dir: &Path, rel: &str, content: &[u8]) -> String {
-    let p = dir.join(rel);
-    std::fs::create_dir_all(p.parent().unwrap()).unwrap();
-    std::fs::write(&p, content).unwrap();
-    p.to_str().unwrap().to_string()
 }
 
 fn scene_toml(object: &str) -> String {

@@ -5,7 +5,7 @@
 
 mod common;
 
-use ash::vk;
+use common::gpu::{cmd_copy_buffer, cmd_host_read_barrier, readback, storage_buffer};
 use common::*;
 use deeplight::gpu::{one_shot, Buffer, GpuTimer};
 use deeplight::net::{Effect, NetConfig, Variant};
@@ -21,8 +21,6 @@ use deeplight::render::point_levels::{
 };
 use deeplight::scene::Scene;
 use glam::Vec3;
-use gpu_allocator::MemoryLocation;
-use std::sync::Arc;
 
 /// One set read back: the valid prefix of each buffer.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,74 +39,36 @@ struct Built {
     rounds: [Option<u32>; POISSON_LEVELS],
 }
 
-fn readback(ctx: &Arc<deeplight::gpu::Context>, size: u64) -> Buffer {
-    Buffer::new(
-        ctx,
-        "test readback",
-        size,
-        vk::BufferUsageFlags::TRANSFER_DST,
-        MemoryLocation::GpuToCpu,
-    )
-    .unwrap()
-}
-
-fn copy(ctx: &deeplight::gpu::Context, cmd: vk::CommandBuffer, src: &Buffer, dst: &Buffer) {
-    unsafe {
-        ctx.device.cmd_copy_buffer(
-            cmd,
-            src.buffer,
-            dst.buffer,
-            &[vk::BufferCopy {
-                src_offset: 0,
-                dst_offset: 0,
-                size: src.size,
-            }],
-        )
-    };
-}
-
 /// Builds the hierarchy of `samples` at `r0` and reads every buffer back.
 fn build(pass: &mut PointHierarchyPass, samples: &[CloudPoint], r0: f32) -> Built {
     let ctx = pass.levels().context().clone();
-    let input = Buffer::with_data(
-        &ctx,
-        "test samples",
-        vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
-        samples,
-    )
-    .unwrap();
+    let input = storage_buffer(&ctx, "test samples", samples);
     let levels = pass.levels();
-    let counts_rb = readback(&ctx, levels.counts.size);
-    let args_rb = readback(&ctx, pass.args().size);
+    let counts_rb = readback(&ctx, "test readback", levels.counts.size);
+    let args_rb = readback(&ctx, "test readback", pass.args().size);
     let set_rb: Vec<[Buffer; 4]> = levels
         .sets
         .iter()
         .map(|s| {
-            [&s.points, &s.ids, &s.grid_starts, &s.grid_entries].map(|b| readback(&ctx, b.size))
+            [&s.points, &s.ids, &s.grid_starts, &s.grid_entries]
+                .map(|b| readback(&ctx, "test readback", b.size))
         })
         .collect();
     let config = config();
     one_shot(&ctx, |cmd| {
         pass.cmd_build(cmd, &input, samples.len() as u32, r0, &config);
         let levels = pass.levels();
-        copy(&ctx, cmd, &levels.counts, &counts_rb);
-        copy(&ctx, cmd, pass.args(), &args_rb);
+        cmd_copy_buffer(&ctx, cmd, &levels.counts, &counts_rb);
+        cmd_copy_buffer(&ctx, cmd, pass.args(), &args_rb);
         for (s, rb) in levels.sets.iter().zip(&set_rb) {
             for (src, dst) in [&s.points, &s.ids, &s.grid_starts, &s.grid_entries]
                 .into_iter()
                 .zip(rb)
             {
-                copy(&ctx, cmd, src, dst);
+                cmd_copy_buffer(&ctx, cmd, src, dst);
             }
         }
-        deeplight::gpu::memory_barrier(
-            &ctx.device,
-            cmd,
-            vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::TRANSFER_WRITE,
-            vk::PipelineStageFlags2::HOST,
-            vk::AccessFlags2::HOST_READ,
-        );
+        cmd_host_read_barrier(&ctx, cmd);
         Ok(())
     })
     .unwrap();
@@ -490,13 +450,7 @@ fn hierarchy_timings() {
     for n in [20_000usize, 65_536, 200_000] {
         let samples = default_scene_points(&scene, n, 7);
         let mut pass = PointHierarchyPass::create(&ctx, n as u32).unwrap();
-        let input = Buffer::with_data(
-            &ctx,
-            "timing samples",
-            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
-            &samples,
-        )
-        .unwrap();
+        let input = storage_buffer(&ctx, "timing samples", &samples);
         let mut timer = GpuTimer::new(&ctx, 2).unwrap();
         for r0 in [0.01f32, 0.02, 0.03] {
             let mut times = Vec::new();

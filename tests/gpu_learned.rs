@@ -7,10 +7,10 @@ mod common;
 
 use deeplight::util::f16_to_f32;
 
-use ash::vk;
+use common::gpu::{read_buffer, readback};
 use common::*;
 use deeplight::app::headless::{new_renderer, render_with, HeadlessOptions};
-use deeplight::gpu::{one_shot, Buffer, Context};
+use deeplight::gpu::{one_shot, Context};
 use deeplight::net::{weights, Effect, NetConfig, NetGeometry, Network, Params, Variant};
 use deeplight::points::{Level, PointHierarchy};
 use deeplight::reference::{SurfacePoint, TraceParams, TraceScene};
@@ -20,46 +20,8 @@ use deeplight::render::point_levels::ids_of;
 use deeplight::render::{RenderSettings, Renderer};
 use deeplight::scene::Scene;
 use glam::Vec3;
-use gpu_allocator::MemoryLocation;
 use std::path::PathBuf;
 use std::sync::Arc;
-
-/// A GPU buffer's bytes on the host (copied through a readback buffer).
-fn read_buffer(ctx: &Arc<Context>, src: &Buffer) -> Vec<u8> {
-    let dst = Buffer::new(
-        ctx,
-        "test readback",
-        src.size,
-        vk::BufferUsageFlags::TRANSFER_DST,
-        MemoryLocation::GpuToCpu,
-    )
-    .unwrap();
-    one_shot(ctx, |cmd| {
-        unsafe {
-            ctx.device.cmd_copy_buffer(
-                cmd,
-                src.buffer,
-                dst.buffer,
-                &[vk::BufferCopy {
-                    src_offset: 0,
-                    dst_offset: 0,
-                    size: src.size,
-                }],
-            )
-        };
-        deeplight::gpu::memory_barrier(
-            &ctx.device,
-            cmd,
-            vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::TRANSFER_WRITE,
-            vk::PipelineStageFlags2::HOST,
-            vk::AccessFlags2::HOST_READ,
-        );
-        Ok(())
-    })
-    .unwrap();
-    dst.read_bytes().unwrap().to_vec()
-}
 
 /// A randomly initialised network of `effect` and `variant`, exported like
 /// shipped weights (the parity does not need a trained model).
@@ -425,14 +387,7 @@ fn assert_matches_cpu_network(
     let l0 = l0_points(ctx, &f.renderer);
     let normal_bytes = {
         let img = f.renderer.gbuffer_normal();
-        let buf = Buffer::new(
-            ctx,
-            "normal readback",
-            (size * size * 8) as u64,
-            vk::BufferUsageFlags::TRANSFER_DST,
-            MemoryLocation::GpuToCpu,
-        )
-        .unwrap();
+        let buf = readback(ctx, "normal readback", (size * size * 8) as u64);
         one_shot(ctx, |cmd| {
             deeplight::app::headless::copy_to_buffer(ctx, cmd, img, &buf);
             Ok(())

@@ -17,9 +17,10 @@ use deeplight::util::f16_to_f32;
 
 use ash::vk;
 use candle_core::{DType, Device, Tensor};
+use common::gpu::{cmd_copy_buffer, cmd_host_read_barrier, readback, storage_buffer};
 use common::*;
 use deeplight::gpu::{
-    memory_barrier, one_shot, transition, Buffer, Context, GpuTimer, Image, ImageDesc, Transition,
+    one_shot, transition, Buffer, Context, GpuTimer, Image, ImageDesc, Transition,
 };
 use deeplight::net::features::prepare;
 use deeplight::net::layers::{lrelu, Dense};
@@ -391,27 +392,6 @@ fn to_vec(t: &Tensor) -> Vec<f32> {
 // GPU plumbing
 // ---------------------------------------------------------------------------
 
-fn storage_buffer<T: bytemuck::Pod>(ctx: &Arc<Context>, name: &str, data: &[T]) -> Buffer {
-    Buffer::with_data(
-        ctx,
-        name,
-        vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
-        data,
-    )
-    .unwrap()
-}
-
-fn readback(ctx: &Arc<Context>, name: &str, bytes: u64) -> Buffer {
-    Buffer::new(
-        ctx,
-        name,
-        bytes,
-        vk::BufferUsageFlags::TRANSFER_DST,
-        MemoryLocation::GpuToCpu,
-    )
-    .unwrap()
-}
-
 fn image(ctx: &Arc<Context>, name: &str, size: u32, format: vk::Format) -> Image {
     Image::new(
         ctx,
@@ -720,25 +700,9 @@ fn run_gpu(ctx: &Arc<Context>, pass: &mut NetworkPass, s: &Setup, r0: f32) -> Gp
                 out_rb.buffer,
                 &[copy_region(s.size)],
             );
-            ctx.device.cmd_copy_buffer(
-                cmd,
-                pass.latent().buffer,
-                latent_rb.buffer,
-                &[vk::BufferCopy {
-                    src_offset: 0,
-                    dst_offset: 0,
-                    size: pass.latent().size,
-                }],
-            );
         }
-        memory_barrier(
-            &ctx.device,
-            cmd,
-            vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::TRANSFER_WRITE,
-            vk::PipelineStageFlags2::HOST,
-            vk::AccessFlags2::HOST_READ,
-        );
+        cmd_copy_buffer(ctx, cmd, pass.latent(), &latent_rb);
+        cmd_host_read_barrier(ctx, cmd);
         Ok(())
     })
     .unwrap();
@@ -1053,14 +1017,7 @@ fn gbuffer_texels(
                 &[copy_region(size)],
             )
         };
-        memory_barrier(
-            &ctx.device,
-            cmd,
-            vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::TRANSFER_WRITE,
-            vk::PipelineStageFlags2::HOST,
-            vk::AccessFlags2::HOST_READ,
-        );
+        cmd_host_read_barrier(ctx, cmd);
         Ok(())
     })
     .unwrap();

@@ -2,15 +2,14 @@
 
 mod common;
 
-use ash::vk;
+use common::gpu::{cmd_copy_buffer, cmd_host_read_barrier, readback};
 use common::*;
-use deeplight::gpu::{one_shot, Buffer};
+use deeplight::gpu::one_shot;
 use deeplight::points::SurfaceSample as CpuSample;
 use deeplight::points::LEGACY_GROUND_PATCH;
 use deeplight::render::point_cloud::{scene_samples, PointCloudPass};
 use deeplight::render::point_layouts::{CloudPoint, PART_GROUND, PART_OBJECT};
 use deeplight::render::scene_geometry::SceneGeometry;
-use gpu_allocator::MemoryLocation;
 
 /// The evaluated samples equal SurfaceSample::evaluate on the CPU at every
 /// animation time, and the ground samples cover the trained patch.
@@ -27,40 +26,15 @@ fn point_cloud_matches_cpu_evaluation() {
     );
     let mut geometry = SceneGeometry::new(&ctx, &scene).unwrap();
     let pass = PointCloudPass::create(&ctx, &geometry, &samples).unwrap();
-    let readback = Buffer::new(
-        &ctx,
-        "test readback",
-        pass.points.size,
-        vk::BufferUsageFlags::TRANSFER_DST,
-        MemoryLocation::GpuToCpu,
-    )
-    .unwrap();
+    let readback = readback(&ctx, "test readback", pass.points.size);
     for frame in [0usize, 4, 9] {
         let t = scene.time_of_frame(frame);
         let g = scene.geometry_at(t);
         geometry.update(&g).unwrap();
         one_shot(&ctx, |cmd| {
             pass.cmd_dispatch(cmd);
-            unsafe {
-                ctx.device.cmd_copy_buffer(
-                    cmd,
-                    pass.points.buffer,
-                    readback.buffer,
-                    &[vk::BufferCopy {
-                        src_offset: 0,
-                        dst_offset: 0,
-                        size: pass.points.size,
-                    }],
-                )
-            };
-            deeplight::gpu::memory_barrier(
-                &ctx.device,
-                cmd,
-                vk::PipelineStageFlags2::TRANSFER,
-                vk::AccessFlags2::TRANSFER_WRITE,
-                vk::PipelineStageFlags2::HOST,
-                vk::AccessFlags2::HOST_READ,
-            );
+            cmd_copy_buffer(&ctx, cmd, &pass.points, &readback);
+            cmd_host_read_barrier(&ctx, cmd);
             Ok(())
         })
         .unwrap();

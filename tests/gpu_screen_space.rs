@@ -11,6 +11,7 @@
 mod common;
 
 use ash::vk;
+use common::gpu::readback;
 use common::*;
 use deeplight::app::headless::copy_to_buffer;
 use deeplight::gpu::{one_shot, Buffer, Context, GpuTimer, Image};
@@ -46,17 +47,6 @@ impl Frame {
     fn id(&self, i: usize) -> u32 {
         (self.gbuffer.position[i].w + 0.5) as u32
     }
-}
-
-fn readback(ctx: &Arc<Context>, name: &str, bytes: u64) -> Buffer {
-    Buffer::new(
-        ctx,
-        name,
-        bytes,
-        vk::BufferUsageFlags::TRANSFER_DST,
-        MemoryLocation::GpuToCpu,
-    )
-    .unwrap()
 }
 
 fn floats(b: &Buffer, n: usize) -> Vec<Vec4> {
@@ -441,26 +431,32 @@ fn ssgi_matches_cpu_and_is_non_negative() {
     assert_no_validation_errors();
 }
 
+/// `effect` (fast, 48x48) on `scene` is finite and 0 everywhere, on a
+/// frame that does cover pixels (alpha 1 somewhere).
+fn assert_effect_is_zero(what: &str, scene: &Scene, effect: Effect) {
+    let ctx = context();
+    let f = render(
+        &ctx,
+        scene,
+        &scene.camera,
+        (48, 48),
+        effect,
+        SsQuality::Fast,
+        0,
+    );
+    assert_finite(what, &f);
+    assert!(f.effect.iter().all(|v| v.truncate() == Vec3::ZERO));
+    assert!(f.effect.iter().any(|v| v.w == 1.0));
+    drop(ctx);
+    assert_no_validation_errors();
+}
+
 #[test]
 fn ssgi_is_zero_without_albedo() {
     let mut scene = scene("default.toml");
     scene.material.albedo = Vec3::ZERO;
     scene.ground.albedo = Vec3::ZERO;
-    let ctx = context();
-    let f = render(
-        &ctx,
-        &scene,
-        &scene.camera,
-        (48, 48),
-        Effect::Gi,
-        SsQuality::Fast,
-        0,
-    );
-    assert_finite("SSGI albedo 0", &f);
-    assert!(f.effect.iter().all(|v| v.truncate() == Vec3::ZERO));
-    assert!(f.effect.iter().any(|v| v.w == 1.0));
-    drop(ctx);
-    assert_no_validation_errors();
+    assert_effect_is_zero("SSGI albedo 0", &scene, Effect::Gi);
 }
 
 #[test]
@@ -544,21 +540,7 @@ fn ssss_is_zero_without_light() {
     if let Light::Point { intensity, .. } = &mut scene.light {
         *intensity = Vec3::ZERO;
     }
-    let ctx = context();
-    let f = render(
-        &ctx,
-        &scene,
-        &scene.camera,
-        (48, 48),
-        Effect::Sss,
-        SsQuality::Fast,
-        0,
-    );
-    assert_finite("SSSS no light", &f);
-    assert!(f.effect.iter().all(|v| v.truncate() == Vec3::ZERO));
-    assert!(f.effect.iter().any(|v| v.w == 1.0));
-    drop(ctx);
-    assert_no_validation_errors();
+    assert_effect_is_zero("SSSS no light", &scene, Effect::Sss);
 }
 
 /// After `resize` the passes run on the new targets: parity at the new size.

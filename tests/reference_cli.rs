@@ -2,58 +2,14 @@
 //! bad input (one-line errors, non-zero exit, nothing written) and Ctrl-C
 //! (exit 130, no output file). No GPU is needed.
 
+mod common;
+
+// Without the validation layers, as these tests have always run.
+use common::cli::{assert_clean_failure, deeplight_unvalidated as deeplight, interrupt, stderr};
+use common::{assets, TempDir};
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> TempDir {
-        let p = std::env::temp_dir().join(format!("deeplight-refcli-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&p);
-        std::fs::create_dir_all(&p).unwrap();
-        TempDir(p)
-    }
-    fn path(&self, rel: &str) -> PathBuf {
-        self.0.join(rel)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn deeplight(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_deeplight"))
-        .args(args)
-        .output()
-        .expect("running deeplight")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-/// Non-zero exit, no panic, one line `error: ...` naming `needle`.
-fn assert_clean_failure(o: &Output, needle: &str) {
-    let err = stderr(o);
-    assert!(!o.status.success(), "expected failure; stderr:\n{err}");
-    assert!(!err.contains("panicked"), "panicked:\n{err}");
-    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
-    assert_eq!(lines.len(), 1, "expected a one-line error, got:\n{err}");
-    assert!(lines[0].starts_with("error: "), "{err}");
-    assert!(
-        err.contains(needle),
-        "error does not name {needle:?}:\n{err}"
-    );
-}
-
-fn assets() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets")
-}
+use std::path::Path;
+use std::process::{Command, Stdio};
 
 fn scene_path(name: &str) -> String {
     assets()
@@ -275,11 +231,7 @@ fn ctrl_c_stops_cleanly_without_writing() {
     let mut line = String::new();
     err.read_line(&mut line).unwrap();
     assert!(line.starts_with("deeplight reference:"), "{line}");
-    let k = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(k.success());
+    interrupt(child.id());
     let status = child.wait().unwrap();
     let mut rest = String::new();
     std::io::Read::read_to_string(&mut err, &mut rest).unwrap();

@@ -2,7 +2,8 @@
 //! falls to near zero (the network can fit), for every effect.
 
 use candle_core::DType;
-use deeplight::net::{Effect, NetConfig, ObjectRecord, TrainOptions, Trainer, Variant};
+use deeplight::net::features::Prepared;
+use deeplight::net::{Effect, NetConfig, Network, ObjectRecord, TrainOptions, Trainer, Variant};
 use deeplight::util::rng::Pcg32;
 use glam::Vec3;
 use std::collections::BTreeMap;
@@ -95,7 +96,7 @@ fn a_single_object_is_fitted() {
 }
 
 mod weights_file {
-    use super::synthetic_object;
+    use super::{outputs, synthetic_object};
     use candle_core::DType;
     use deeplight::net::features::prepare;
     use deeplight::net::weights::{export, load};
@@ -131,27 +132,13 @@ mod weights_file {
         }
         let cfg = t.net.config.clone();
         let p = prepare(&cfg, &rec, 0.05, 300, 0.0, DType::F32).unwrap();
-        let before: Vec<f32> = t
-            .net
-            .forward(&p.x0, &p.q, &p.geometry, false)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap();
+        let before: Vec<f32> = outputs(&t.net, &p);
         let path = dir.join("gi.safetensors");
         let mut extra = BTreeMap::new();
         extra.insert("training_command".to_string(), "test".to_string());
         export(&t.net, &t.params, &path, &extra).unwrap();
         // Folding preserves the outputs.
-        let folded: Vec<f32> = t
-            .net
-            .forward(&p.x0, &p.q, &p.geometry, false)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap();
+        let folded: Vec<f32> = outputs(&t.net, &p);
         assert!(
             max_diff(&before, &folded) < 1e-4,
             "fold changed outputs by {}",
@@ -160,14 +147,7 @@ mod weights_file {
         // The loaded network computes the same, and re-exports bit-identically.
         let loaded = load(&path, Some((Effect::Gi, Variant::Ours))).unwrap();
         assert_eq!(loaded.metadata["training_command"], "test");
-        let after: Vec<f32> = loaded
-            .net
-            .forward(&p.x0, &p.q, &p.geometry, false)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap();
+        let after: Vec<f32> = outputs(&loaded.net, &p);
         assert_eq!(before.len(), after.len());
         assert!(
             max_diff(&folded, &after) == 0.0,
@@ -260,6 +240,16 @@ fn shipped_weights_load_and_run() {
     }
 }
 
+/// The network's outputs on `p` (inference), flattened.
+fn outputs(net: &Network, p: &Prepared) -> Vec<f32> {
+    net.forward(&p.x0, &p.q, &p.geometry, false)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1()
+        .unwrap()
+}
+
 fn check_shipped(path: &std::path::Path, file: &str, effect: Effect, variant: Variant) {
     use deeplight::net::features::prepare;
     use deeplight::net::weights::load;
@@ -271,14 +261,7 @@ fn check_shipped(path: &std::path::Path, file: &str, effect: Effect, variant: Va
         );
         let rec = synthetic_object(effect, 1500, 3);
         let p = prepare(&w.net.config, &rec, 0.04, 500, 0.0, DType::F32).unwrap();
-        let out: Vec<f32> = w
-            .net
-            .forward(&p.x0, &p.q, &p.geometry, false)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap();
+        let out: Vec<f32> = outputs(&w.net, &p);
         assert!(
             out.iter().all(|v| v.is_finite()),
             "{file}: non-finite output"

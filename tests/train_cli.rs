@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::cli::{assert_clean_failure, assert_ok, deeplight, stderr};
+use common::cli::{assert_clean_failure, assert_ok, deeplight, interrupt, stderr};
 use common::TempDir;
 use deeplight::app::learn::reached_plateau;
 use std::path::Path;
@@ -82,11 +82,7 @@ fn an_interrupted_run_resumes_where_it_stopped() {
         );
         std::thread::sleep(Duration::from_millis(50));
     }
-    let status = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(status.success());
+    interrupt(child.id());
     let o = child.wait_with_output().unwrap();
     let err = stderr(&o);
     assert!(!o.status.success(), "{err}");

@@ -1,15 +1,58 @@
 //! Running the built `deeplight` binary and checking how it fails: the
-//! helpers of the CLI-level tests (tests/cli.rs, tests/bad_input.rs).
+//! helpers of the CLI-level tests (tests/cli.rs, bad_input.rs, eval.rs,
+//! reference_cli.rs, train_cli.rs).
 
+use std::path::Path;
 use std::process::{Command, Output};
+
+/// `deeplight` with the validation layers on, for the caller to add
+/// arguments and environment to.
+pub fn deeplight_command() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_deeplight"));
+    c.env("DEEPLIGHT_VALIDATION", "1");
+    c
+}
 
 /// Runs `deeplight ARGS` with the validation layers on.
 pub fn deeplight(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_deeplight"))
+    deeplight_command()
         .args(args)
-        .env("DEEPLIGHT_VALIDATION", "1")
         .output()
         .expect("running deeplight")
+}
+
+/// Runs `deeplight ARGS` in the inherited environment: validation layers
+/// not asked for (the CPU-only commands of tests/reference_cli.rs).
+pub fn deeplight_unvalidated(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_deeplight"))
+        .args(args)
+        .output()
+        .expect("running deeplight")
+}
+
+/// Writes `content` to `dir`/`rel` (creating its folders); returns the path.
+pub fn write(dir: &Path, rel: &str, content: impl AsRef<[u8]>) -> String {
+    let p = dir.join(rel);
+    std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+    std::fs::write(&p, content).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+/// Sends SIGINT (what Ctrl-C sends) to process `pid`.
+pub fn interrupt(pid: u32) {
+    let status = Command::new("kill")
+        .args(["-INT", &pid.to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+}
+
+/// Whether `cmd` is on the PATH.
+pub fn which(cmd: &str) -> bool {
+    Command::new("sh")
+        .args(["-c", &format!("command -v {cmd}")])
+        .output()
+        .is_ok_and(|o| o.status.success())
 }
 
 pub fn stderr(o: &Output) -> String {
@@ -43,23 +86,26 @@ pub fn assert_clean_failure(o: &Output, needle: &str) {
     );
 }
 
-/// Runs the viewer `deeplight ARGS` in an Xvfb screen of `screen`
-/// ("WxHxD"), validation layers on; panics with the install hint when
-/// xvfb-run is missing.
-pub fn deeplight_under_xvfb(screen: &str, args: &[&str]) -> Output {
-    let found = Command::new("sh")
-        .args(["-c", "command -v xvfb-run"])
-        .output()
-        .is_ok_and(|o| o.status.success());
+/// `xvfb-run` with an Xvfb screen of `screen` ("WxHxD") and the validation
+/// layers on, for the caller to add the program to run; panics with the
+/// install hint when xvfb-run is missing.
+pub fn xvfb_run(screen: &str) -> Command {
     assert!(
-        found,
+        which("xvfb-run"),
         "xvfb-run not found: install xvfb and xauth (see README)"
     );
-    Command::new("xvfb-run")
-        .args(["-a", "-s", &format!("-screen 0 {screen}")])
+    let mut c = Command::new("xvfb-run");
+    c.args(["-a", "-s", &format!("-screen 0 {screen}")])
+        .env("DEEPLIGHT_VALIDATION", "1");
+    c
+}
+
+/// Runs the viewer `deeplight ARGS` in an Xvfb screen of `screen`
+/// ("WxHxD"), validation layers on (see [`xvfb_run`]).
+pub fn deeplight_under_xvfb(screen: &str, args: &[&str]) -> Output {
+    xvfb_run(screen)
         .arg(env!("CARGO_BIN_EXE_deeplight"))
         .args(args)
-        .env("DEEPLIGHT_VALIDATION", "1")
         .output()
         .expect("running deeplight under xvfb-run")
 }

@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 pub mod cli;
+pub mod gpu;
 
 use deeplight::gpu::{validation_error_count, validation_messages, Context};
 use deeplight::scene::Scene;
