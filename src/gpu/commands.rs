@@ -80,6 +80,19 @@ pub fn transition(device: &ash::Device, cmd: vk::CommandBuffer, transitions: &[T
 }
 
 /// A global memory barrier (buffer writes -> reads between passes).
+/// Makes this command buffer's transfer writes visible to the host (a
+/// readback mapped after the fence).
+pub fn host_read_barrier(device: &ash::Device, cmd: vk::CommandBuffer) {
+    memory_barrier(
+        device,
+        cmd,
+        vk::PipelineStageFlags2::TRANSFER,
+        vk::AccessFlags2::TRANSFER_WRITE,
+        vk::PipelineStageFlags2::HOST,
+        vk::AccessFlags2::HOST_READ,
+    );
+}
+
 pub fn memory_barrier(
     device: &ash::Device,
     cmd: vk::CommandBuffer,

@@ -219,6 +219,21 @@ impl ComputePipeline {
         set_layouts: &[vk::DescriptorSetLayout],
         push_constant_bytes: u32,
     ) -> GpuResult<ComputePipeline> {
+        Self::specialised(ctx, name, spirv, set_layouts, push_constant_bytes, &[])
+    }
+
+    /// A pipeline whose specialisation constant `constant_id = i` is
+    /// `spec[i]` (a u32; a float passes its bits). The network specialises
+    /// one module per layer with its sizes, strides and weight offsets, so
+    /// the channel loops unroll and the accumulators stay in registers.
+    pub fn specialised(
+        ctx: &Arc<Context>,
+        name: &str,
+        spirv: &[u8],
+        set_layouts: &[vk::DescriptorSetLayout],
+        push_constant_bytes: u32,
+        spec: &[u32],
+    ) -> GpuResult<ComputePipeline> {
         let layout = pipeline_layout(
             ctx,
             name,
@@ -226,17 +241,42 @@ impl ComputePipeline {
             push_constant_bytes,
             vk::ShaderStageFlags::COMPUTE,
         )?;
-        let module = shader_module(ctx, name, spirv)?;
-        let stage = vk::PipelineShaderStageCreateInfo::default()
+        let module = match shader_module(ctx, name, spirv) {
+            Ok(m) => m,
+            Err(e) => {
+                unsafe { ctx.device.destroy_pipeline_layout(layout, None) };
+                return Err(e);
+            }
+        };
+        let entries: Vec<vk::SpecializationMapEntry> = (0..spec.len() as u32)
+            .map(|i| vk::SpecializationMapEntry {
+                constant_id: i,
+                offset: i * 4,
+                size: 4,
+            })
+            .collect();
+        let spec_info = vk::SpecializationInfo::default()
+            .map_entries(&entries)
+            .data(bytemuck::cast_slice(spec));
+        let mut stage = vk::PipelineShaderStageCreateInfo::default()
             .stage(vk::ShaderStageFlags::COMPUTE)
             .module(module)
             .name(c"main");
+        if !spec.is_empty() {
+            stage = stage.specialization_info(&spec_info);
+        }
         let info = vk::ComputePipelineCreateInfo::default()
             .stage(stage)
             .layout(layout);
         let result = ctx.create_compute_pipeline(&info);
         unsafe { ctx.device.destroy_shader_module(module, None) };
-        let pipeline = result.vk("vkCreateComputePipelines")?;
+        let pipeline = match result.vk("vkCreateComputePipelines") {
+            Ok(p) => p,
+            Err(e) => {
+                unsafe { ctx.device.destroy_pipeline_layout(layout, None) };
+                return Err(e);
+            }
+        };
         ctx.set_name(pipeline, name);
         Ok(ComputePipeline {
             ctx: ctx.clone(),
@@ -289,12 +329,20 @@ impl ComputePipeline {
         args: &super::Buffer,
         offset: u64,
     ) {
+        self.dispatch_indirect_at(cmd, set, constants, args.buffer, offset);
+    }
+
+    /// [`ComputePipeline::dispatch_indirect`] with a raw buffer handle.
+    pub fn dispatch_indirect_at<T: bytemuck::Pod>(
+        &self,
+        cmd: vk::CommandBuffer,
+        set: vk::DescriptorSet,
+        constants: &T,
+        args: vk::Buffer,
+        offset: u64,
+    ) {
         self.bind(cmd, set, constants);
-        unsafe {
-            self.ctx
-                .device
-                .cmd_dispatch_indirect(cmd, args.buffer, offset)
-        };
+        unsafe { self.ctx.device.cmd_dispatch_indirect(cmd, args, offset) };
     }
 }
 

@@ -207,12 +207,5 @@ pub fn copy_to_buffer(ctx: &Context, cmd: vk::CommandBuffer, image: &Image, buff
             &[region],
         );
     }
-    crate::gpu::memory_barrier(
-        &ctx.device,
-        cmd,
-        vk::PipelineStageFlags2::TRANSFER,
-        vk::AccessFlags2::TRANSFER_WRITE,
-        vk::PipelineStageFlags2::HOST,
-        vk::AccessFlags2::HOST_READ,
-    );
+    crate::gpu::host_read_barrier(&ctx.device, cmd);
 }

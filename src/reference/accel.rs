@@ -290,7 +290,7 @@ mod tests {
         let mesh = crate::reference::bench::displaced_sphere(3);
         let eps = 1.6e-5;
         let acc = Accel::new(&mesh, &TriMesh::default(), eps).unwrap();
-        let mut rng = Rng::new(1);
+        let mut rng = Rng::from_seed(1);
         let (mut close, mut n) = (0, 0);
         for t in mesh.indices.chunks_exact(3).take(300) {
             let [a, b, c] = [0, 1, 2].map(|k| mesh.positions[t[k] as usize]);

@@ -148,7 +148,7 @@ pub fn sample_points(object: &TriMesh, n: usize, seed: u64) -> Vec<SurfacePoint>
             (a.min(*p), b.max(*p))
         });
     let centre = (lo + hi) * 0.5;
-    let mut rng = Rng::new(item_seed(seed, 0, 77));
+    let mut rng = Rng::from_seed(item_seed(seed, 0, 77));
     (0..n)
         .map(|i| {
             if i % 4 == 3 || tris.is_empty() || acc <= 0.0 {

@@ -47,7 +47,7 @@ fn into_hemisphere(d: Vec3, n: Vec3) -> Vec3 {
 
 fn item_rng(params: &TraceParams, index: u64, tag: u64) -> (Rng, Sampler2D) {
     let s = item_seed(params.seed, index, tag);
-    (Rng::new(s), Sampler2D::new(params.sampler, s))
+    (Rng::from_seed(s), Sampler2D::new(params.sampler, s))
 }
 
 impl TraceScene {

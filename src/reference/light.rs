@@ -259,7 +259,7 @@ mod tests {
             }
         }
         assert!((ipdf - 1.0).abs() < 0.01, "pdf integral {ipdf}");
-        let mut rng = Rng::new(3);
+        let mut rng = Rng::from_seed(3);
         let k = 200_000;
         let mut est = Vec3::ZERO.as_dvec3();
         for _ in 0..k {

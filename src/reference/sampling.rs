@@ -8,13 +8,7 @@
 use glam::{Vec2, Vec3};
 use std::f32::consts::PI;
 
-/// SplitMix64 finaliser: a strong 64-bit mix.
-pub fn mix64(mut x: u64) -> u64 {
-    x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    x ^ (x >> 31)
-}
+pub use crate::util::rng::mix64;
 
 /// The seed of one work item: a hash of the user's seed, the item's index
 /// (point or pixel) and a tag that separates the estimators.
@@ -22,48 +16,9 @@ pub fn item_seed(seed: u64, index: u64, tag: u64) -> u64 {
     mix64(seed ^ mix64(index ^ mix64(tag)))
 }
 
-/// PCG32 (O'Neill's pcg32: 64-bit LCG state, XSH-RR output).
-#[derive(Clone, Debug)]
-pub struct Rng {
-    state: u64,
-    inc: u64,
-}
-
-impl Rng {
-    pub fn new(seed: u64) -> Rng {
-        let mut r = Rng {
-            state: 0,
-            inc: (mix64(seed ^ 0x5851_f42d_4c95_7f2d) << 1) | 1,
-        };
-        r.next_u32();
-        r.state = r.state.wrapping_add(mix64(seed));
-        r.next_u32();
-        r
-    }
-
-    #[inline]
-    pub fn next_u32(&mut self) -> u32 {
-        let old = self.state;
-        self.state = old
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(self.inc);
-        let xorshifted = (((old >> 18) ^ old) >> 27) as u32;
-        let rot = (old >> 59) as u32;
-        xorshifted.rotate_right(rot)
-    }
-
-    /// Uniform in [0, 1) (24 random bits).
-    #[inline]
-    pub fn next_f32(&mut self) -> f32 {
-        (self.next_u32() >> 8) as f32 * (1.0 / 16_777_216.0)
-    }
-
-    #[inline]
-    pub fn next_2d(&mut self) -> Vec2 {
-        let x = self.next_f32();
-        Vec2::new(x, self.next_f32())
-    }
-}
+/// PCG32 (O'Neill's pcg32: 64-bit LCG state, XSH-RR output), seeded with
+/// [`Rng::from_seed`].
+pub type Rng = crate::util::rng::Pcg32;
 
 /// Which pattern gives the first two dimensions of each estimator (the AO
 /// direction, the first GI bounce, the direct-light sample).
@@ -202,7 +157,7 @@ mod tests {
         // Every power-of-two prefix of the scrambled (0,2)-sequence has
         // exactly one point in each of the 2^m elementary intervals of any shape.
         let s = Sampler2D::new(SamplerKind::Sobol, 42);
-        let mut rng = Rng::new(0);
+        let mut rng = Rng::from_seed(0);
         for m in 0..=8u32 {
             let n = 1u32 << m;
             let pts: Vec<Vec2> = (0..n).map(|k| s.get(k, &mut rng)).collect();
@@ -220,9 +175,9 @@ mod tests {
 
     #[test]
     fn rng_is_uniform_and_seeded() {
-        let mut a = Rng::new(7);
-        let mut b = Rng::new(7);
-        let mut c = Rng::new(8);
+        let mut a = Rng::from_seed(7);
+        let mut b = Rng::from_seed(7);
+        let mut c = Rng::from_seed(8);
         let xs: Vec<u32> = (0..8).map(|_| a.next_u32()).collect();
         assert_eq!(xs, (0..8).map(|_| b.next_u32()).collect::<Vec<_>>());
         assert_ne!(xs, (0..8).map(|_| c.next_u32()).collect::<Vec<_>>());
@@ -235,7 +190,7 @@ mod tests {
     fn cosine_hemisphere_has_the_right_moments() {
         // E[cos] = 2/3 under the cosine distribution; every sample above the surface.
         let n = Vec3::new(0.3, -0.8, 0.52).normalize();
-        let mut rng = Rng::new(1);
+        let mut rng = Rng::from_seed(1);
         let k = 200_000;
         let mut sum = 0.0f64;
         for _ in 0..k {

@@ -14,7 +14,9 @@ use super::point_light::PointLightPass;
 use super::scene_geometry::SceneGeometry;
 use super::shadow_map::ShadowMapPass;
 use crate::core::{weights_file, Effect, NetConfig, Variant};
-use crate::gpu::{memory_barrier, Buffer, Context, GpuError, GpuResult, GpuTimer, Image};
+use crate::gpu::{
+    host_read_barrier, memory_barrier, Buffer, Context, GpuError, GpuResult, GpuTimer, Image,
+};
 use crate::scene::Scene;
 use ash::vk;
 use gpu_allocator::MemoryLocation;
@@ -279,14 +281,7 @@ impl LearnedShading {
                 }],
             )
         };
-        memory_barrier(
-            &ctx.device,
-            cmd,
-            vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::TRANSFER_WRITE,
-            vk::PipelineStageFlags2::HOST,
-            vk::AccessFlags2::HOST_READ,
-        );
+        host_read_barrier(&ctx.device, cmd);
     }
 
     /// Point counts of the samples and L0..L3 of the last retired frame,

@@ -2,6 +2,14 @@
 //! per-item generators independent, so results do not depend on how work is
 //! split across threads.
 
+/// SplitMix64 finaliser: a strong 64-bit mix (seeds from indices).
+pub fn mix64(mut x: u64) -> u64 {
+    x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    x ^ (x >> 31)
+}
+
 #[derive(Debug, Clone)]
 pub struct Pcg32 {
     state: u64,
@@ -20,6 +28,13 @@ impl Pcg32 {
         r
     }
 
+    /// A generator from one 64-bit seed: state and stream both mixed from
+    /// it (the path tracer's per-point and per-pixel generators).
+    pub fn from_seed(seed: u64) -> Pcg32 {
+        Pcg32::new(mix64(seed), mix64(seed ^ 0x5851_f42d_4c95_7f2d))
+    }
+
+    #[inline]
     pub fn next_u32(&mut self) -> u32 {
         let old = self.state;
         self.state = old
@@ -30,9 +45,17 @@ impl Pcg32 {
         xorshifted.rotate_right(rot)
     }
 
-    /// Uniform in [0, 1).
+    /// Uniform in [0, 1) (24 random bits).
+    #[inline]
     pub fn next_f32(&mut self) -> f32 {
         (self.next_u32() >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
+    }
+
+    /// Two uniform numbers in [0, 1) (the warps' input).
+    #[inline]
+    pub fn next_2d(&mut self) -> glam::Vec2 {
+        let x = self.next_f32();
+        glam::Vec2::new(x, self.next_f32())
     }
 
     /// Uniform in [0, 1) with 53 bits.

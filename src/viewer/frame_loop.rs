@@ -670,14 +670,7 @@ impl ViewerState {
                     &[copy],
                 )
             };
-            crate::gpu::memory_barrier(
-                &d,
-                cmd,
-                vk::PipelineStageFlags2::TRANSFER,
-                vk::AccessFlags2::TRANSFER_WRITE,
-                vk::PipelineStageFlags2::HOST,
-                vk::AccessFlags2::HOST_READ,
-            );
+            crate::gpu::host_read_barrier(&d, cmd);
             last_layout = vk::ImageLayout::TRANSFER_SRC_OPTIMAL;
             last_stage = vk::PipelineStageFlags2::TRANSFER;
             last_access = vk::AccessFlags2::TRANSFER_READ;

@@ -2,7 +2,7 @@
 //! barrier that make a transfer visible to the host.
 
 use ash::vk;
-use deeplight::gpu::{memory_barrier, one_shot, Buffer, Context};
+use deeplight::gpu::{host_read_barrier, one_shot, Buffer, Context};
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
@@ -48,14 +48,7 @@ pub fn cmd_copy_buffer(ctx: &Context, cmd: vk::CommandBuffer, src: &Buffer, dst:
 /// Records the barrier that makes the transfers before it visible to host
 /// reads (after the command buffer has completed).
 pub fn cmd_host_read_barrier(ctx: &Context, cmd: vk::CommandBuffer) {
-    memory_barrier(
-        &ctx.device,
-        cmd,
-        vk::PipelineStageFlags2::TRANSFER,
-        vk::AccessFlags2::TRANSFER_WRITE,
-        vk::PipelineStageFlags2::HOST,
-        vk::AccessFlags2::HOST_READ,
-    );
+    host_read_barrier(&ctx.device, cmd);
 }
 
 /// A GPU buffer's bytes on the host (copied through a readback buffer).

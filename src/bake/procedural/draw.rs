@@ -6,13 +6,7 @@ use glam::{Quat, Vec3};
 
 use crate::util::rng::Pcg32;
 
-pub(super) fn mix64(mut x: u64) -> u64 {
-    // splitmix64 finaliser
-    x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    x ^ (x >> 31)
-}
+pub(super) use crate::util::rng::mix64;
 
 /// Parameter draws for one shape.
 pub(super) struct Draw {

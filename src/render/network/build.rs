@@ -122,11 +122,11 @@ impl<'a> Builder<'a> {
             )
             .write(ctx, set);
         bind_weights(ctx, w, set, 5, base);
-        let pipeline = NetPipeline::new(
+        let pipeline = ComputePipeline::specialised(
             ctx,
             &format!("network {}", spec.name),
             shaders::NET_CONV_COMP,
-            conv_pool.layout,
+            &[conv_pool.layout],
             std::mem::size_of::<ConvConstants>() as u32,
             &constants,
         )?;
@@ -179,11 +179,11 @@ impl<'a> Builder<'a> {
             .buffer(3, STORAGE, buffer_of(spec.out))
             .write(ctx, set);
         bind_weights(ctx, w, set, 1, base);
-        let pipeline = NetPipeline::new(
+        let pipeline = ComputePipeline::specialised(
             ctx,
             &format!("network {}", spec.name),
             shaders::NET_DENSE_COMP,
-            dense_pool.layout,
+            &[dense_pool.layout],
             std::mem::size_of::<PointConstants>() as u32,
             &constants,
         )?;
@@ -255,11 +255,11 @@ impl<'a> Builder<'a> {
                     .buffer(4, STORAGE, out_buf)
                     .write(ctx, set);
                 bind_weights(ctx, w, set, 3, base);
-                let pipeline = NetPipeline::new(
+                let pipeline = ComputePipeline::specialised(
                     ctx,
                     &format!("network {d_name}"),
                     shaders::NET_POINT_COMP,
-                    point_pool.layout,
+                    &[point_pool.layout],
                     std::mem::size_of::<PointConstants>() as u32,
                     &[
                         colours,
@@ -281,7 +281,9 @@ impl<'a> Builder<'a> {
     }
 
     /// The per-pixel pass: f2D's gather, or the 3D-only splat.
-    pub(super) fn pixel_pass(&self) -> GpuResult<(DescriptorSets, NetPipeline, vk::DescriptorSet)> {
+    pub(super) fn pixel_pass(
+        &self,
+    ) -> GpuResult<(DescriptorSets, ComputePipeline, vk::DescriptorSet)> {
         let Builder {
             ctx,
             w,
@@ -309,11 +311,11 @@ impl<'a> Builder<'a> {
                 .buffer(3, STORAGE, predictions.as_ref().unwrap())
                 .buffer(4, STORAGE, light_scale)
                 .write(ctx, set);
-            let pipeline = NetPipeline::new(
+            let pipeline = ComputePipeline::specialised(
                 ctx,
                 "network f2D splat",
                 shaders::NET_SPLAT_COMP,
-                pool.layout,
+                &[pool.layout],
                 std::mem::size_of::<SplatConstants>() as u32,
                 // Spec constants are raw 32-bit words: the float's bits.
                 &[
@@ -359,11 +361,11 @@ impl<'a> Builder<'a> {
             constants.extend_from_slice(&offsets);
             constants.push(config.gather_window as u32);
             constants.push(config.output_activation() as u32);
-            let pipeline = NetPipeline::new(
+            let pipeline = ComputePipeline::specialised(
                 ctx,
                 "network f2D gather",
                 shaders::NET_GATHER_COMP,
-                pool.layout,
+                &[pool.layout],
                 std::mem::size_of::<GatherConstants>() as u32,
                 &constants,
             )?;

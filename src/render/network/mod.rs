@@ -18,16 +18,15 @@
 
 mod build;
 pub mod layers;
-pub mod pipeline;
 mod record;
 pub mod weights;
 
 use self::layers::{ConvSpec, DenseSpec, Features, Step, LEVEL_STRIDES};
-use self::pipeline::NetPipeline;
 use self::weights::GpuWeights;
 use super::point_levels::{GridParams, PointLevels, POINT_SETS};
 use crate::core::weights_file::WeightsSource;
 use crate::core::{kernel_width, Effect, NetConfig, Variant};
+use crate::gpu::ComputePipeline;
 use crate::gpu::{
     compute_bindings, memory_barrier, Buffer, Context, DescriptorSets, DescriptorWriter, GpuError,
     GpuResult, GpuTimer,
@@ -142,19 +141,19 @@ enum Layer {
         spec: ConvSpec,
         blocks: u32,
         group: u32,
-        pipeline: NetPipeline,
+        pipeline: ComputePipeline,
         set: vk::DescriptorSet,
     },
     Dense {
         spec: DenseSpec,
-        pipeline: NetPipeline,
+        pipeline: ComputePipeline,
         set: vk::DescriptorSet,
     },
 }
 
 /// The per-L0-point head: 2D-only `lift` or 3D-only `point_head`.
 struct PointLayer {
-    pipeline: NetPipeline,
+    pipeline: ComputePipeline,
     set: vk::DescriptorSet,
 }
 
@@ -214,9 +213,9 @@ pub struct NetworkPass {
     extent: vk::Extent2D,
     layers: Vec<Layer>,
     point: Option<PointLayer>,
-    density_pipeline: NetPipeline,
+    density_pipeline: ComputePipeline,
     density_sets: [vk::DescriptorSet; 4],
-    pixel_pipeline: NetPipeline,
+    pixel_pipeline: ComputePipeline,
     pixel_set: vk::DescriptorSet,
     _density_pool: DescriptorSets,
     _conv_pool: DescriptorSets,
@@ -348,11 +347,11 @@ impl NetworkPass {
                 .buffer(4, STORAGE, &densities)
                 .write(ctx, *set);
         }
-        let density_pipeline = NetPipeline::new(
+        let density_pipeline = ComputePipeline::specialised(
             ctx,
             "network density",
             shaders::NET_DENSITY_COMP,
-            density_pool.layout,
+            &[density_pool.layout],
             std::mem::size_of::<DensityConstants>() as u32,
             &[],
         )?;
