@@ -69,7 +69,7 @@ pub struct NetConfig {
     /// trained before the window existed have none (false).
     pub gather_window: bool,
     /// Side of the ground square the training points covered: the renderer
-    /// samples the same patch ([`crate::points::GROUND_PATCH`]).
+    /// samples the same patch ([`GROUND_PATCH`]).
     pub ground_patch: f32,
     /// The output layer keeps the effect physically valid: AO through a
     /// sigmoid (in (0, 1)), GI and SSS through a softplus (>= 0), so
@@ -92,7 +92,7 @@ impl NetConfig {
             conv_radii: [0.05, 0.1, 0.2, 0.2, 0.4, 1.0, 0.4, 0.2, 0.1],
             gather_radius: 0.05,
             gather_window: true,
-            ground_patch: crate::points::GROUND_PATCH,
+            ground_patch: GROUND_PATCH,
             bounded_output: true,
         }
     }
@@ -118,3 +118,14 @@ pub fn gather_window(d2: f32) -> f32 {
 /// of order 1), and it makes the splat continuous where the last point
 /// leaves the radius (a switch to the fallback would jump).
 pub const SPLAT_FALLBACK_WEIGHT: f32 = 1e-3;
+
+/// Side of the ground square around the object that gets surface samples,
+/// in the bake and, for weights trained on such a bake, in the renderer
+/// (`NetConfig::ground_patch`; the ground beyond it still shades and
+/// bounces light in the path tracer). `deeplight bench ground-reach`: on the
+/// default scene a 4x4 ground gives 94% of an unbounded ground's GI on the
+/// object (2x2: 77%), under the studio map 97% (docs/training.md).
+pub const GROUND_PATCH: f32 = 4.0;
+
+/// The patch of weights trained before it was recorded.
+pub const LEGACY_GROUND_PATCH: f32 = 2.0;

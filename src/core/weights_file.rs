@@ -147,7 +147,7 @@ pub fn load(path: &Path, expect: Option<(Effect, Variant)>) -> anyhow::Result<We
         .try_into()
         .map_err(|_| anyhow!("{p}: conv_radii needs 9 values"))?;
     config.ground_patch = match metadata.get("ground_patch") {
-        None => crate::points::LEGACY_GROUND_PATCH,
+        None => super::net_config::LEGACY_GROUND_PATCH,
         Some(v) => v
             .parse::<f32>()
             .ok()

@@ -167,8 +167,8 @@ mod tests {
     fn record(warmup: bool, passes: &[(&'static str, f64)]) -> FrameRecord {
         let settings = RenderSettings {
             learned: Some(LearnedSettings {
-                effect: crate::net::Effect::Gi,
-                variant: crate::net::Variant::Ours,
+                effect: crate::core::Effect::Gi,
+                variant: crate::core::Variant::Ours,
                 r0: 0.02,
                 samples: 100,
             }),

@@ -16,16 +16,7 @@ pub use hierarchy::{Level, PointHierarchy};
 pub use poisson::{poisson_disk, poisson_disk_rounds};
 pub use surface::{sample_surface, SurfaceSample};
 
-/// Side of the ground square around the object that gets surface samples,
-/// in the bake and, for weights trained on such a bake, in the renderer
-/// (`NetConfig::ground_patch`; the ground beyond it still shades and
-/// bounces light in the path tracer). `deeplight bench ground-reach`: on the
-/// default scene a 4x4 ground gives 94% of an unbounded ground's GI on the
-/// object (2x2: 77%), under the studio map 97% (docs/training.md).
-pub const GROUND_PATCH: f32 = 4.0;
-
-/// The patch of weights trained before it was recorded.
-pub const LEGACY_GROUND_PATCH: f32 = 2.0;
+pub use crate::core::{GROUND_PATCH, LEGACY_GROUND_PATCH};
 
 /// The fixed pseudo-random priority of sample `id`: a bijective 32-bit hash
 /// (lowbias32 by Chris Wellons), so no two ids share a rank. Lower ranks are

@@ -167,7 +167,7 @@ pub(super) fn learned_controls(
     s: &PanelState<'_>,
     settings: &mut RenderSettings,
 ) {
-    use crate::net::{Effect, Variant};
+    use crate::core::{Effect, Variant};
     use crate::render::learned::LearnedSettings;
     let previous = settings.learned;
     let mut effect = previous
@@ -262,7 +262,7 @@ pub(super) fn compare_control(
     settings: &RenderSettings,
     compare: &mut Option<CompareMethod>,
 ) {
-    use crate::net::Variant;
+    use crate::core::Variant;
     use crate::render::screen_space::SsQuality;
     if settings.learned.is_none() && settings.screen_space.is_none() {
         return;

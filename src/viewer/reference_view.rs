@@ -24,7 +24,7 @@ impl ViewerState {
         camera: &Camera,
         options: &ViewerOptions,
     ) -> anyhow::Result<()> {
-        use crate::net::Effect;
+        use crate::core::Effect;
         let effect = self.renderer.settings.learned.map(|l| l.effect).or(self
             .renderer
             .settings

@@ -8,7 +8,7 @@ use crate::render::RenderSettings;
 /// r0 every frame (SSS included, which a scene without a medium refuses:
 /// the viewer shows the error and falls back to no effect).
 pub(super) fn stress_settings(settings: &mut RenderSettings, options: &ViewerOptions, i: u64) {
-    use crate::net::{Effect, Variant};
+    use crate::core::{Effect, Variant};
     use crate::render::learned::LearnedSettings;
     use crate::render::screen_space::SsQuality;
     let samples = options
