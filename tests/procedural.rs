@@ -1,4 +1,4 @@
-//! Integration tests of the procedural shape generator (src/bake/procedural.rs):
+//! Integration tests of the procedural shape generator (src/bake/procedural/):
 //! the mesher on analytic shapes (closedness, orientation, Euler
 //! characteristic, area and volume), and a batch of generated shapes
 //! (clean 2-manifolds, normalised, within the triangle bounds, deterministic,

@@ -2,7 +2,7 @@
 //! against the path-traced ground truth on the same scenes and frames —
 //! accuracy (3D MSE on a baked test split, 2D MSE, DSSIM, FLIP), GPU time
 //! and memory, points and network time per r0, the speed/accuracy curve,
-//! temporal stability — written as a report (src/eval/report.rs).
+//! temporal stability — written as a report (src/eval/report/).
 //! References are cached on disk, keyed by everything they depend on.
 
 mod cache;
