@@ -115,7 +115,7 @@ impl LookArgs {
                 self.shadow_map_size
             );
         }
-        if !(self.r0.is_finite() && self.r0 > 0.0 && self.r0 <= 1.0) {
+        if !crate::core::is_valid_r0(self.r0) {
             bail!(
                 "--r0 {}: must be in (0, 1] (the slider's range is 0.005-0.05)",
                 self.r0

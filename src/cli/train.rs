@@ -3,6 +3,7 @@
 
 use crate::bake::baker::Manifest;
 use crate::bake::dataset::{effect_of, load_split};
+use crate::core::is_valid_r0;
 use crate::net::weights::{export, load_checkpoint, save_checkpoint};
 use crate::net::{Effect, NetConfig, ObjectRecord, TrainOptions, Trainer, Variant};
 use crate::util::cancel::cancel_flag;
@@ -128,7 +129,7 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
             a.effect.name()
         );
     }
-    if !(a.r0_min > 0.0 && a.r0_max >= a.r0_min && a.r0_max <= 1.0) {
+    if !(is_valid_r0(a.r0_min) && is_valid_r0(a.r0_max) && a.r0_min <= a.r0_max) {
         bail!(
             "--r0-min {} / --r0-max {}: need 0 < min <= max <= 1",
             a.r0_min,

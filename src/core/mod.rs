@@ -9,6 +9,6 @@ pub mod weights_file;
 
 pub use effect::{Effect, Variant};
 pub use net_config::{
-    gather_window, kernel_width, NetConfig, OutputActivation, GROUND_PATCH, LEGACY_GROUND_PATCH,
-    SPLAT_FALLBACK_WEIGHT,
+    gather_window, is_valid_r0, kernel_width, NetConfig, OutputActivation, GROUND_PATCH,
+    LEGACY_GROUND_PATCH, SPLAT_FALLBACK_WEIGHT,
 };

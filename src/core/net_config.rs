@@ -129,3 +129,10 @@ pub const GROUND_PATCH: f32 = 4.0;
 
 /// The patch of weights trained before it was recorded.
 pub const LEGACY_GROUND_PATCH: f32 = 2.0;
+
+/// Whether `r0` is a level-0 Poisson radius the program accepts: finite and
+/// in (0, 1] of the unit-size scene (the viewer's slider spans 0.005-0.05).
+/// The viewer, render, bench, eval and train options all check it here.
+pub fn is_valid_r0(r0: f32) -> bool {
+    r0.is_finite() && r0 > 0.0 && r0 <= 1.0
+}

@@ -65,6 +65,16 @@ pub enum Effect {
     Radiance,
 }
 
+impl From<crate::core::Effect> for Effect {
+    fn from(e: crate::core::Effect) -> Effect {
+        match e {
+            crate::core::Effect::Ao => Effect::Ao,
+            crate::core::Effect::Gi => Effect::Gi,
+            crate::core::Effect::Sss => Effect::Sss,
+        }
+    }
+}
+
 impl Effect {
     pub fn name(self) -> &'static str {
         match self {

@@ -29,7 +29,7 @@ impl ReferenceCache {
     pub(super) fn get_pair(
         &mut self,
         scene: &Scene,
-        effect: EvalEffect,
+        effect: Effect,
         frame: usize,
         size: (u32, u32),
         spp: u32,
@@ -77,7 +77,7 @@ impl ReferenceCache {
 
     pub(super) fn key(
         scene: &Scene,
-        effect: EvalEffect,
+        effect: Effect,
         t: f32,
         size: (u32, u32),
         spp: u32,
@@ -97,7 +97,7 @@ impl ReferenceCache {
         h.write(format!("{:?}", scene.camera).as_bytes());
         h.write(format!("{:?}", scene.material).as_bytes());
         h.write(format!("{:?} {}", scene.ground, scene.ao_radius).as_bytes());
-        h.write(effect.reference().name().as_bytes());
+        h.write(reference::Effect::from(effect).name().as_bytes());
         h.write(&t.to_bits().to_le_bytes());
         h.write(&size.0.to_le_bytes());
         h.write(&size.1.to_le_bytes());
@@ -112,7 +112,7 @@ impl ReferenceCache {
         format!(
             "{}-{}-{}x{}-{}spp{seed_tag}-{:016x}.exr",
             scene.object_name,
-            effect.reference().name(),
+            reference::Effect::from(effect).name(),
             size.0,
             size.1,
             spp,
@@ -123,7 +123,7 @@ impl ReferenceCache {
     pub(super) fn get(
         &mut self,
         scene: &Scene,
-        effect: EvalEffect,
+        effect: Effect,
         frame: usize,
         size: (u32, u32),
         RefSamples { spp, seed }: RefSamples,
@@ -146,7 +146,7 @@ impl ReferenceCache {
         }
         let trace = TraceScene::from_scene(scene, t).context("building the trace scene")?;
         let settings = reference::RenderSettings {
-            effect: effect.reference(),
+            effect: reference::Effect::from(effect),
             spp,
             width: size.0,
             height: size.1,

@@ -7,14 +7,14 @@ use super::*;
 pub(super) fn eval_effect(
     a: &EvalArgs,
     ctx: &Arc<Context>,
-    effect: EvalEffect,
+    effect: Effect,
     scenes: &[EvalScene],
     data: Option<&Path>,
     cache: &mut ReferenceCache,
     progress: &Progress,
     report: &mut Report,
 ) -> Result<()> {
-    let ename = effect.net().name();
+    let ename = effect.name();
     // Accuracy sums over scenes: (2D MSE, tone-mapped, DSSIM, FLIP).
     let mut sums: Vec<[f64; 4]> = vec![[0.0; 4]; a.methods.len()];
     for (si, sc) in scenes.iter().enumerate() {
@@ -129,7 +129,7 @@ pub(super) fn eval_effect(
         let mse_3d = match (m.variant(), data) {
             (Some(v), Some(d)) => {
                 progress.step(format!("{ename} {}: 3D MSE on {}", m.name(), d.display()));
-                let w = weights_path(effect.net(), v);
+                let w = weights_path(effect, v);
                 let r = split_mse(&w, d, &a.split, a.r0)
                     .with_context(|| format!("3D MSE of {}", w.display()))?;
                 progress.done();

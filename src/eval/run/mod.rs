@@ -42,43 +42,18 @@ use std::sync::Arc;
 /// illumination out of every method's time ("independent of our approach").
 const DIRECT_LIGHT_PASSES: [&str; 1] = [crate::render::point_light::PointLightPass::NAME];
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum EvalEffect {
-    Ao,
-    Gi,
-    Sss,
-}
-
-impl EvalEffect {
-    fn net(self) -> Effect {
-        match self {
-            EvalEffect::Ao => Effect::Ao,
-            EvalEffect::Gi => Effect::Gi,
-            EvalEffect::Sss => Effect::Sss,
-        }
-    }
-
-    fn reference(self) -> reference::Effect {
-        match self {
-            EvalEffect::Ao => reference::Effect::Ao,
-            EvalEffect::Gi => reference::Effect::Gi,
-            EvalEffect::Sss => reference::Effect::Sss,
-        }
-    }
-
-    /// The shipped test scenes of the effect (none of their animals was in
-    /// the training data, see docs/results.md).
-    fn default_scenes(self) -> Vec<PathBuf> {
-        let dir = Scene::default_path()
-            .parent()
-            .map(Path::to_path_buf)
-            .unwrap_or_default();
-        let names: &[&str] = match self {
-            EvalEffect::Ao | EvalEffect::Gi => &["default.toml", "deer.toml", "static.toml"],
-            EvalEffect::Sss => &["sss.toml", "deer-sss.toml", "envmap.toml"],
-        };
-        names.iter().map(|n| dir.join(n)).collect()
-    }
+/// The shipped test scenes of `effect` (none of their animals was in the
+/// training data, see docs/results.md).
+fn default_scenes(effect: Effect) -> Vec<PathBuf> {
+    let dir = Scene::default_path()
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    let names: &[&str] = match effect {
+        Effect::Ao | Effect::Gi => &["default.toml", "deer.toml", "static.toml"],
+        Effect::Sss => &["sss.toml", "deer-sss.toml", "envmap.toml"],
+    };
+    names.iter().map(|n| dir.join(n)).collect()
 }
 
 /// A shading method of the comparison.
@@ -122,7 +97,7 @@ pub struct EvalArgs {
         value_delimiter = ',',
         required_unless_present = "replot"
     )]
-    pub effect: Vec<EvalEffect>,
+    pub effect: Vec<Effect>,
     /// Evaluate nothing: redraw --out's report (report.md, the plots, and
     /// --markdown) from its results.json, e.g. after a change of the plots.
     #[arg(long)]
@@ -262,8 +237,8 @@ fn method_gpu_ms(passes: &[PassTime], method: EvalMethod) -> f64 {
         .sum()
 }
 
-fn settings_for(effect: EvalEffect, method: EvalMethod, r0: f32) -> RenderSettings {
-    let e = effect.net();
+fn settings_for(effect: Effect, method: EvalMethod, r0: f32) -> RenderSettings {
+    let e = effect;
     RenderSettings {
         learned: method.variant().map(|variant| LearnedSettings {
             effect: e,
@@ -323,16 +298,16 @@ struct EvalScene {
     scene: Scene,
 }
 
-fn load_scenes(effect: EvalEffect, explicit: &[PathBuf]) -> Result<Vec<EvalScene>> {
+fn load_scenes(effect: Effect, explicit: &[PathBuf]) -> Result<Vec<EvalScene>> {
     let (paths, skip_unsupported) = if explicit.is_empty() {
-        (effect.default_scenes(), false)
+        (default_scenes(effect), false)
     } else {
         (explicit.to_vec(), true)
     };
     let mut out = Vec::new();
     for p in &paths {
         let scene = Scene::load(p).with_context(|| format!("loading scene {}", p.display()))?;
-        if effect == EvalEffect::Sss && scene.material.medium.is_none() {
+        if effect == Effect::Sss && scene.material.medium.is_none() {
             if skip_unsupported {
                 continue;
             }
@@ -366,7 +341,7 @@ fn check_args(a: &EvalArgs) -> Result<()> {
     );
     for &r0 in a.r0_sweep.iter().chain([&a.r0]) {
         ensure!(
-            r0.is_finite() && r0 > 0.0 && r0 <= 1.0,
+            crate::core::is_valid_r0(r0),
             "r0 {r0}: must be in (0, 1] (the viewer's range is 0.005-0.05)"
         );
     }
@@ -430,7 +405,7 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
             ensure!(
                 sc.iter().any(|s| s.scene.is_animated()),
                 "--temporal-only: none of the {} scenes is animated (give --scenes with an animation)",
-                e.net().name()
+                e.name()
             );
         }
     }
@@ -491,7 +466,7 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
             scenes,
             datasets
                 .iter()
-                .find(|(e, _)| *e == effect.net())
+                .find(|(e, _)| *e == effect)
                 .map(|(_, d)| d.as_path()),
             &mut cache,
             &progress,
@@ -724,7 +699,7 @@ fn tone(reference: &ImageRgb, img: &ImageRgb, mask: &Mask) -> Result<ImageRgb> {
 
 fn options(
     scene: &Scene,
-    effect: EvalEffect,
+    effect: Effect,
     method: EvalMethod,
     r0: f32,
     size: (u32, u32),
@@ -743,7 +718,7 @@ fn options(
 fn render_once(
     ctx: &Arc<Context>,
     scene: &Scene,
-    effect: EvalEffect,
+    effect: Effect,
     method: EvalMethod,
     r0: f32,
     size: (u32, u32),

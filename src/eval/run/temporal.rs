@@ -13,13 +13,13 @@ pub const EPS_KEYFRAMES: [f64; 3] = [0.5, 0.05, 0.005];
 pub(super) fn temporal_rows(
     a: &EvalArgs,
     ctx: &Arc<Context>,
-    effect: EvalEffect,
+    effect: Effect,
     sc: &EvalScene,
     cache: &mut ReferenceCache,
     progress: &Progress,
     report: &mut Report,
 ) -> Result<()> {
-    let ename = effect.net().name();
+    let ename = effect.name();
     let size = a.temporal_size.unwrap_or((a.size.0 / 2, a.size.1 / 2));
     let size = (size.0.max(8), size.1.max(8));
     progress.step(format!(

@@ -22,14 +22,14 @@ fn method_time_leaves_out_direct_light_and_raster_passes() {
 fn cache_keys_change_with_every_input() {
     let scene = Scene::load(&Scene::default_path()).unwrap();
     let k = |e, t, s, spp| ReferenceCache::key(&scene, e, t, s, spp, 0);
-    let base = k(EvalEffect::Ao, 0.0, (32, 32), 16);
-    assert_eq!(base, k(EvalEffect::Ao, 0.0, (32, 32), 16));
+    let base = k(Effect::Ao, 0.0, (32, 32), 16);
+    assert_eq!(base, k(Effect::Ao, 0.0, (32, 32), 16));
     for other in [
-        k(EvalEffect::Gi, 0.0, (32, 32), 16),
-        k(EvalEffect::Ao, 0.5, (32, 32), 16),
-        k(EvalEffect::Ao, 0.0, (32, 16), 16),
-        k(EvalEffect::Ao, 0.0, (32, 32), 17),
-        ReferenceCache::key(&scene, EvalEffect::Ao, 0.0, (32, 32), 16, 1),
+        k(Effect::Gi, 0.0, (32, 32), 16),
+        k(Effect::Ao, 0.5, (32, 32), 16),
+        k(Effect::Ao, 0.0, (32, 16), 16),
+        k(Effect::Ao, 0.0, (32, 32), 17),
+        ReferenceCache::key(&scene, Effect::Ao, 0.0, (32, 32), 16, 1),
     ] {
         assert_ne!(base, other);
     }
@@ -37,7 +37,7 @@ fn cache_keys_change_with_every_input() {
     moved.camera.position.x += 0.01;
     assert_ne!(
         base,
-        ReferenceCache::key(&moved, EvalEffect::Ao, 0.0, (32, 32), 16, 0)
+        ReferenceCache::key(&moved, Effect::Ao, 0.0, (32, 32), 16, 0)
     );
 }
 

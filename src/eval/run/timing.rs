@@ -9,7 +9,7 @@ use super::*;
 pub(super) fn time_frames(
     ctx: &Arc<Context>,
     scene: &Scene,
-    effect: EvalEffect,
+    effect: Effect,
     method: EvalMethod,
     r0: f32,
     size: (u32, u32),
@@ -52,7 +52,7 @@ pub(super) fn median(v: &[f64]) -> f64 {
 pub(super) fn method_memory(
     ctx: &Arc<Context>,
     scene: &Scene,
-    effect: EvalEffect,
+    effect: Effect,
     method: EvalMethod,
     r0: f32,
     size: (u32, u32),
@@ -80,7 +80,7 @@ pub(super) fn method_memory(
 pub(super) fn timings_and_sweeps(
     a: &EvalArgs,
     ctx: &Arc<Context>,
-    effect: EvalEffect,
+    effect: Effect,
     sc: &EvalScene,
     reference: &ImageRgb,
     mask: &Mask,
@@ -88,7 +88,7 @@ pub(super) fn timings_and_sweeps(
     progress: &Progress,
     report: &mut Report,
 ) -> Result<()> {
-    let ename = effect.net().name();
+    let ename = effect.name();
     for &m in &a.methods {
         progress.step(format!("{ename} {}: timing {}", sc.name, m.name()));
         let frames = time_frames(
@@ -151,7 +151,7 @@ pub(super) fn timings_and_sweeps(
         progress.step(format!("{ename} {}: screen-space presets", sc.name));
         for q in [SsQuality::Paper, SsQuality::Fast] {
             let mut o = options(&sc.scene, effect, EvalMethod::Ss, a.r0, a.size, a.frame);
-            o.settings.screen_space = Some((effect.net(), q));
+            o.settings.screen_space = Some((effect, q));
             let mut r = new_renderer(ctx, &sc.scene, &o)?;
             let mut ms = Vec::new();
             let mut last = None;
@@ -210,7 +210,7 @@ pub(super) fn sweep_point(
     a: &EvalArgs,
     ctx: &Arc<Context>,
     scene: &Scene,
-    effect: EvalEffect,
+    effect: Effect,
     method: EvalMethod,
     r0: f32,
     size: (u32, u32),
