@@ -283,3 +283,76 @@ fn every_push_constant_block_agrees_with_its_rust_struct() {
     }
     assert_eq!(checked, 29, "shaders with push constants");
 }
+
+/// (constant_id, name, type) of every `layout(constant_id = N) const T
+/// NAME = ...;` of a shader, in order.
+fn spec_constants(src: &str) -> Vec<(usize, String, String)> {
+    src.lines()
+        .filter_map(|l| l.trim().strip_prefix("layout(constant_id = "))
+        .map(|l| {
+            let (id, rest) = l.split_once(')').unwrap();
+            let decl = rest.trim().strip_prefix("const ").unwrap();
+            let (ty, rest) = decl.split_once(' ').unwrap();
+            let name = rest.split('=').next().unwrap().trim();
+            (id.trim().parse().unwrap(), name.to_string(), ty.to_string())
+        })
+        .collect()
+}
+
+/// Every shader's specialisation constants are set by one Rust struct
+/// whose field i is `constant_id = i`: the same name (lower case), 4 bytes
+/// each, no gaps, none missing.
+#[test]
+fn every_specialisation_constant_agrees_with_its_rust_struct() {
+    let blocks = deeplight::render::spec_constant_blocks();
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/shaders-glsl/");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let shader = entry.unwrap().file_name().into_string().unwrap();
+        if !(shader.ends_with(".comp") || shader.ends_with(".vert") || shader.ends_with(".frag")) {
+            continue;
+        }
+        let glsl = spec_constants(&shader_source(&shader));
+        let owners: Vec<_> = blocks.iter().filter(|b| b.shader == shader).collect();
+        if glsl.is_empty() {
+            assert!(
+                owners.is_empty(),
+                "{shader} has no specialisation constants"
+            );
+            continue;
+        }
+        assert_eq!(
+            owners.len(),
+            1,
+            "{shader}: needs one Rust struct in render::spec_constant_blocks()"
+        );
+        let block = owners[0];
+        let rust: Vec<(usize, String)> = block
+            .members
+            .iter()
+            .map(|&(n, o, s)| {
+                assert_eq!(
+                    s, 4,
+                    "{}.{n}: specialisation constants are 4-byte words",
+                    block.rust
+                );
+                (o / 4, n.to_string())
+            })
+            .collect();
+        let glsl_ids: Vec<(usize, String)> = glsl
+            .iter()
+            .map(|(i, n, _)| (*i, n.to_lowercase()))
+            .collect();
+        assert_eq!(glsl_ids, rust, "{shader} vs {}", block.rust);
+        assert_eq!(block.size, 4 * glsl.len(), "{}: size", block.rust);
+        for (id, (i, _, ty)) in glsl.iter().enumerate() {
+            assert_eq!(*i, id, "{shader}: constant ids must run 0, 1, 2, ...");
+            assert!(
+                ["uint", "float", "bool"].contains(&ty.as_str()),
+                "{shader}: type {ty}"
+            );
+        }
+        checked += 1;
+    }
+    assert_eq!(checked, 5, "shaders with specialisation constants");
+}

@@ -34,3 +34,30 @@ impl PushConstantBlock {
         }
     }
 }
+
+/// The specialisation constants of one shader: field i of the Rust struct
+/// is `constant_id = i` (4-byte words).
+pub struct SpecConstantBlock {
+    /// The Rust type, for messages.
+    pub rust: &'static str,
+    pub shader: &'static str,
+    pub size: usize,
+    pub members: Layout,
+}
+
+impl SpecConstantBlock {
+    pub fn of<T>(rust: &'static str, shader: &'static str, members: Layout) -> Self {
+        SpecConstantBlock {
+            rust,
+            shader,
+            size: std::mem::size_of::<T>(),
+            members,
+        }
+    }
+}
+
+/// A struct of specialisation constants as the words
+/// [`crate::gpu::ComputePipeline::specialised`] takes.
+pub fn spec_words<T: bytemuck::Pod>(constants: &T) -> &[u32] {
+    bytemuck::cast_slice(bytemuck::bytes_of(constants))
+}

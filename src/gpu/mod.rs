@@ -17,7 +17,7 @@ pub use budget::{format_bytes, parse_size, MemoryBudget, LIMIT_VAR as MEMORY_LIM
 pub use commands::*;
 pub use context::*;
 pub use debug::{validation_error_count, validation_messages};
-pub use layout::{Layout, PushConstantBlock};
+pub use layout::{spec_words, Layout, PushConstantBlock, SpecConstantBlock};
 pub use memory::*;
 pub use pipeline::*;
 pub use timing::*;

@@ -35,3 +35,9 @@ pub fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     blocks.extend(shadow_map::push_constant_blocks());
     blocks
 }
+
+/// Every shader's specialisation constants as the renderer sets them
+/// (tests/gpu_layouts.rs checks each against the GLSL's `constant_id`s).
+pub fn spec_constant_blocks() -> Vec<crate::gpu::SpecConstantBlock> {
+    network::spec_constant_blocks()
+}

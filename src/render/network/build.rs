@@ -4,6 +4,7 @@
 //! constants), descriptor set and pipeline.
 
 use super::*;
+use crate::gpu::spec_words;
 
 /// What the layer builders share while `NetworkPass::create` runs.
 #[derive(Clone, Copy)]
@@ -84,17 +85,17 @@ impl<'a> Builder<'a> {
         } else {
             1
         };
-        let constants = [
-            bb,
+        let constants = ConvSpecConstants {
+            b: bb,
             nb,
-            spec.full as u32,
-            spec.c_in,
-            spec.c_out,
-            colours,
-            stride_of(spec.input),
-            spec.in_col,
-            stride_of(out_buf),
-            spec.out_col,
+            full: spec.full as u32,
+            c_in: spec.c_in,
+            c_out: spec.c_out,
+            col: colours,
+            in_stride: stride_of(spec.input),
+            in_col: spec.in_col,
+            out_stride: stride_of(out_buf),
+            out_col: spec.out_col,
             w1,
             b1,
             w2,
@@ -102,8 +103,8 @@ impl<'a> Builder<'a> {
             w3,
             b3,
             bias,
-            group,
-        ];
+            g: group,
+        };
         let set = conv_pool.allocate()?;
         let input = &levels.sets[set_of(spec.in_level)];
         DescriptorWriter::default()
@@ -128,7 +129,7 @@ impl<'a> Builder<'a> {
             shaders::NET_CONV_COMP,
             &[conv_pool.layout],
             std::mem::size_of::<ConvConstants>() as u32,
-            &constants,
+            spec_words(&constants),
         )?;
         Ok(Layer::Conv {
             spec,
@@ -161,17 +162,17 @@ impl<'a> Builder<'a> {
         let base = rebase(&mut offsets);
         let [dw, db] = offsets;
         let level = Features::Level(spec.level);
-        let constants = [
-            colours,
-            spec.d_in,
-            spec.d_out,
-            stride_of(level),
-            spec.in_col,
-            stride_of(spec.out),
-            spec.out_col,
+        let constants = DenseSpecConstants {
+            col: colours,
+            d_in: spec.d_in,
+            d_out: spec.d_out,
+            in_stride: stride_of(level),
+            in_col: spec.in_col,
+            out_stride: stride_of(spec.out),
+            out_col: spec.out_col,
             dw,
             db,
-        ];
+        };
         let set = dense_pool.allocate()?;
         DescriptorWriter::default()
             .buffer(0, STORAGE, &levels.counts)
@@ -185,7 +186,7 @@ impl<'a> Builder<'a> {
             shaders::NET_DENSE_COMP,
             &[dense_pool.layout],
             std::mem::size_of::<PointConstants>() as u32,
-            &constants,
+            spec_words(&constants),
         )?;
         Ok(Layer::Dense {
             spec,
@@ -261,19 +262,19 @@ impl<'a> Builder<'a> {
                     shaders::NET_POINT_COMP,
                     &[point_pool.layout],
                     std::mem::size_of::<PointConstants>() as u32,
-                    &[
-                        colours,
+                    spec_words(&PointSpecConstants {
+                        col: colours,
                         na,
-                        fin,
+                        nx: fin,
                         d_out,
-                        three as u32,
+                        linear: three as u32,
                         out_stride,
                         dw,
                         db,
                         lw,
                         lb,
-                        config.output_activation() as u32,
-                    ],
+                        output: config.output_activation() as u32,
+                    }),
                 )?;
                 Some(PointLayer { pipeline, set })
             }
@@ -317,13 +318,12 @@ impl<'a> Builder<'a> {
                 shaders::NET_SPLAT_COMP,
                 &[pool.layout],
                 std::mem::size_of::<SplatConstants>() as u32,
-                // Spec constants are raw 32-bit words: the float's bits.
-                &[
-                    colours,
-                    effect.empty_splat_value().to_bits(),
-                    (effect == Effect::Sss) as u32,
-                    crate::core::SPLAT_FALLBACK_WEIGHT.to_bits(),
-                ],
+                spec_words(&SplatSpecConstants {
+                    col: colours,
+                    empty_value: effect.empty_splat_value(),
+                    zero_without_medium: (effect == Effect::Sss) as u32,
+                    fallback_weight: crate::core::SPLAT_FALLBACK_WEIGHT,
+                }),
             )?;
             (pool, pipeline, set)
         } else {
@@ -357,17 +357,37 @@ impl<'a> Builder<'a> {
             ];
             let base = rebase(&mut offsets);
             bind_weights(ctx, w, set, 3, base);
-            let mut constants = vec![bb, nb, nc, colours, fq, hid as u32];
-            constants.extend_from_slice(&offsets);
-            constants.push(config.gather_window as u32);
-            constants.push(config.output_activation() as u32);
+            let [w1, b1, w2, b2, w3, b3, bias, gamma, beta, dw, db, ow, ob] = offsets;
+            let constants = GatherSpecConstants {
+                b: bb,
+                nb,
+                c: nc,
+                col: colours,
+                fq,
+                hid: hid as u32,
+                w1,
+                b1,
+                w2,
+                b2,
+                w3,
+                b3,
+                bias,
+                gamma,
+                beta,
+                dw,
+                db,
+                ow,
+                ob,
+                window: config.gather_window as u32,
+                output: config.output_activation() as u32,
+            };
             let pipeline = ComputePipeline::specialised(
                 ctx,
                 "network f2D gather",
                 shaders::NET_GATHER_COMP,
                 &[pool.layout],
                 std::mem::size_of::<GatherConstants>() as u32,
-                &constants,
+                spec_words(&constants),
             )?;
             (pool, pipeline, set)
         })

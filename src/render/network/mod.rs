@@ -126,6 +126,97 @@ struct SplatConstants {
     pad: u32,
 }
 
+/// Specialisation constants: field i is `constant_id = i` of the shader
+/// (a u32 word each; floats by their bits, bools as VkBool32), checked
+/// against the GLSL by tests/gpu_layouts.rs.
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct ConvSpecConstants {
+    b: u32,
+    nb: u32,
+    full: u32,
+    c_in: u32,
+    c_out: u32,
+    col: u32,
+    in_stride: u32,
+    in_col: u32,
+    out_stride: u32,
+    out_col: u32,
+    w1: u32,
+    b1: u32,
+    w2: u32,
+    b2: u32,
+    w3: u32,
+    b3: u32,
+    bias: u32,
+    g: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct DenseSpecConstants {
+    col: u32,
+    d_in: u32,
+    d_out: u32,
+    in_stride: u32,
+    in_col: u32,
+    out_stride: u32,
+    out_col: u32,
+    dw: u32,
+    db: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct PointSpecConstants {
+    col: u32,
+    na: u32,
+    nx: u32,
+    d_out: u32,
+    linear: u32,
+    out_stride: u32,
+    dw: u32,
+    db: u32,
+    lw: u32,
+    lb: u32,
+    output: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct SplatSpecConstants {
+    col: u32,
+    empty_value: f32,
+    zero_without_medium: u32,
+    fallback_weight: f32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct GatherSpecConstants {
+    b: u32,
+    nb: u32,
+    c: u32,
+    col: u32,
+    fq: u32,
+    hid: u32,
+    w1: u32,
+    b1: u32,
+    w2: u32,
+    b2: u32,
+    w3: u32,
+    b3: u32,
+    bias: u32,
+    gamma: u32,
+    beta: u32,
+    dw: u32,
+    db: u32,
+    ow: u32,
+    ob: u32,
+    window: u32,
+    output: u32,
+}
+
 /// pi r², as `normalised_density` computes it.
 fn disc_area(r: f32) -> f32 {
     std::f32::consts::PI * r * r
@@ -601,6 +692,106 @@ pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
                 extent: [u32; 2],
                 radius: f32,
                 pad: u32,
+            }),
+        ),
+    ]
+}
+
+/// The specialisation constants of the network's shaders (tests/gpu_layouts.rs).
+pub(crate) fn spec_constant_blocks() -> Vec<crate::gpu::SpecConstantBlock> {
+    use crate::gpu::SpecConstantBlock as Block;
+    vec![
+        Block::of::<ConvSpecConstants>(
+            "network::ConvSpecConstants",
+            "net_conv.comp",
+            crate::gpu_layout!(ConvSpecConstants {
+                b: u32,
+                nb: u32,
+                full: u32,
+                c_in: u32,
+                c_out: u32,
+                col: u32,
+                in_stride: u32,
+                in_col: u32,
+                out_stride: u32,
+                out_col: u32,
+                w1: u32,
+                b1: u32,
+                w2: u32,
+                b2: u32,
+                w3: u32,
+                b3: u32,
+                bias: u32,
+                g: u32,
+            }),
+        ),
+        Block::of::<DenseSpecConstants>(
+            "network::DenseSpecConstants",
+            "net_dense.comp",
+            crate::gpu_layout!(DenseSpecConstants {
+                col: u32,
+                d_in: u32,
+                d_out: u32,
+                in_stride: u32,
+                in_col: u32,
+                out_stride: u32,
+                out_col: u32,
+                dw: u32,
+                db: u32,
+            }),
+        ),
+        Block::of::<PointSpecConstants>(
+            "network::PointSpecConstants",
+            "net_point.comp",
+            crate::gpu_layout!(PointSpecConstants {
+                col: u32,
+                na: u32,
+                nx: u32,
+                d_out: u32,
+                linear: u32,
+                out_stride: u32,
+                dw: u32,
+                db: u32,
+                lw: u32,
+                lb: u32,
+                output: u32,
+            }),
+        ),
+        Block::of::<SplatSpecConstants>(
+            "network::SplatSpecConstants",
+            "net_splat.comp",
+            crate::gpu_layout!(SplatSpecConstants {
+                col: u32,
+                empty_value: f32,
+                zero_without_medium: u32,
+                fallback_weight: f32,
+            }),
+        ),
+        Block::of::<GatherSpecConstants>(
+            "network::GatherSpecConstants",
+            "net_gather.comp",
+            crate::gpu_layout!(GatherSpecConstants {
+                b: u32,
+                nb: u32,
+                c: u32,
+                col: u32,
+                fq: u32,
+                hid: u32,
+                w1: u32,
+                b1: u32,
+                w2: u32,
+                b2: u32,
+                w3: u32,
+                b3: u32,
+                bias: u32,
+                gamma: u32,
+                beta: u32,
+                dw: u32,
+                db: u32,
+                ow: u32,
+                ob: u32,
+                window: u32,
+                output: u32,
             }),
         ),
     ]
