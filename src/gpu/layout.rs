@@ -61,3 +61,30 @@ impl SpecConstantBlock {
 pub fn spec_words<T: bytemuck::Pod>(constants: &T) -> &[u32] {
     bytemuck::cast_slice(bytemuck::bytes_of(constants))
 }
+
+/// Defines a `#[repr(C)]` Pod struct shared with GLSL together with its
+/// [`Layout`] (`Type::layout()`), so the member list is written once.
+#[macro_export]
+macro_rules! gpu_struct {
+    (
+        $(#[$meta:meta])*
+        $vis:vis struct $name:ident {
+            $($(#[$fmeta:meta])* $fvis:vis $field:ident : $ty:ty),* $(,)?
+        }
+    ) => {
+        $(#[$meta])*
+        #[repr(C)]
+        #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+        $vis struct $name {
+            $($(#[$fmeta])* $fvis $field: $ty),*
+        }
+
+        impl $name {
+            /// (member, byte offset, byte size) of every member, in order.
+            #[allow(dead_code)]
+            pub fn layout() -> $crate::gpu::Layout {
+                $crate::gpu_layout!($name { $($field: $ty),* })
+            }
+        }
+    };
+}

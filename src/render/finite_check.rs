@@ -30,13 +30,13 @@ pub struct Checked<'a> {
     pub items: Items,
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Constants {
-    set_index: u32,
-    items: u32,
-    words_per_item: u32,
-    slot: u32,
+crate::gpu_struct! {
+    struct Constants {
+        set_index: u32,
+        items: u32,
+        words_per_item: u32,
+        slot: u32,
+    }
 }
 
 /// Resources one frame can check at most (learned: 16; images: 2).
@@ -289,11 +289,6 @@ pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     vec![crate::gpu::PushConstantBlock::of::<Constants>(
         "finite_check::Constants",
         &["check_finite.comp"],
-        crate::gpu_layout!(Constants {
-            set_index: u32,
-            items: u32,
-            words_per_item: u32,
-            slot: u32
-        }),
+        Constants::layout(),
     )]
 }

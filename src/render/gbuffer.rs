@@ -9,7 +9,6 @@ use crate::gpu::{
 };
 use crate::shaders;
 use ash::vk;
-use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 use std::sync::Arc;
 
@@ -18,12 +17,12 @@ pub const NORMAL_FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
 pub const ALBEDO_FORMAT: vk::Format = vk::Format::R8G8B8A8_UNORM;
 pub const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct DrawConstants {
-    albedo: [f32; 4],
-    id: u32,
-    _pad: [u32; 3],
+crate::gpu_struct! {
+    struct DrawConstants {
+        albedo: [f32; 4],
+        id: u32,
+        _pad: [u32; 3],
+    }
 }
 
 pub struct GBuffer {
@@ -257,10 +256,6 @@ pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     vec![crate::gpu::PushConstantBlock::of::<DrawConstants>(
         "gbuffer::DrawConstants",
         &["gbuffer.vert", "gbuffer.frag"],
-        crate::gpu_layout!(DrawConstants {
-            albedo: [f32; 4],
-            id: u32,
-            _pad: [u32; 3]
-        }),
+        DrawConstants::layout(),
     )]
 }

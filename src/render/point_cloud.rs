@@ -105,11 +105,11 @@ pub fn rest_cloud(scene: &Scene, samples: &[SurfaceSample]) -> Vec<CloudPoint> {
         .collect()
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Constants {
-    sample_count: u32,
-    pad: [u32; 3],
+crate::gpu_struct! {
+    struct Constants {
+        sample_count: u32,
+        pad: [u32; 3],
+    }
 }
 
 pub struct PointCloudPass {
@@ -205,9 +205,6 @@ pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     vec![crate::gpu::PushConstantBlock::of::<Constants>(
         "point_cloud::Constants",
         &["point_cloud.comp"],
-        crate::gpu_layout!(Constants {
-            sample_count: u32,
-            pad: [u32; 3]
-        }),
+        Constants::layout(),
     )]
 }

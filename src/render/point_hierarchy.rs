@@ -18,7 +18,6 @@ use crate::gpu::{
 };
 use crate::shaders;
 use ash::vk;
-use bytemuck::{Pod, Zeroable};
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
@@ -75,17 +74,18 @@ pub fn poisson_rounds(args: &[u8]) -> [Option<u32>; POISSON_LEVELS] {
     })
 }
 
-/// Push constants of every shader of the pass (hierarchy_pass.glsl).
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable, Default)]
-struct Constants {
-    grid: GridParams,
-    radius: f32,
-    set_index: u32,
-    round_index: u32,
-    scan_n: u32,
-    scan_mode: u32,
-    pad: [u32; 3],
+crate::gpu_struct! {
+    /// Push constants of every shader of the pass (hierarchy_pass.glsl).
+    #[derive(Default)]
+    struct Constants {
+        grid: GridParams,
+        radius: f32,
+        set_index: u32,
+        round_index: u32,
+        scan_n: u32,
+        scan_mode: u32,
+        pad: [u32; 3],
+    }
 }
 
 struct Pipelines {
@@ -589,14 +589,6 @@ pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
             "poisson_init.comp",
             "poisson_reject.comp",
         ],
-        crate::gpu_layout!(Constants {
-            grid: GridParams,
-            radius: f32,
-            set_index: u32,
-            round_index: u32,
-            scan_n: u32,
-            scan_mode: u32,
-            pad: [u32; 3],
-        }),
+        Constants::layout(),
     )]
 }

@@ -17,16 +17,16 @@ use ash::vk;
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct InputConstants {
-    effect: u32,
-    colours: u32,
-    inputs: u32,
-    pad: u32,
-    sigma_a: [f32; 4],
-    /// w: ior.
-    sigma_s: [f32; 4],
+crate::gpu_struct! {
+    struct InputConstants {
+        effect: u32,
+        colours: u32,
+        inputs: u32,
+        pad: u32,
+        sigma_a: [f32; 4],
+        /// w: ior.
+        sigma_s: [f32; 4],
+    }
 }
 
 fn compute_to_compute(ctx: &Context, cmd: vk::CommandBuffer) {
@@ -262,13 +262,6 @@ pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     vec![crate::gpu::PushConstantBlock::of::<InputConstants>(
         "point_light::InputConstants",
         &["point_inputs.comp"],
-        crate::gpu_layout!(InputConstants {
-            effect: u32,
-            colours: u32,
-            inputs: u32,
-            pad: u32,
-            sigma_a: [f32; 4],
-            sigma_s: [f32; 4],
-        }),
+        InputConstants::layout(),
     )]
 }

@@ -33,7 +33,6 @@ use crate::gpu::{
 };
 use crate::shaders;
 use ash::vk;
-use bytemuck::{Pod, Zeroable};
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
@@ -72,149 +71,149 @@ impl QueryMedium {
     }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct DensityConstants {
-    grid: GridParams,
-    set_index: u32,
-    offset: u32,
-    support: f32,
-    two_sigma2: f32,
-    norm: f32,
-    plane: f32,
-    pad: [u32; 2],
+crate::gpu_struct! {
+    struct DensityConstants {
+        grid: GridParams,
+        set_index: u32,
+        offset: u32,
+        support: f32,
+        two_sigma2: f32,
+        norm: f32,
+        plane: f32,
+        pad: [u32; 2],
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct ConvConstants {
-    grid: GridParams,
-    out_set: u32,
-    density_offset: u32,
-    radius: f32,
-    area: f32,
-    block: u32,
-    pad: [u32; 3],
+crate::gpu_struct! {
+    struct ConvConstants {
+        grid: GridParams,
+        out_set: u32,
+        density_offset: u32,
+        radius: f32,
+        area: f32,
+        block: u32,
+        pad: [u32; 3],
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct PointConstants {
-    set_index: u32,
-    pad: [u32; 3],
+crate::gpu_struct! {
+    struct PointConstants {
+        set_index: u32,
+        pad: [u32; 3],
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct GatherConstants {
-    grid: GridParams,
-    extent: [u32; 2],
-    radius: f32,
-    area: f32,
-    density_offset: u32,
-    pad: [u32; 3],
-    medium_a: [f32; 4],
-    medium_s: [f32; 4],
+crate::gpu_struct! {
+    struct GatherConstants {
+        grid: GridParams,
+        extent: [u32; 2],
+        radius: f32,
+        area: f32,
+        density_offset: u32,
+        pad: [u32; 3],
+        medium_a: [f32; 4],
+        medium_s: [f32; 4],
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct SplatConstants {
-    grid: GridParams,
-    extent: [u32; 2],
-    radius: f32,
-    pad: u32,
+crate::gpu_struct! {
+    struct SplatConstants {
+        grid: GridParams,
+        extent: [u32; 2],
+        radius: f32,
+        pad: u32,
+    }
 }
 
-/// Specialisation constants: field i is `constant_id = i` of the shader
-/// (a u32 word each; floats by their bits, bools as VkBool32), checked
-/// against the GLSL by tests/gpu_layouts.rs.
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct ConvSpecConstants {
-    b: u32,
-    nb: u32,
-    full: u32,
-    c_in: u32,
-    c_out: u32,
-    col: u32,
-    in_stride: u32,
-    in_col: u32,
-    out_stride: u32,
-    out_col: u32,
-    w1: u32,
-    b1: u32,
-    w2: u32,
-    b2: u32,
-    w3: u32,
-    b3: u32,
-    bias: u32,
-    g: u32,
+// Specialisation constants: field i is `constant_id = i` of the shader (a
+// u32 word each; floats by their bits, bools as VkBool32), checked against
+// the GLSL by tests/gpu_layouts.rs.
+crate::gpu_struct! {
+    struct ConvSpecConstants {
+        b: u32,
+        nb: u32,
+        full: u32,
+        c_in: u32,
+        c_out: u32,
+        col: u32,
+        in_stride: u32,
+        in_col: u32,
+        out_stride: u32,
+        out_col: u32,
+        w1: u32,
+        b1: u32,
+        w2: u32,
+        b2: u32,
+        w3: u32,
+        b3: u32,
+        bias: u32,
+        g: u32,
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct DenseSpecConstants {
-    col: u32,
-    d_in: u32,
-    d_out: u32,
-    in_stride: u32,
-    in_col: u32,
-    out_stride: u32,
-    out_col: u32,
-    dw: u32,
-    db: u32,
+crate::gpu_struct! {
+    struct DenseSpecConstants {
+        col: u32,
+        d_in: u32,
+        d_out: u32,
+        in_stride: u32,
+        in_col: u32,
+        out_stride: u32,
+        out_col: u32,
+        dw: u32,
+        db: u32,
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct PointSpecConstants {
-    col: u32,
-    na: u32,
-    nx: u32,
-    d_out: u32,
-    linear: u32,
-    out_stride: u32,
-    dw: u32,
-    db: u32,
-    lw: u32,
-    lb: u32,
-    output: u32,
+crate::gpu_struct! {
+    struct PointSpecConstants {
+        col: u32,
+        na: u32,
+        nx: u32,
+        d_out: u32,
+        linear: u32,
+        out_stride: u32,
+        dw: u32,
+        db: u32,
+        lw: u32,
+        lb: u32,
+        output: u32,
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct SplatSpecConstants {
-    col: u32,
-    empty_value: f32,
-    zero_without_medium: u32,
-    fallback_weight: f32,
+crate::gpu_struct! {
+    struct SplatSpecConstants {
+        col: u32,
+        empty_value: f32,
+        zero_without_medium: u32,
+        fallback_weight: f32,
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct GatherSpecConstants {
-    b: u32,
-    nb: u32,
-    c: u32,
-    col: u32,
-    fq: u32,
-    hid: u32,
-    w1: u32,
-    b1: u32,
-    w2: u32,
-    b2: u32,
-    w3: u32,
-    b3: u32,
-    bias: u32,
-    gamma: u32,
-    beta: u32,
-    dw: u32,
-    db: u32,
-    ow: u32,
-    ob: u32,
-    window: u32,
-    output: u32,
+crate::gpu_struct! {
+    struct GatherSpecConstants {
+        b: u32,
+        nb: u32,
+        c: u32,
+        col: u32,
+        fq: u32,
+        hid: u32,
+        w1: u32,
+        b1: u32,
+        w2: u32,
+        b2: u32,
+        w3: u32,
+        b3: u32,
+        bias: u32,
+        gamma: u32,
+        beta: u32,
+        dw: u32,
+        db: u32,
+        ow: u32,
+        ob: u32,
+        window: u32,
+        output: u32,
+    }
 }
 
 /// pi r², as `normalised_density` computes it.
@@ -638,61 +637,27 @@ pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
         Block::of::<DensityConstants>(
             "network::DensityConstants",
             &["net_density.comp"],
-            crate::gpu_layout!(DensityConstants {
-                grid: GridParams,
-                set_index: u32,
-                offset: u32,
-                support: f32,
-                two_sigma2: f32,
-                norm: f32,
-                plane: f32,
-                pad: [u32; 2],
-            }),
+            DensityConstants::layout(),
         ),
         Block::of::<ConvConstants>(
             "network::ConvConstants",
             &["net_conv.comp"],
-            crate::gpu_layout!(ConvConstants {
-                grid: GridParams,
-                out_set: u32,
-                density_offset: u32,
-                radius: f32,
-                area: f32,
-                block: u32,
-                pad: [u32; 3],
-            }),
+            ConvConstants::layout(),
         ),
         Block::of::<PointConstants>(
             "network::PointConstants",
             &["net_dense.comp", "net_point.comp"],
-            crate::gpu_layout!(PointConstants {
-                set_index: u32,
-                pad: [u32; 3]
-            }),
+            PointConstants::layout(),
         ),
         Block::of::<GatherConstants>(
             "network::GatherConstants",
             &["net_gather.comp"],
-            crate::gpu_layout!(GatherConstants {
-                grid: GridParams,
-                extent: [u32; 2],
-                radius: f32,
-                area: f32,
-                density_offset: u32,
-                pad: [u32; 3],
-                medium_a: [f32; 4],
-                medium_s: [f32; 4],
-            }),
+            GatherConstants::layout(),
         ),
         Block::of::<SplatConstants>(
             "network::SplatConstants",
             &["net_splat.comp"],
-            crate::gpu_layout!(SplatConstants {
-                grid: GridParams,
-                extent: [u32; 2],
-                radius: f32,
-                pad: u32,
-            }),
+            SplatConstants::layout(),
         ),
     ]
 }
@@ -704,95 +669,27 @@ pub(crate) fn spec_constant_blocks() -> Vec<crate::gpu::SpecConstantBlock> {
         Block::of::<ConvSpecConstants>(
             "network::ConvSpecConstants",
             "net_conv.comp",
-            crate::gpu_layout!(ConvSpecConstants {
-                b: u32,
-                nb: u32,
-                full: u32,
-                c_in: u32,
-                c_out: u32,
-                col: u32,
-                in_stride: u32,
-                in_col: u32,
-                out_stride: u32,
-                out_col: u32,
-                w1: u32,
-                b1: u32,
-                w2: u32,
-                b2: u32,
-                w3: u32,
-                b3: u32,
-                bias: u32,
-                g: u32,
-            }),
+            ConvSpecConstants::layout(),
         ),
         Block::of::<DenseSpecConstants>(
             "network::DenseSpecConstants",
             "net_dense.comp",
-            crate::gpu_layout!(DenseSpecConstants {
-                col: u32,
-                d_in: u32,
-                d_out: u32,
-                in_stride: u32,
-                in_col: u32,
-                out_stride: u32,
-                out_col: u32,
-                dw: u32,
-                db: u32,
-            }),
+            DenseSpecConstants::layout(),
         ),
         Block::of::<PointSpecConstants>(
             "network::PointSpecConstants",
             "net_point.comp",
-            crate::gpu_layout!(PointSpecConstants {
-                col: u32,
-                na: u32,
-                nx: u32,
-                d_out: u32,
-                linear: u32,
-                out_stride: u32,
-                dw: u32,
-                db: u32,
-                lw: u32,
-                lb: u32,
-                output: u32,
-            }),
+            PointSpecConstants::layout(),
         ),
         Block::of::<SplatSpecConstants>(
             "network::SplatSpecConstants",
             "net_splat.comp",
-            crate::gpu_layout!(SplatSpecConstants {
-                col: u32,
-                empty_value: f32,
-                zero_without_medium: u32,
-                fallback_weight: f32,
-            }),
+            SplatSpecConstants::layout(),
         ),
         Block::of::<GatherSpecConstants>(
             "network::GatherSpecConstants",
             "net_gather.comp",
-            crate::gpu_layout!(GatherSpecConstants {
-                b: u32,
-                nb: u32,
-                c: u32,
-                col: u32,
-                fq: u32,
-                hid: u32,
-                w1: u32,
-                b1: u32,
-                w2: u32,
-                b2: u32,
-                w3: u32,
-                b3: u32,
-                bias: u32,
-                gamma: u32,
-                beta: u32,
-                dw: u32,
-                db: u32,
-                ow: u32,
-                ob: u32,
-                window: u32,
-                output: u32,
-            }),
+            GatherSpecConstants::layout(),
         ),
     ]
 }

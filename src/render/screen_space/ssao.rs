@@ -21,13 +21,13 @@ impl SsaoParams {
     }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-pub(super) struct Constants {
-    radius: f32,
-    directions: u32,
-    steps: u32,
-    pad: u32,
+crate::gpu_struct! {
+    pub(super) struct Constants {
+        radius: f32,
+        directions: u32,
+        steps: u32,
+        pad: u32,
+    }
 }
 
 impl Constants {
@@ -59,11 +59,6 @@ pub(super) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     vec![crate::gpu::PushConstantBlock::of::<Constants>(
         "ssao::Constants",
         &["ss_ao.comp"],
-        crate::gpu_layout!(Constants {
-            radius: f32,
-            directions: u32,
-            steps: u32,
-            pad: u32
-        }),
+        Constants::layout(),
     )]
 }

@@ -31,13 +31,13 @@ impl SsgiParams {
     }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-pub(super) struct Constants {
-    grid: u32,
-    stride: f32,
-    vis_steps: u32,
-    pad: u32,
+crate::gpu_struct! {
+    pub(super) struct Constants {
+        grid: u32,
+        stride: f32,
+        vis_steps: u32,
+        pad: u32,
+    }
 }
 
 impl Constants {
@@ -51,14 +51,14 @@ impl Constants {
     }
 }
 
-/// ss_direct.comp's push constants: mode 0 outgoing diffuse radiance
-/// (SSGI), mode 1 Fresnel-weighted irradiance on the object (SSSS).
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-pub(super) struct DirectConstants {
-    mode: u32,
-    ior: f32,
-    pad: [u32; 2],
+crate::gpu_struct! {
+    /// ss_direct.comp's push constants: mode 0 outgoing diffuse radiance
+    /// (SSGI), mode 1 Fresnel-weighted irradiance on the object (SSSS).
+    pub(super) struct DirectConstants {
+        mode: u32,
+        ior: f32,
+        pad: [u32; 2],
+    }
 }
 
 impl DirectConstants {
@@ -114,24 +114,11 @@ pub(super) fn direct_pipeline(
 pub(super) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     use crate::gpu::PushConstantBlock as Block;
     vec![
-        Block::of::<Constants>(
-            "ssgi::Constants",
-            &["ss_gi.comp"],
-            crate::gpu_layout!(Constants {
-                grid: u32,
-                stride: f32,
-                vis_steps: u32,
-                pad: u32
-            }),
-        ),
+        Block::of::<Constants>("ssgi::Constants", &["ss_gi.comp"], Constants::layout()),
         Block::of::<DirectConstants>(
             "ssgi::DirectConstants",
             &["ss_direct.comp"],
-            crate::gpu_layout!(DirectConstants {
-                mode: u32,
-                ior: f32,
-                pad: [u32; 2]
-            }),
+            DirectConstants::layout(),
         ),
     ]
 }

@@ -293,16 +293,16 @@ fn solve(mut a: Vec<Vec<f64>>) -> Option<Vec<f64>> {
     Some(x)
 }
 
-/// ss_sss.comp's push constants (128 bytes, the guaranteed minimum).
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-pub(super) struct Constants {
-    inv_two_var: [[f32; 4]; GAUSSIANS],
-    weights: [[f32; 4]; 3],
-    taps: u32,
-    stride: f32,
-    direction: u32,
-    pad: u32,
+crate::gpu_struct! {
+    /// ss_sss.comp's push constants (128 bytes, the guaranteed minimum).
+    pub(super) struct Constants {
+        inv_two_var: [[f32; 4]; GAUSSIANS],
+        weights: [[f32; 4]; 3],
+        taps: u32,
+        stride: f32,
+        direction: u32,
+        pad: u32,
+    }
 }
 
 impl Constants {
@@ -343,14 +343,7 @@ pub(super) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     vec![crate::gpu::PushConstantBlock::of::<Constants>(
         "ssss::Constants",
         &["ss_sss.comp"],
-        crate::gpu_layout!(Constants {
-            inv_two_var: [[f32; 4]; GAUSSIANS],
-            weights: [[f32; 4]; 3],
-            taps: u32,
-            stride: f32,
-            direction: u32,
-            pad: u32,
-        }),
+        Constants::layout(),
     )]
 }
 
