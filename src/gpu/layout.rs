@@ -24,10 +24,21 @@ pub struct PushConstantBlock {
     pub members: Layout,
 }
 
+/// A struct defined with [`gpu_struct!`]: its member layout.
+pub trait GpuStruct {
+    fn layout() -> Layout;
+}
+
 impl PushConstantBlock {
-    pub fn of<T>(rust: &'static str, shaders: &'static [&'static str], members: Layout) -> Self {
+    /// The block `T` fills in `shaders`.
+    pub fn of<T: GpuStruct>(shaders: &'static [&'static str]) -> Self {
+        Self::raw::<T>(shaders, T::layout())
+    }
+
+    /// A block pushed from a type that is not a [`gpu_struct!`] (a matrix).
+    pub fn raw<T>(shaders: &'static [&'static str], members: Layout) -> Self {
         PushConstantBlock {
-            rust,
+            rust: std::any::type_name::<T>(),
             shaders,
             size: std::mem::size_of::<T>(),
             members,
@@ -46,12 +57,13 @@ pub struct SpecConstantBlock {
 }
 
 impl SpecConstantBlock {
-    pub fn of<T>(rust: &'static str, shader: &'static str, members: Layout) -> Self {
+    /// The constants `T` sets in `shader`.
+    pub fn of<T: GpuStruct>(shader: &'static str) -> Self {
         SpecConstantBlock {
-            rust,
+            rust: std::any::type_name::<T>(),
             shader,
             size: std::mem::size_of::<T>(),
-            members,
+            members: T::layout(),
         }
     }
 }
@@ -79,10 +91,8 @@ macro_rules! gpu_struct {
             $($(#[$fmeta])* $fvis $field: $ty),*
         }
 
-        impl $name {
-            /// (member, byte offset, byte size) of every member, in order.
-            #[allow(dead_code)]
-            pub fn layout() -> $crate::gpu::Layout {
+        impl $crate::gpu::layout::GpuStruct for $name {
+            fn layout() -> $crate::gpu::Layout {
                 $crate::gpu_layout!($name { $($field: $ty),* })
             }
         }

@@ -286,9 +286,7 @@ impl FiniteCheckPass {
 
 /// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
 pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
-    vec![crate::gpu::PushConstantBlock::of::<Constants>(
-        "finite_check::Constants",
-        &["check_finite.comp"],
-        Constants::layout(),
-    )]
+    vec![crate::gpu::PushConstantBlock::of::<Constants>(&[
+        "check_finite.comp",
+    ])]
 }

@@ -253,9 +253,8 @@ impl GBufferPass {
 
 /// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
 pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
-    vec![crate::gpu::PushConstantBlock::of::<DrawConstants>(
-        "gbuffer::DrawConstants",
-        &["gbuffer.vert", "gbuffer.frag"],
-        DrawConstants::layout(),
-    )]
+    vec![crate::gpu::PushConstantBlock::of::<DrawConstants>(&[
+        "gbuffer.vert",
+        "gbuffer.frag",
+    ])]
 }

@@ -202,9 +202,7 @@ impl PointCloudPass {
 
 /// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
 pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
-    vec![crate::gpu::PushConstantBlock::of::<Constants>(
-        "point_cloud::Constants",
-        &["point_cloud.comp"],
-        Constants::layout(),
-    )]
+    vec![crate::gpu::PushConstantBlock::of::<Constants>(&[
+        "point_cloud.comp",
+    ])]
 }

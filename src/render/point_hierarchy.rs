@@ -572,23 +572,19 @@ impl PointHierarchyPass {
 
 /// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
 pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
-    vec![crate::gpu::PushConstantBlock::of::<Constants>(
-        "point_hierarchy::Constants",
-        &[
-            "compact_scatter.comp",
-            "grid_count.comp",
-            "grid_scatter.comp",
-            "grid_sort.comp",
-            "hierarchy_ids.comp",
-            "hierarchy_scan_apply.comp",
-            "hierarchy_scan_reduce.comp",
-            "hierarchy_scan_top.comp",
-            "level_refresh.comp",
-            "poisson_accept.comp",
-            "poisson_finish.comp",
-            "poisson_init.comp",
-            "poisson_reject.comp",
-        ],
-        Constants::layout(),
-    )]
+    vec![crate::gpu::PushConstantBlock::of::<Constants>(&[
+        "compact_scatter.comp",
+        "grid_count.comp",
+        "grid_scatter.comp",
+        "grid_sort.comp",
+        "hierarchy_ids.comp",
+        "hierarchy_scan_apply.comp",
+        "hierarchy_scan_reduce.comp",
+        "hierarchy_scan_top.comp",
+        "level_refresh.comp",
+        "poisson_accept.comp",
+        "poisson_finish.comp",
+        "poisson_init.comp",
+        "poisson_reject.comp",
+    ])]
 }

@@ -259,9 +259,7 @@ impl PointLightPass {
 
 /// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
 pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
-    vec![crate::gpu::PushConstantBlock::of::<InputConstants>(
-        "point_light::InputConstants",
-        &["point_inputs.comp"],
-        InputConstants::layout(),
-    )]
+    vec![crate::gpu::PushConstantBlock::of::<InputConstants>(&[
+        "point_inputs.comp",
+    ])]
 }

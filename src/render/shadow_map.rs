@@ -162,8 +162,7 @@ impl ShadowMapPass {
 /// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
 pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     // The layer's view-projection matrix, pushed as it is.
-    vec![crate::gpu::PushConstantBlock::of::<glam::Mat4>(
-        "shadow_map (glam::Mat4)",
+    vec![crate::gpu::PushConstantBlock::raw::<glam::Mat4>(
         &["shadow.vert"],
         vec![("view_proj", 0, std::mem::size_of::<glam::Mat4>())],
     )]

@@ -634,31 +634,11 @@ impl NetworkPass {
 pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     use crate::gpu::PushConstantBlock as Block;
     vec![
-        Block::of::<DensityConstants>(
-            "network::DensityConstants",
-            &["net_density.comp"],
-            DensityConstants::layout(),
-        ),
-        Block::of::<ConvConstants>(
-            "network::ConvConstants",
-            &["net_conv.comp"],
-            ConvConstants::layout(),
-        ),
-        Block::of::<PointConstants>(
-            "network::PointConstants",
-            &["net_dense.comp", "net_point.comp"],
-            PointConstants::layout(),
-        ),
-        Block::of::<GatherConstants>(
-            "network::GatherConstants",
-            &["net_gather.comp"],
-            GatherConstants::layout(),
-        ),
-        Block::of::<SplatConstants>(
-            "network::SplatConstants",
-            &["net_splat.comp"],
-            SplatConstants::layout(),
-        ),
+        Block::of::<DensityConstants>(&["net_density.comp"]),
+        Block::of::<ConvConstants>(&["net_conv.comp"]),
+        Block::of::<PointConstants>(&["net_dense.comp", "net_point.comp"]),
+        Block::of::<GatherConstants>(&["net_gather.comp"]),
+        Block::of::<SplatConstants>(&["net_splat.comp"]),
     ]
 }
 
@@ -666,30 +646,10 @@ pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
 pub(crate) fn spec_constant_blocks() -> Vec<crate::gpu::SpecConstantBlock> {
     use crate::gpu::SpecConstantBlock as Block;
     vec![
-        Block::of::<ConvSpecConstants>(
-            "network::ConvSpecConstants",
-            "net_conv.comp",
-            ConvSpecConstants::layout(),
-        ),
-        Block::of::<DenseSpecConstants>(
-            "network::DenseSpecConstants",
-            "net_dense.comp",
-            DenseSpecConstants::layout(),
-        ),
-        Block::of::<PointSpecConstants>(
-            "network::PointSpecConstants",
-            "net_point.comp",
-            PointSpecConstants::layout(),
-        ),
-        Block::of::<SplatSpecConstants>(
-            "network::SplatSpecConstants",
-            "net_splat.comp",
-            SplatSpecConstants::layout(),
-        ),
-        Block::of::<GatherSpecConstants>(
-            "network::GatherSpecConstants",
-            "net_gather.comp",
-            GatherSpecConstants::layout(),
-        ),
+        Block::of::<ConvSpecConstants>("net_conv.comp"),
+        Block::of::<DenseSpecConstants>("net_dense.comp"),
+        Block::of::<PointSpecConstants>("net_point.comp"),
+        Block::of::<SplatSpecConstants>("net_splat.comp"),
+        Block::of::<GatherSpecConstants>("net_gather.comp"),
     ]
 }

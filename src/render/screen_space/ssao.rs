@@ -56,9 +56,7 @@ pub(super) fn pipeline(
 
 /// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
 pub(super) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
-    vec![crate::gpu::PushConstantBlock::of::<Constants>(
-        "ssao::Constants",
-        &["ss_ao.comp"],
-        Constants::layout(),
-    )]
+    vec![crate::gpu::PushConstantBlock::of::<Constants>(&[
+        "ss_ao.comp",
+    ])]
 }

@@ -114,11 +114,7 @@ pub(super) fn direct_pipeline(
 pub(super) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     use crate::gpu::PushConstantBlock as Block;
     vec![
-        Block::of::<Constants>("ssgi::Constants", &["ss_gi.comp"], Constants::layout()),
-        Block::of::<DirectConstants>(
-            "ssgi::DirectConstants",
-            &["ss_direct.comp"],
-            DirectConstants::layout(),
-        ),
+        Block::of::<Constants>(&["ss_gi.comp"]),
+        Block::of::<DirectConstants>(&["ss_direct.comp"]),
     ]
 }

@@ -340,11 +340,9 @@ pub(super) fn pipeline(
 
 /// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
 pub(super) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
-    vec![crate::gpu::PushConstantBlock::of::<Constants>(
-        "ssss::Constants",
-        &["ss_sss.comp"],
-        Constants::layout(),
-    )]
+    vec![crate::gpu::PushConstantBlock::of::<Constants>(&[
+        "ss_sss.comp",
+    ])]
 }
 
 #[cfg(test)]
