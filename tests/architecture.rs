@@ -163,8 +163,8 @@ fn every_module_uses_only_the_layers_below_it() {
         seen.insert(module.clone());
         let text = std::fs::read_to_string(&file).unwrap();
         for used in crate_uses(&text) {
-            // `crate::gpu_layout!` is a macro exported at the crate root (gpu).
-            let used = if used == "gpu_layout" {
+            // gpu/layout.rs's macros are exported at the crate root.
+            let used = if used == "gpu_layout" || used == "gpu_struct" {
                 "gpu".to_string()
             } else {
                 used

@@ -562,7 +562,9 @@ fn edited_weights(
 }
 
 /// Broken weights files, each given to `deeplight infer` (CPU); the
-/// renderer's loader is the same function (see `weights_through_render`).
+/// renderer reads the same metadata and values through the candle-free
+/// `core::weights_file` and checks the tensors against its passes (see
+/// `weights_through_render`).
 #[test]
 fn weights_files() {
     let dir = TempDir::new("bad-weights");
@@ -719,6 +721,30 @@ fn weights_through_render() {
     assert_clean_failure(
         &render(&["--effect", "ao", "--weights", &nan]),
         "nan.safetensors: tensor 'f3d.conv0.bias' has a non-finite value at element 2",
+    );
+    // The tensors against the GPU network's layers, before any frame.
+    let missing = edited_weights(d, "missing.safetensors", |t, _| {
+        t.remove("f3d.conv0.bias");
+    });
+    assert_clean_failure(
+        &render(&["--effect", "ao", "--weights", &missing]),
+        "tensor 'f3d.conv0.bias' missing",
+    );
+    let shape = edited_weights(d, "shape.safetensors", |t, _| {
+        let w = t.get_mut("f2d.out.w").unwrap();
+        w.shape = vec![w.data.len(), 1, 1];
+    });
+    assert_clean_failure(
+        &render(&["--effect", "ao", "--weights", &shape]),
+        "tensor 'f2d.out.w' has shape",
+    );
+    let extra = edited_weights(d, "extra.safetensors", |t, _| {
+        let x = t["f2d.out.b"].clone();
+        t.insert("f9d.bonus".into(), x);
+    });
+    assert_clean_failure(
+        &render(&["--effect", "ao", "--weights", &extra]),
+        "extra.safetensors: unexpected tensor 'f9d.bonus' (architecture mismatch?)",
     );
     let shipped = std::fs::read(&ao).unwrap();
     let cut = write(d, "cut.safetensors", &shipped[..shipped.len() - 100]);
