@@ -40,6 +40,31 @@ impl Default for TraceBenchOptions {
     }
 }
 
+/// The 20 faces of the icosahedron on the 12 vertices (+-1, +-t, 0),
+/// (0, +-1, +-t), (+-t, 0, +-1) in that order, counter-clockwise outside.
+pub const ICOSAHEDRON_FACES: [[u32; 3]; 20] = [
+    [0, 11, 5],
+    [0, 5, 1],
+    [0, 1, 7],
+    [0, 7, 10],
+    [0, 10, 11],
+    [1, 5, 9],
+    [5, 11, 4],
+    [11, 10, 2],
+    [10, 7, 6],
+    [7, 1, 8],
+    [3, 9, 4],
+    [3, 4, 2],
+    [3, 2, 6],
+    [3, 6, 8],
+    [3, 8, 9],
+    [4, 9, 5],
+    [2, 4, 11],
+    [6, 2, 10],
+    [8, 6, 7],
+    [9, 8, 1],
+];
+
 /// A sphere of frequency-`n` geodesic triangles (20 n^2 triangles),
 /// radially displaced by a sum of sines (bumps that occlude each other),
 /// resting on y = 0, about 1 unit across.
@@ -59,28 +84,7 @@ pub fn displaced_sphere(n: u32) -> TriMesh {
         Vec3::new(-T, 0.0, -1.0),
         Vec3::new(-T, 0.0, 1.0),
     ];
-    let faces = [
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
+    let faces = ICOSAHEDRON_FACES;
     let displace = |d: Vec3| {
         let d = d.normalize();
         let r = 1.0
@@ -91,7 +95,7 @@ pub fn displaced_sphere(n: u32) -> TriMesh {
     let mut positions = Vec::new();
     let mut indices = Vec::new();
     for f in faces {
-        let (a, b, c) = (v[f[0]], v[f[1]], v[f[2]]);
+        let (a, b, c) = (v[f[0] as usize], v[f[1] as usize], v[f[2] as usize]);
         let base = positions.len() as u32;
         // Rows i = 0..=n, row i has n - i + 1 vertices.
         for i in 0..=n {
