@@ -235,3 +235,29 @@ fn main_only_parses_and_dispatches() {
         main.lines().count()
     );
 }
+
+/// Command-line parsing (clap) lives in cli/; the library's enums get their
+/// clap values in cli/values.rs. Left: `eval::run::EvalArgs`, the eval
+/// command's options, still beside the run they drive.
+#[test]
+fn clap_only_in_the_command_line_layer() {
+    for file in files() {
+        let Some(module) = module_of(&file) else {
+            continue;
+        };
+        let rel = file.strip_prefix(src_dir()).unwrap().to_path_buf();
+        if module == "cli" || rel == Path::new("eval/run/mod.rs") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&file).unwrap();
+        for (n, line) in text.lines().enumerate() {
+            let code = line.split("//").next().unwrap();
+            assert!(
+                !code.contains("clap"),
+                "{}:{}: clap outside cli/ (give the type its values in cli/values.rs)",
+                file.display(),
+                n + 1
+            );
+        }
+    }
+}

@@ -11,6 +11,7 @@ pub mod reference;
 pub mod render;
 pub mod scene;
 pub mod train;
+mod values;
 pub mod view;
 
 use self::bench::BenchCommand;

@@ -1,22 +1,20 @@
 //! The effects the networks learn and the network variants (the method
 //! and its two ablations): the words every layer of the program shares.
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Effect {
     Ao,
     Gi,
     Sss,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Variant {
     /// f3D encoder-decoder + f2D gather (the paper's method).
     Ours,
     /// No encoder-decoder: f2D gathers the raw L0 attributes.
-    #[value(name = "2d-only")]
     TwoDOnly,
     /// f3D predicts per L0 point; splatted to the queries.
-    #[value(name = "3d-only")]
     ThreeDOnly,
 }
 

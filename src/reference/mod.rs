@@ -53,7 +53,7 @@ pub const MAX_WALK_EVENTS: u32 = 100_000;
 pub const RAY_EPSILON_REL: f32 = 1e-5;
 
 /// What the reference computes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Effect {
     /// Ambient occlusion (1 = unoccluded), in all three channels.
     Ao,

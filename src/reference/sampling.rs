@@ -22,7 +22,7 @@ pub type Rng = crate::util::rng::Pcg32;
 
 /// Which pattern gives the first two dimensions of each estimator (the AO
 /// direction, the first GI bounce, the direct-light sample).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum SamplerKind {
     /// Independent uniform random numbers (PCG32).
     Random,

@@ -19,7 +19,7 @@ pub const EFFECT_GI: u32 = 2;
 pub const EFFECT_SSS: u32 = 3;
 
 /// What the composite pass shows (frame.glsl `VIEW_*`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[repr(u32)]
 pub enum ViewMode {
     /// Direct diffuse lighting with shadows, tone-mapped.

@@ -33,7 +33,7 @@ use crate::render::RenderSettings;
 use crate::scene::Scene;
 use crate::util::cancel::cancel_flag;
 use anyhow::{bail, ensure, Context as _, Result};
-use clap::{Args, ValueEnum};
+use clap::Args;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -57,13 +57,11 @@ fn default_scenes(effect: Effect) -> Vec<PathBuf> {
 }
 
 /// A shading method of the comparison.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum EvalMethod {
     /// The screen-space baseline (SSAO, SSGI, SSSS) at the paper's settings.
     Ss,
-    #[value(name = "2d-only")]
     TwoDOnly,
-    #[value(name = "3d-only")]
     ThreeDOnly,
     Ours,
 }

@@ -33,7 +33,7 @@ use gpu_allocator::MemoryLocation;
 use std::sync::{Arc, Mutex};
 
 /// Sample counts of the screen-space passes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SsQuality {
     /// The paper's settings: SSAO 16 directions x 32 steps; SSGI and SSSS
     /// over a 54x54 window with 45 samples per row (2,025 per pixel).
