@@ -7,6 +7,7 @@ pub mod core;
 pub mod eval;
 pub mod fuzzing;
 pub mod gpu;
+pub mod graph;
 pub mod headless;
 pub mod net;
 pub mod points;

@@ -16,6 +16,7 @@ const LAYERS: &[(&str, &[&str])] = &[
     ("points", &["core", "scene", "util"]),
     ("reference", &["core", "scene", "util"]),
     ("gpu", &["util"]),
+    ("graph", &["gpu", "shaders"]),
     ("net", &["core", "points", "util"]),
     (
         "bake",
@@ -26,6 +27,7 @@ const LAYERS: &[(&str, &[&str])] = &[
         &[
             "core",
             "gpu",
+            "graph",
             "points",
             "reference",
             "scene",
@@ -33,7 +35,10 @@ const LAYERS: &[(&str, &[&str])] = &[
             "util",
         ],
     ),
-    ("headless", &["core", "gpu", "render", "scene", "util"]),
+    (
+        "headless",
+        &["core", "gpu", "graph", "render", "scene", "util"],
+    ),
     (
         "eval",
         &[
@@ -55,6 +60,7 @@ const LAYERS: &[(&str, &[&str])] = &[
             "core",
             "eval",
             "gpu",
+            "graph",
             "headless",
             "points",
             "reference",
@@ -237,16 +243,14 @@ fn main_only_parses_and_dispatches() {
 }
 
 /// Command-line parsing (clap) lives in cli/; the library's enums get their
-/// clap values in cli/values.rs. Left: `eval::run::EvalArgs`, the eval
-/// command's options, still beside the run they drive.
+/// clap values in cli/values.rs.
 #[test]
 fn clap_only_in_the_command_line_layer() {
     for file in files() {
         let Some(module) = module_of(&file) else {
             continue;
         };
-        let rel = file.strip_prefix(src_dir()).unwrap().to_path_buf();
-        if module == "cli" || rel == Path::new("eval/run/mod.rs") {
+        if module == "cli" {
             continue;
         }
         let text = std::fs::read_to_string(&file).unwrap();

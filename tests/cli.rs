@@ -52,8 +52,12 @@ fn render_writes_png_and_exr() {
     assert_eq!(json[0]["effect"], "off");
     assert_eq!(json[0]["warmup"], false);
     // With no effect on, the learned passes do not run (and take no time).
-    for pass in deeplight::render::PASS_ORDER {
-        let raster = ["shadow maps", "g-buffer", "composite"].contains(&pass);
+    let raster_passes = ["shadow maps", "g-buffer", "composite"];
+    let method_passes = deeplight::render::learned::LearnedShading::PASSES
+        .into_iter()
+        .chain(deeplight::render::screen_space::ScreenSpacePass::PASSES);
+    for pass in raster_passes.into_iter().chain(method_passes) {
+        let raster = raster_passes.contains(&pass);
         assert_eq!(out.contains(pass), raster, "pass {pass} in:\n{out}");
         assert_eq!(json[0]["passes"].get(pass).is_some(), raster, "{json}");
     }

@@ -8,12 +8,13 @@ mod common;
 use common::gpu::{cmd_copy_buffer, cmd_host_read_barrier, readback, storage_buffer};
 use common::*;
 use deeplight::gpu::{one_shot, Buffer, GpuTimer};
+use deeplight::graph::FrameGraph;
 use deeplight::net::{Effect, NetConfig, Variant};
 use deeplight::points::{poisson_disk_rounds, rank, PointHierarchy, SurfaceSample as CpuSample};
 use deeplight::render::point_cloud::scene_samples;
 use deeplight::render::point_hierarchy::{
-    poisson_rounds, PointHierarchyPass, MAX_POISSON_ROUNDS, POISSON_LEVELS, ROUND_ARGS_BASE,
-    SCAN_BLOCK, SCAN_ITEMS,
+    poisson_rounds, PointHierarchyPass, Select, MAX_POISSON_ROUNDS, POISSON_LEVELS,
+    ROUND_ARGS_BASE, SCAN_BLOCK, SCAN_ITEMS,
 };
 use deeplight::render::point_layouts::{CloudPoint, PART_GROUND, PART_OBJECT};
 use deeplight::render::point_levels::{
@@ -56,7 +57,15 @@ fn build(pass: &mut PointHierarchyPass, samples: &[CloudPoint], r0: f32) -> Buil
         .collect();
     let config = config();
     one_shot(&ctx, |cmd| {
-        pass.cmd_build(cmd, &input, samples.len() as u32, r0, &config);
+        let mut graph = FrameGraph::begin(&ctx, cmd, None);
+        let select = Select {
+            samples: &input,
+            count: samples.len() as u32,
+            r0,
+            config: &config,
+        };
+        graph.run(cmd, pass, &select);
+        graph.finish(cmd);
         let levels = pass.levels();
         cmd_copy_buffer(&ctx, cmd, &levels.counts, &counts_rb);
         cmd_copy_buffer(&ctx, cmd, pass.args(), &args_rb);
@@ -456,10 +465,15 @@ fn hierarchy_timings() {
             let mut times = Vec::new();
             for _ in 0..5 {
                 one_shot(&ctx, |cmd| {
-                    timer.begin_frame(cmd);
-                    timer.begin(cmd, PointHierarchyPass::NAME);
-                    pass.cmd_build(cmd, &input, n as u32, r0, &config);
-                    timer.end(cmd);
+                    let mut graph = FrameGraph::begin(&ctx, cmd, Some(&mut timer));
+                    let select = Select {
+                        samples: &input,
+                        count: n as u32,
+                        r0,
+                        config: &config,
+                    };
+                    graph.run(cmd, &mut pass, &select);
+                    graph.finish(cmd);
                     Ok(())
                 })
                 .unwrap();

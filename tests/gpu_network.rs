@@ -22,13 +22,14 @@ use common::*;
 use deeplight::gpu::{
     one_shot, transition, Buffer, Context, GpuTimer, Image, ImageDesc, Transition,
 };
+use deeplight::graph::FrameGraph;
 use deeplight::net::features::prepare;
 use deeplight::net::layers::{lrelu, Dense};
 use deeplight::net::mcconv::McConv;
 use deeplight::net::weights::{export, load, LoadedWeights};
 use deeplight::net::{Effect, NetConfig, NetGeometry, Network, ObjectRecord, Params, Variant};
 use deeplight::points::{sample_surface, PointHierarchy};
-use deeplight::render::network::{NetworkPass, QueryMedium, F2D, F3D};
+use deeplight::render::network::{NetworkFrame, NetworkPass, QueryMedium, F2D, F3D};
 use deeplight::render::point_layouts::{CloudPoint, PART_GROUND, PART_OBJECT};
 use deeplight::render::point_levels::{grid_cell_sizes, PointLevels, POINT_SETS};
 use deeplight::util::rng::Pcg32;
@@ -690,8 +691,19 @@ fn run_gpu(ctx: &Arc<Context>, pass: &mut NetworkPass, s: &Setup, r0: f32) -> Gp
     let latent_rb = readback(ctx, "test latent readback", latent.size);
     let mut timer = GpuTimer::new(ctx, 24).unwrap();
     one_shot(ctx, |cmd| {
-        timer.begin_frame(cmd);
-        pass.cmd_run(cmd, &s.levels, r0, MEDIUM, Some(&mut timer));
+        let mut graph = FrameGraph::begin(ctx, cmd, Some(&mut timer));
+        let frame = NetworkFrame {
+            levels: &s.levels,
+            r0,
+            medium: MEDIUM,
+            x0: &s.x0,
+            light_scale: &s.light_scale,
+            query_position: &s.query_position,
+            query_normal: &s.query_normal,
+            output: &s.output,
+        };
+        pass.run(&mut graph, cmd, frame, true);
+        graph.finish(cmd);
         unsafe {
             ctx.device.cmd_copy_image_to_buffer(
                 cmd,

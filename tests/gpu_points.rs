@@ -5,6 +5,7 @@ mod common;
 use common::gpu::{cmd_copy_buffer, cmd_host_read_barrier, readback};
 use common::*;
 use deeplight::gpu::one_shot;
+use deeplight::graph::FrameGraph;
 use deeplight::points::SurfaceSample as CpuSample;
 use deeplight::points::LEGACY_GROUND_PATCH;
 use deeplight::render::point_cloud::{scene_samples, PointCloudPass};
@@ -25,14 +26,16 @@ fn point_cloud_matches_cpu_evaluation() {
         "{n_ground} ground samples"
     );
     let mut geometry = SceneGeometry::new(&ctx, &scene).unwrap();
-    let pass = PointCloudPass::create(&ctx, &geometry, &samples).unwrap();
+    let mut pass = PointCloudPass::create(&ctx, &geometry, &samples).unwrap();
     let readback = readback(&ctx, "test readback", pass.points.size);
     for frame in [0usize, 4, 9] {
         let t = scene.time_of_frame(frame);
         let g = scene.geometry_at(t);
         geometry.update(&g).unwrap();
         one_shot(&ctx, |cmd| {
-            pass.cmd_dispatch(cmd);
+            let mut graph = FrameGraph::begin(&ctx, cmd, None);
+            graph.run(cmd, &mut pass, &());
+            graph.finish(cmd);
             cmd_copy_buffer(&ctx, cmd, &pass.points, &readback);
             cmd_host_read_barrier(&ctx, cmd);
             Ok(())

@@ -15,7 +15,7 @@ use deeplight::headless::{new_renderer, render_with, HeadlessFrame, HeadlessOpti
 use deeplight::net::{Effect, Variant};
 use deeplight::render::learned::LearnedSettings;
 use deeplight::render::screen_space::SsQuality;
-use deeplight::render::{RenderSettings, Renderer, PASS_ORDER};
+use deeplight::render::{RenderSettings, Renderer};
 use deeplight::scene::{Camera, Scene};
 use glam::Vec3;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -571,7 +571,10 @@ fn passes_that_are_off_do_not_run() {
     for p in learned_passes.iter().chain(&ss_passes) {
         assert!(!has_pass(&off, p), "{p} ran with no effect on");
     }
-    assert!(has_pass(&off, "g-buffer") || has_pass(&off, PASS_ORDER[1]));
+    assert!(has_pass(
+        &off,
+        deeplight::render::gbuffer::GBufferPass::NAME
+    ));
 
     let ao = checked_frame(
         &ctx,

@@ -14,15 +14,16 @@ use ash::vk;
 use common::gpu::readback;
 use common::*;
 use deeplight::gpu::{one_shot, Buffer, Context, GpuTimer, Image};
+use deeplight::graph::FrameGraph;
 use deeplight::headless::copy_to_buffer;
 use deeplight::net::Effect;
 use deeplight::reference::sss::fresnel_dielectric;
 use deeplight::render::composite::CompositePass;
-use deeplight::render::gbuffer::GBufferPass;
+use deeplight::render::gbuffer::{GBufferArgs, GBufferPass};
 use deeplight::render::lights::{raster_lights, shadow_views, RasterLight};
 use deeplight::render::scene_geometry::SceneGeometry;
-use deeplight::render::screen_space::{cpu, ScreenSpacePass, SsQuality};
-use deeplight::render::shadow_map::ShadowMapPass;
+use deeplight::render::screen_space::{cpu, ScreenSpacePass, SsArgs, SsQuality};
+use deeplight::render::shadow_map::{ShadowArgs, ShadowMapPass};
 use deeplight::render::uniforms::{FrameUniforms, ID_GROUND, ID_NONE, ID_OBJECT};
 use deeplight::scene::{Camera, Light, Scene};
 use glam::{UVec4, Vec3, Vec4};
@@ -108,7 +109,7 @@ fn render_resized(
     let geometry = SceneGeometry::new(ctx, scene).unwrap();
     let bounds = scene.bounds_at(t);
     let (views, ranges) = shadow_views(&lights, bounds);
-    let shadow = ShadowMapPass::create(ctx, 512, views.len() as u32).unwrap();
+    let mut shadow = ShadowMapPass::create(ctx, 512, views.len() as u32).unwrap();
     let mut uniform_buffer = Buffer::new(
         ctx,
         "test frame uniforms",
@@ -179,9 +180,26 @@ fn render_resized(
     let medium = scene.material.medium;
     let mut timer = GpuTimer::new(ctx, 4).unwrap();
     one_shot(ctx, |cmd| {
-        shadow.cmd_draw(cmd, &geometry, &views);
-        gbuffer.cmd_draw(cmd, &geometry, scene.material.albedo, scene.ground.albedo);
-        pass.cmd_dispatch(cmd, medium.as_ref());
+        let mut graph = FrameGraph::begin(ctx, cmd, None);
+        let shadow_args = ShadowArgs {
+            geometry: &geometry,
+            views: &views,
+        };
+        graph.run(cmd, &mut shadow, &shadow_args);
+        let gbuffer_args = GBufferArgs {
+            geometry: &geometry,
+            object_albedo: scene.material.albedo,
+            ground_albedo: scene.ground.albedo,
+        };
+        graph.run(cmd, &mut gbuffer, &gbuffer_args);
+        let ss_args = SsArgs {
+            gbuffer: &gbuffer.targets,
+            shadow: &shadow.depth,
+            effect: &composite.effect,
+            medium: medium.as_ref(),
+        };
+        graph.run(cmd, &mut pass, &ss_args);
+        graph.finish(cmd);
         let images: [(&Image, &Buffer); 4] = [
             (&gbuffer.targets.position, &pos_buf),
             (&gbuffer.targets.normal, &normal_buf),
@@ -200,10 +218,15 @@ fn render_resized(
     let mut times = Vec::new();
     for _ in 0..timed_repeats {
         one_shot(ctx, |cmd| {
-            timer.begin_frame(cmd);
-            timer.begin(cmd, pass.name());
-            pass.cmd_dispatch(cmd, medium.as_ref());
-            timer.end(cmd);
+            let mut graph = FrameGraph::begin(ctx, cmd, Some(&mut timer));
+            let ss_args = SsArgs {
+                gbuffer: &gbuffer.targets,
+                shadow: &shadow.depth,
+                effect: &composite.effect,
+                medium: medium.as_ref(),
+            };
+            graph.run(cmd, &mut pass, &ss_args);
+            graph.finish(cmd);
             Ok(())
         })
         .unwrap();

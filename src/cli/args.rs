@@ -1,7 +1,7 @@
 //! The options several commands share: the scene, the frame, the look of
 //! a rendered frame (view mode, effect, method, r0, ...), and their checks.
 
-use crate::core::{Effect, Variant};
+use crate::core::{Effect, Method};
 use crate::render::learned::LearnedSettings;
 use crate::render::screen_space::SsQuality;
 use crate::render::{RenderSettings, ViewMode};
@@ -64,8 +64,8 @@ pub struct LookArgs {
     pub effect: Option<EffectArg>,
     /// Method of the effect: ours (f3D + f2D), 2d-only, 3d-only (the
     /// ablations) or ss (the screen-space baseline: SSAO, SSGI, SSSS).
-    #[arg(long, value_enum, default_value_t = MethodArg::Ours)]
-    pub method: MethodArg,
+    #[arg(long, value_parser = super::values::frame_method(), default_value_t = Method::Ours)]
+    pub method: Method,
     /// Quality preset of the screen-space baselines.
     #[arg(long, value_enum, default_value_t = SsQuality::Paper)]
     pub ss_quality: SsQuality,
@@ -82,16 +82,6 @@ pub struct LookArgs {
     /// Weights file to use instead of the shipped one (assets/weights/).
     #[arg(long)]
     pub weights: Option<PathBuf>,
-}
-
-#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum MethodArg {
-    Ours,
-    #[value(name = "2d-only")]
-    TwoDOnly,
-    #[value(name = "3d-only")]
-    ThreeDOnly,
-    Ss,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -141,12 +131,7 @@ impl LookArgs {
                 bail!("--weights {}: no such file", w.display());
             }
         }
-        let variant = match self.method {
-            MethodArg::Ours => Some(Variant::Ours),
-            MethodArg::TwoDOnly => Some(Variant::TwoDOnly),
-            MethodArg::ThreeDOnly => Some(Variant::ThreeDOnly),
-            MethodArg::Ss => None,
-        };
+        let variant = self.method.variant();
         if variant.is_none() && self.weights.is_some() {
             bail!("--weights is for the learned methods, not --method ss");
         }

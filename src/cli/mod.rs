@@ -6,6 +6,7 @@ pub mod bake;
 pub mod bench;
 pub mod bench_train;
 pub mod dataset;
+pub mod eval;
 pub mod infer;
 pub mod reference;
 pub mod render;
@@ -64,7 +65,7 @@ pub enum Command {
     /// Every method against the path-traced ground truth: accuracy, GPU
     /// time and memory, points per r0, the speed/accuracy curve, temporal
     /// stability; writes a report (markdown, JSON, plots, image grids).
-    Eval(crate::eval::run::EvalArgs),
+    Eval(eval::EvalArgs),
 }
 
 #[derive(Subcommand)]
@@ -92,7 +93,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Dataset(DatasetCommand::Compare(a))) => dataset::run_dataset_compare(a),
         Some(Command::Train(a)) => train::run_train(a),
         Some(Command::Infer(a)) => infer::run_infer(a),
-        Some(Command::Eval(a)) => crate::eval::run::run_eval(a),
+        Some(Command::Eval(a)) => eval::run(a),
     }
 }
 

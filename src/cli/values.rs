@@ -1,8 +1,7 @@
 //! How the library's enums read on the command line: their clap values and
 //! help, kept here so the library types do not depend on clap.
 
-use crate::core::{Effect, Variant};
-use crate::eval::run::EvalMethod;
+use crate::core::{Effect, Method, Variant};
 use crate::reference::{self, SamplerKind};
 use crate::render::screen_space::SsQuality;
 use clap::builder::PossibleValue;
@@ -57,9 +56,41 @@ value_enum!(SsQuality {
     SsQuality::Fast => "fast": "About 8x cheaper: SSAO 8 x 8; SSGI 15x15 samples over the same window; SSSS 15 taps per direction",
 });
 
-value_enum!(EvalMethod {
-    EvalMethod::Ss => "ss": "The screen-space baseline (SSAO, SSGI, SSSS) at the paper's settings",
-    EvalMethod::TwoDOnly => "2d-only",
-    EvalMethod::ThreeDOnly => "3d-only",
-    EvalMethod::Ours => "ours",
-});
+/// `--method` of the frame commands: ours first (the default).
+pub fn frame_method() -> impl clap::builder::TypedValueParser<Value = Method> {
+    method_parser(
+        [
+            Method::Ours,
+            Method::TwoDOnly,
+            Method::ThreeDOnly,
+            Method::Ss,
+        ],
+        None,
+    )
+}
+
+/// `--methods` of the evaluation: in the report's order, screen space first.
+pub fn eval_method() -> impl clap::builder::TypedValueParser<Value = Method> {
+    method_parser(
+        Method::ALL,
+        Some("The screen-space baseline (SSAO, SSGI, SSSS) at the paper's settings"),
+    )
+}
+
+/// A parser of `order`'s names (listed in that order in the help); `ss_help`
+/// describes screen space.
+fn method_parser(
+    order: [Method; 4],
+    ss_help: Option<&'static str>,
+) -> impl clap::builder::TypedValueParser<Value = Method> {
+    use clap::builder::TypedValueParser;
+    let values = order.map(|m| {
+        let v = PossibleValue::new(m.name());
+        match (m, ss_help) {
+            (Method::Ss, Some(h)) => v.help(h),
+            _ => v,
+        }
+    });
+    clap::builder::PossibleValuesParser::new(values)
+        .map(|name| Method::from_name(&name).expect("a possible value"))
+}

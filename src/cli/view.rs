@@ -2,7 +2,7 @@
 //! checked before a window opens.
 
 use super::args::{EffectArg, FrameArg, LookArgs, SceneArg, ViewModeArg};
-use crate::core::{Effect, Variant};
+use crate::core::{Effect, Method};
 use crate::render::compare::CompareMethod;
 use crate::render::{RenderSettings, ViewMode};
 use crate::scene::Scene;
@@ -62,16 +62,33 @@ pub struct ViewArgs {
     pub look: LookArgs,
 }
 
-#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+/// `--compare`: a method, or the effect off, or the live reference.
+#[derive(Clone, Copy, PartialEq, Eq)]
 pub enum CompareArg {
-    Ours,
-    #[value(name = "2d-only")]
-    TwoDOnly,
-    #[value(name = "3d-only")]
-    ThreeDOnly,
-    Ss,
+    Method(Method),
     Off,
     Reference,
+}
+
+impl clap::ValueEnum for CompareArg {
+    fn value_variants<'a>() -> &'a [Self] {
+        &[
+            CompareArg::Method(Method::Ours),
+            CompareArg::Method(Method::TwoDOnly),
+            CompareArg::Method(Method::ThreeDOnly),
+            CompareArg::Method(Method::Ss),
+            CompareArg::Off,
+            CompareArg::Reference,
+        ]
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(match self {
+            CompareArg::Method(m) => m.name(),
+            CompareArg::Off => "off",
+            CompareArg::Reference => "reference",
+        }))
+    }
 }
 
 pub fn view(args: ViewArgs) -> anyhow::Result<()> {
@@ -118,10 +135,10 @@ pub fn view(args: ViewArgs) -> anyhow::Result<()> {
         })?;
     }
     let compare = args.compare.map(|c| match c {
-        CompareArg::Ours => CompareMethod::Learned(Variant::Ours),
-        CompareArg::TwoDOnly => CompareMethod::Learned(Variant::TwoDOnly),
-        CompareArg::ThreeDOnly => CompareMethod::Learned(Variant::ThreeDOnly),
-        CompareArg::Ss => CompareMethod::ScreenSpace(args.look.ss_quality),
+        CompareArg::Method(m) => match m.variant() {
+            Some(v) => CompareMethod::Learned(v),
+            None => CompareMethod::ScreenSpace(args.look.ss_quality),
+        },
         CompareArg::Off => CompareMethod::Off,
         CompareArg::Reference => CompareMethod::Reference,
     });

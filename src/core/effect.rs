@@ -64,6 +64,55 @@ impl Effect {
     }
 }
 
+/// A shading method of an effect: a learned variant or the screen-space
+/// baseline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    Ours,
+    TwoDOnly,
+    ThreeDOnly,
+    /// The screen-space baseline (SSAO, SSGI, SSSS).
+    Ss,
+}
+
+impl Method {
+    /// Every method, in the order reports list them.
+    pub const ALL: [Method; 4] = [
+        Method::Ss,
+        Method::TwoDOnly,
+        Method::ThreeDOnly,
+        Method::Ours,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self.variant() {
+            Some(v) => v.name(),
+            None => "ss",
+        }
+    }
+
+    /// The network variant; None for screen space.
+    pub fn variant(self) -> Option<Variant> {
+        match self {
+            Method::Ours => Some(Variant::Ours),
+            Method::TwoDOnly => Some(Variant::TwoDOnly),
+            Method::ThreeDOnly => Some(Variant::ThreeDOnly),
+            Method::Ss => None,
+        }
+    }
+
+    /// The method of `name` (its [`Method::name`]).
+    pub fn from_name(name: &str) -> Option<Method> {
+        Method::ALL.into_iter().find(|m| m.name() == name)
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl Variant {
     pub fn name(self) -> &'static str {
         match self {

@@ -7,7 +7,7 @@ pub mod effect;
 pub mod net_config;
 pub mod weights_file;
 
-pub use effect::{Effect, Variant};
+pub use effect::{Effect, Method, Variant};
 pub use net_config::{
     gather_window, is_valid_r0, kernel_width, NetConfig, OutputActivation, GROUND_PATCH,
     LEGACY_GROUND_PATCH, SPLAT_FALLBACK_WEIGHT,

@@ -46,7 +46,7 @@ pub fn one_shot<R>(
 }
 
 /// One image layout transition with explicit stages and accesses (sync2).
-#[derive(Clone, Copy)]
+#[derive(Debug, Clone, Copy)]
 pub struct Transition {
     pub image: vk::Image,
     pub range: vk::ImageSubresourceRange,
@@ -59,6 +59,17 @@ pub struct Transition {
 }
 
 pub fn transition(device: &ash::Device, cmd: vk::CommandBuffer, transitions: &[Transition]) {
+    pipeline_barrier(device, cmd, None, transitions);
+}
+
+/// One `vkCmdPipelineBarrier2`: an optional global memory barrier and the
+/// image layout transitions.
+pub fn pipeline_barrier(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    memory: Option<vk::MemoryBarrier2>,
+    transitions: &[Transition],
+) {
     let barriers: Vec<vk::ImageMemoryBarrier2> = transitions
         .iter()
         .map(|t| {
@@ -75,7 +86,10 @@ pub fn transition(device: &ash::Device, cmd: vk::CommandBuffer, transitions: &[T
                 .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
         })
         .collect();
-    let dep = vk::DependencyInfo::default().image_memory_barriers(&barriers);
+    let memory: Vec<vk::MemoryBarrier2> = memory.into_iter().collect();
+    let dep = vk::DependencyInfo::default()
+        .memory_barriers(&memory)
+        .image_memory_barriers(&barriers);
     unsafe { device.cmd_pipeline_barrier2(cmd, &dep) };
 }
 
@@ -101,11 +115,63 @@ pub fn memory_barrier(
     dst_stage: vk::PipelineStageFlags2,
     dst_access: vk::AccessFlags2,
 ) {
-    let barrier = [vk::MemoryBarrier2::default()
+    let barrier = vk::MemoryBarrier2::default()
         .src_stage_mask(src_stage)
         .src_access_mask(src_access)
         .dst_stage_mask(dst_stage)
-        .dst_access_mask(dst_access)];
-    let dep = vk::DependencyInfo::default().memory_barriers(&barrier);
-    unsafe { device.cmd_pipeline_barrier2(cmd, &dep) };
+        .dst_access_mask(dst_access);
+    pipeline_barrier(device, cmd, Some(barrier), &[]);
+}
+
+/// Mip 0, layer 0 of a colour image.
+pub fn color_range() -> vk::ImageSubresourceRange {
+    vk::ImageSubresourceRange {
+        aspect_mask: vk::ImageAspectFlags::COLOR,
+        base_mip_level: 0,
+        level_count: 1,
+        base_array_layer: 0,
+        layer_count: 1,
+    }
+}
+
+/// Compute writes before the next dispatch's reads and writes (between the
+/// dispatches of one pass).
+pub fn compute_barrier(device: &ash::Device, cmd: vk::CommandBuffer) {
+    memory_barrier(
+        device,
+        cmd,
+        vk::PipelineStageFlags2::COMPUTE_SHADER,
+        vk::AccessFlags2::SHADER_STORAGE_WRITE,
+        vk::PipelineStageFlags2::COMPUTE_SHADER,
+        vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::SHADER_STORAGE_WRITE,
+    );
+}
+
+/// Records the copy of mip 0, layer 0 of `image` (`extent`, in `layout`)
+/// into `buffer`, tightly packed rows; no barrier.
+pub fn cmd_copy_image_to_buffer(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    (image, aspect, layout): (vk::Image, vk::ImageAspectFlags, vk::ImageLayout),
+    extent: vk::Extent2D,
+    buffer: vk::Buffer,
+) {
+    let region = vk::BufferImageCopy {
+        buffer_offset: 0,
+        buffer_row_length: 0,
+        buffer_image_height: 0,
+        image_subresource: vk::ImageSubresourceLayers {
+            aspect_mask: aspect,
+            mip_level: 0,
+            base_array_layer: 0,
+            layer_count: 1,
+        },
+        image_offset: vk::Offset3D::default(),
+        image_extent: vk::Extent3D {
+            width: extent.width,
+            height: extent.height,
+            depth: 1,
+        },
+    };
+    unsafe { device.cmd_copy_image_to_buffer(cmd, image, layout, buffer, &[region]) };
 }

@@ -125,6 +125,20 @@ impl DescriptorWriter {
         self
     }
 
+    /// [`Self::buffer`] by handle (the whole buffer).
+    pub fn raw_buffer(mut self, binding: u32, ty: vk::DescriptorType, buffer: vk::Buffer) -> Self {
+        self.buffers.push((
+            binding,
+            ty,
+            vk::DescriptorBufferInfo {
+                buffer,
+                offset: 0,
+                range: vk::WHOLE_SIZE,
+            },
+        ));
+        self
+    }
+
     pub fn storage_image(mut self, binding: u32, view: vk::ImageView) -> Self {
         self.images.push((
             binding,
@@ -212,6 +226,22 @@ pub struct ComputePipeline {
 }
 
 impl ComputePipeline {
+    /// [`ComputePipeline::new`] for a shader whose push constants are one `T`.
+    pub fn with_push<T>(
+        ctx: &Arc<Context>,
+        name: &str,
+        spirv: &[u8],
+        set_layouts: &[vk::DescriptorSetLayout],
+    ) -> GpuResult<ComputePipeline> {
+        Self::new(
+            ctx,
+            name,
+            spirv,
+            set_layouts,
+            std::mem::size_of::<T>() as u32,
+        )
+    }
+
     pub fn new(
         ctx: &Arc<Context>,
         name: &str,

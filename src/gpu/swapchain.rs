@@ -1,5 +1,6 @@
 //! The window's swapchain and its per-image semaphores.
 
+use super::color_range;
 use crate::gpu::{Context, GpuError, GpuResult, VkContext};
 use ash::vk;
 use std::sync::Arc;
@@ -166,16 +167,6 @@ impl Swapchain {
             }
         }
         self.images.clear();
-    }
-}
-
-pub fn color_range() -> vk::ImageSubresourceRange {
-    vk::ImageSubresourceRange {
-        aspect_mask: vk::ImageAspectFlags::COLOR,
-        base_mip_level: 0,
-        level_count: 1,
-        base_array_layer: 0,
-        layer_count: 1,
     }
 }
 

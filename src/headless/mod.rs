@@ -7,7 +7,8 @@ pub mod bench;
 pub mod timings;
 
 use crate::gpu::{one_shot, Buffer, Context, GpuResult, Image, PassTime};
-use crate::render::{RenderSettings, Renderer};
+use crate::graph::{Access, Contents, Pass, PassIo, Scopes};
+use crate::render::{FrameImages, RenderSettings, Renderer};
 use crate::scene::{Camera, Scene};
 use anyhow::Context as _;
 use ash::vk;
@@ -141,12 +142,14 @@ pub fn render_with(
     let pos_buf = readback_buffer(ctx, "readback position/id", pixels * 16)?;
     let effect_buf = readback_buffer(ctx, "readback effect", pixels * 16)?;
     one_shot(ctx, |cmd| {
-        renderer.record(cmd, scene, options.time, &camera)?;
-        copy_to_buffer(ctx, cmd, renderer.ldr(), &ldr_buf);
-        copy_to_buffer(ctx, cmd, renderer.hdr(), &hdr_buf);
-        copy_to_buffer(ctx, cmd, renderer.gbuffer_position(), &pos_buf);
-        copy_to_buffer(ctx, cmd, renderer.effect(), &effect_buf);
-        Ok(())
+        let mut readback = FrameReadback {
+            device: &ctx.device,
+            ldr: &ldr_buf,
+            hdr: &hdr_buf,
+            position: &pos_buf,
+            effect: &effect_buf,
+        };
+        renderer.record_with(cmd, scene, options.time, &camera, &mut [&mut readback])
     })
     .context("rendering the frame")?;
     renderer
@@ -178,9 +181,71 @@ fn readback_buffer(ctx: &Arc<Context>, name: &str, size: u64) -> GpuResult<Buffe
     )
 }
 
+/// Copies the frame's images to host-visible buffers (the graph makes the
+/// copies visible to the host at the frame's end).
+pub struct FrameReadback<'a> {
+    pub device: &'a ash::Device,
+    pub ldr: &'a Buffer,
+    pub hdr: &'a Buffer,
+    pub position: &'a Buffer,
+    pub effect: &'a Buffer,
+}
+
+impl FrameReadback<'_> {
+    fn copies<'i>(&self, f: &FrameImages<'i>) -> [(&'i Image, &Buffer); 4] {
+        [
+            (f.ldr, self.ldr),
+            (f.hdr, self.hdr),
+            (f.position, self.position),
+            (f.effect, self.effect),
+        ]
+    }
+}
+
+impl Pass<FrameImages<'_>> for FrameReadback<'_> {
+    fn name(&self, _: &FrameImages<'_>) -> &'static str {
+        "frame readback"
+    }
+
+    fn io(&self, f: &FrameImages<'_>, io: &mut PassIo) {
+        for (image, buffer) in self.copies(f) {
+            io.image(
+                image,
+                Access::TransferRead,
+                vk::ImageLayout::GENERAL,
+                Contents::Keep,
+            )
+            .buffer(buffer, Access::TransferWrite);
+        }
+    }
+
+    /// Not timed: the readback is not part of the frame's cost.
+    fn timed(&self, _: &FrameImages<'_>) -> bool {
+        false
+    }
+
+    fn record(&mut self, cmd: vk::CommandBuffer, f: &FrameImages<'_>, _: &mut Scopes<'_>) {
+        for (image, buffer) in self.copies(f) {
+            cmd_copy_image(self.device, cmd, image, buffer);
+        }
+    }
+}
+
 /// Copies a GENERAL-layout image into a buffer (tightly packed rows) and
 /// makes the write visible to the host.
 pub fn copy_to_buffer(ctx: &Context, cmd: vk::CommandBuffer, image: &Image, buffer: &Buffer) {
+    cmd_copy_image(&ctx.device, cmd, image, buffer);
+    crate::gpu::host_read_barrier(&ctx.device, cmd);
+}
+
+/// Records the copy of a GENERAL-layout image into a buffer (tightly packed
+/// rows), no barrier.
+pub fn cmd_copy_image(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    image: &Image,
+    buffer: &Buffer,
+) {
     let region = vk::BufferImageCopy {
         buffer_offset: 0,
         buffer_row_length: 0,
@@ -199,7 +264,7 @@ pub fn copy_to_buffer(ctx: &Context, cmd: vk::CommandBuffer, image: &Image, buff
         },
     };
     unsafe {
-        ctx.device.cmd_copy_image_to_buffer(
+        device.cmd_copy_image_to_buffer(
             cmd,
             image.image,
             vk::ImageLayout::GENERAL,
@@ -207,5 +272,4 @@ pub fn copy_to_buffer(ctx: &Context, cmd: vk::CommandBuffer, image: &Image, buff
             &[region],
         );
     }
-    crate::gpu::host_read_barrier(&ctx.device, cmd);
 }

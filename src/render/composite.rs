@@ -3,11 +3,12 @@
 //! tone-mapped display colour (LDR, for the screen and PNGs).
 
 use super::gbuffer::GBuffer;
-use super::shadow_map::ShadowMapPass;
+use super::shadow_map::{declare_sampled, ShadowMapPass};
 use crate::gpu::{
     memory_barrier, one_shot, transition, Buffer, ComputePipeline, Context, DescriptorSets,
     DescriptorWriter, GpuResult, Image, ImageDesc, Transition,
 };
+use crate::graph::{Access, Contents, Pass, PassIo, Scopes};
 use crate::shaders;
 use ash::vk;
 use std::sync::Arc;
@@ -169,25 +170,37 @@ impl CompositePass {
             .storage_image(8, view)
             .write(&self.ctx, self.set);
     }
+}
 
-    /// Leaves `hdr` and `ldr` in GENERAL layout, written, visible to transfers.
-    pub fn cmd_dispatch(&self, cmd: vk::CommandBuffer) {
-        let d = &self.ctx.device;
-        let outputs = [&self.hdr, &self.ldr];
-        let to_general: Vec<Transition> = outputs
-            .iter()
-            .map(|img| Transition {
-                image: img.image,
-                range: img.full_range(),
-                old: vk::ImageLayout::UNDEFINED,
-                new: vk::ImageLayout::GENERAL,
-                src_stage: vk::PipelineStageFlags2::TRANSFER,
-                src_access: vk::AccessFlags2::NONE,
-                dst_stage: vk::PipelineStageFlags2::COMPUTE_SHADER,
-                dst_access: vk::AccessFlags2::SHADER_STORAGE_WRITE,
-            })
-            .collect();
-        transition(d, cmd, &to_general);
+/// What the composite reads besides its own images this frame.
+pub struct CompositeArgs<'a> {
+    pub gbuffer: &'a GBuffer,
+    pub shadow: &'a Image,
+    /// The second side's effect buffer of a split comparison.
+    pub compare: Option<&'a Image>,
+}
+
+/// Writes `hdr` and `ldr` (GENERAL) whole.
+impl Pass<CompositeArgs<'_>> for CompositePass {
+    fn name(&self, _: &CompositeArgs<'_>) -> &'static str {
+        Self::NAME
+    }
+
+    fn io(&self, args: &CompositeArgs<'_>, io: &mut PassIo) {
+        let general = vk::ImageLayout::GENERAL;
+        args.gbuffer.declare_read(io);
+        declare_sampled(io, args.shadow);
+        io.image(&self.effect, Access::ComputeRead, general, Contents::Keep);
+        if let Some(c) = args.compare {
+            io.image(c, Access::ComputeRead, general, Contents::Keep);
+        }
+        for out in [&self.hdr, &self.ldr] {
+            io.image(out, Access::ComputeWrite, general, Contents::Discard);
+        }
+        io.check_image("HDR image", &self.hdr);
+    }
+
+    fn record(&mut self, cmd: vk::CommandBuffer, _: &CompositeArgs<'_>, _: &mut Scopes<'_>) {
         let extent = self.hdr.extent;
         self.pipeline.dispatch(
             cmd,
@@ -195,19 +208,5 @@ impl CompositePass {
             &(),
             [extent.width.div_ceil(8), extent.height.div_ceil(8), 1],
         );
-        let written: Vec<Transition> = outputs
-            .iter()
-            .map(|img| Transition {
-                image: img.image,
-                range: img.full_range(),
-                old: vk::ImageLayout::GENERAL,
-                new: vk::ImageLayout::GENERAL,
-                src_stage: vk::PipelineStageFlags2::COMPUTE_SHADER,
-                src_access: vk::AccessFlags2::SHADER_STORAGE_WRITE,
-                dst_stage: vk::PipelineStageFlags2::TRANSFER,
-                dst_access: vk::AccessFlags2::TRANSFER_READ,
-            })
-            .collect();
-        transition(d, cmd, &written);
     }
 }

@@ -1,25 +1,27 @@
-//! The frame graph: the passes of one frame, in order. Each pass owns its
-//! pipelines, images and descriptors; the renderer owns the passes and the
-//! per-frame uniforms, and times every pass with GPU timestamps.
+//! The renderer: it owns the passes, their shared images and the per-frame
+//! uniforms, and records one frame's passes in order through a
+//! [`FrameGraph`] (src/graph), which places the barriers between them, the
+//! GPU timestamps and the NaN/Inf check from each pass's declarations.
 //!
 //! Order: shadow maps -> g-buffer -> [learned shading: point cloud -> point
-//! hierarchy -> light at points -> f3D -> f2D] -> composite. The learned
+//! hierarchy -> light at points -> f3D -> f2D, or a screen-space pass]
+//! (-> the second side of a split comparison) -> composite. The learned
 //! passes run only when an effect is on.
 
 use super::compare::{CompareMethod, Comparison, COMPARE_ALIASES};
-use super::composite::{new_effect_image, CompositePass};
-use super::finite_check::{Checked, FiniteCheckPass, Items};
-use super::gbuffer::GBufferPass;
+use super::composite::{new_effect_image, CompositeArgs, CompositePass};
+use super::gbuffer::{GBuffer, GBufferArgs, GBufferPass};
 use super::learned::{LearnedSettings, LearnedShading};
 use super::lights::{raster_lights, shadow_views, RasterLight};
 use super::scene_geometry::SceneGeometry;
-use super::screen_space::{ScreenSpacePass, SsQuality};
-use super::shadow_map::ShadowMapPass;
+use super::screen_space::{ScreenSpacePass, SsArgs, SsQuality};
+use super::shadow_map::{ShadowArgs, ShadowMapPass};
 use super::uniforms::{
     FrameUniforms, ViewMode, EFFECT_AO, EFFECT_GI, EFFECT_OFF, EFFECT_SSS, MAX_LIGHTS,
 };
 use crate::core::Effect;
-use crate::gpu::{Buffer, Context, GpuError, GpuResult, GpuTimer, PassTime};
+use crate::gpu::{Buffer, Context, GpuError, GpuResult, GpuTimer, Image, PassTime};
+use crate::graph::{Access, Contents, FiniteCheckPass, FrameGraph, Pass, PassIo, Scopes};
 use crate::scene::{Camera, Scene};
 use ash::vk;
 use glam::{UVec4, Vec4};
@@ -27,21 +29,23 @@ use gpu_allocator::MemoryLocation;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-/// The names of the passes in the order they run (timing output uses them).
-pub const PASS_ORDER: [&str; 12] = [
-    ShadowMapPass::NAME,
-    GBufferPass::NAME,
-    ScreenSpacePass::PASSES[0],
-    ScreenSpacePass::PASSES[1],
-    ScreenSpacePass::PASSES[2],
-    LearnedShading::PASSES[0],
-    LearnedShading::PASSES[1],
-    LearnedShading::PASSES[2],
-    LearnedShading::PASSES[3],
-    LearnedShading::PASSES[4],
-    LearnedShading::PASSES[5],
-    CompositePass::NAME,
-];
+/// The images of a recorded frame that passes after it read (all GENERAL).
+pub struct FrameImages<'a> {
+    /// Tone-mapped display colour (RGBA8).
+    pub ldr: &'a Image,
+    /// Linear radiance (RGBA32F).
+    pub hdr: &'a Image,
+    /// The effect buffer (RGBA32F).
+    pub effect: &'a Image,
+    /// World position + object id (RGBA32F).
+    pub position: &'a Image,
+}
+
+/// A pass that runs after the frame's own and reads its images
+/// ([`Renderer::record_with`]).
+pub trait OutputPass: for<'a> Pass<FrameImages<'a>> {}
+
+impl<T: for<'a> Pass<FrameImages<'a>> + ?Sized> OutputPass for T {}
 
 /// Knobs of the raster frame.
 #[derive(Debug, Clone, Copy)]
@@ -529,13 +533,26 @@ impl Renderer {
 
     /// Updates the frame's geometry and uniforms for time `t` seen by
     /// `camera`, then records every pass into `cmd`. The outputs end in
-    /// GENERAL layout, visible to transfer reads.
+    /// GENERAL layout, visible to every later command and the host.
     pub fn record(
         &mut self,
         cmd: vk::CommandBuffer,
         scene: &Scene,
         t: f32,
         camera: &Camera,
+    ) -> GpuResult<()> {
+        self.record_with(cmd, scene, t, camera, &mut [])
+    }
+
+    /// [`Self::record`], then `outputs` (passes that read the frame's
+    /// images: readbacks, the viewer's presentation) through the same graph.
+    pub fn record_with(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        scene: &Scene,
+        t: f32,
+        camera: &Camera,
+        outputs: &mut [&mut dyn OutputPass],
     ) -> GpuResult<()> {
         let geometry = scene.geometry_at(t);
         self.geometry.update(&geometry)?;
@@ -605,100 +622,79 @@ impl Renderer {
         );
         self.uniforms.write(0, std::slice::from_ref(&u))?;
 
-        self.timer.begin_frame(cmd);
-        self.timer.begin(cmd, ShadowMapPass::NAME);
-        self.shadow.cmd_draw(cmd, &self.geometry, &views);
-        self.timer.begin(cmd, GBufferPass::NAME);
-        self.gbuffer.cmd_draw(
-            cmd,
-            &self.geometry,
-            scene.material.albedo,
-            scene.ground.albedo,
-        );
+        let mut graph = FrameGraph::begin(&self.ctx, cmd, Some(&mut self.timer));
+        let shadow_args = ShadowArgs {
+            geometry: &self.geometry,
+            views: &views,
+        };
+        graph.run(cmd, &mut self.shadow, &shadow_args);
+        let gbuffer_args = GBufferArgs {
+            geometry: &self.geometry,
+            object_albedo: scene.material.albedo,
+            ground_albedo: scene.ground.albedo,
+        };
+        graph.run(cmd, &mut self.gbuffer, &gbuffer_args);
         let inputs = self
             .reuse_latents
             .then(|| f3d_inputs(&u, scene, t, self.settings.ambient));
+        let shadow = &self.shadow.depth;
+        let gbuffer = &self.gbuffer.targets;
         record_method(
+            &mut graph,
             cmd,
             scene,
-            &mut self.timer,
+            (shadow, gbuffer, &self.composite.effect),
             self.learned.as_mut(),
-            self.screen_space.as_ref(),
+            self.screen_space.as_mut(),
             inputs.clone(),
         );
         if let Some(c) = &mut self.compare {
             if let (true, Some(upload)) = (c.pending, &c.upload) {
-                self.timer.begin(cmd, "compare: upload");
-                cmd_upload_effect(&self.ctx, cmd, upload, &c.effect);
+                let mut pass = EffectUpload {
+                    device: &self.ctx.device,
+                    upload,
+                    effect: &c.effect,
+                };
+                graph.run(cmd, &mut pass, &());
                 c.pending = false;
             }
             // The same r0 on both sides of the divider.
             if let (Some(l), Some(first)) = (&mut c.learned, &self.learned) {
                 l.settings.r0 = first.settings.r0;
             }
-            self.timer.set_aliases(Some(&COMPARE_ALIASES));
+            graph.set_second_side(Some(&COMPARE_ALIASES));
             record_method(
+                &mut graph,
                 cmd,
                 scene,
-                &mut self.timer,
+                (shadow, gbuffer, &c.effect),
                 c.learned.as_mut(),
-                c.screen_space.as_ref(),
+                c.screen_space.as_mut(),
                 inputs,
             );
-            self.timer.set_aliases(None);
+            graph.set_second_side(None);
         }
-        self.timer.begin(cmd, CompositePass::NAME);
-        self.composite.cmd_dispatch(cmd);
-        self.timer.end(cmd);
+        let composite_args = CompositeArgs {
+            gbuffer,
+            shadow,
+            compare: self.compare.as_ref().map(|c| &c.effect),
+        };
+        graph.run(cmd, &mut self.composite, &composite_args);
         if let Some(check) = &mut self.finite_check {
-            let mut buffers = Vec::new();
-            let mut counts = None;
-            if let Some(l) = &self.learned {
-                let levels = l.hierarchy().levels();
-                counts = Some(&levels.counts);
-                // Per-point buffers hold `capacity` rows of a fixed stride.
-                let capacity = levels.capacity as u64;
-                let cloud = l.point_cloud();
-                buffers.push(Checked {
-                    name: "point cloud points".into(),
-                    buffer: &cloud.points,
-                    words_per_item: 8,
-                    items: Items::Fixed(cloud.count),
-                });
-                for (s, set) in levels.sets.iter().enumerate() {
-                    buffers.push(per_point(&set.points, capacity, s));
-                }
-                let light = l.light();
-                // AO's inputs are normals only: it never writes `direct`.
-                if light.effect != Effect::Ao {
-                    buffers.push(per_point(&light.direct, capacity, 1));
-                }
-                buffers.push(Checked {
-                    name: light.light_scale.name.clone(),
-                    buffer: &light.light_scale,
-                    words_per_item: 1,
-                    items: Items::Fixed(1),
-                });
-                buffers.push(per_point(&light.x0, capacity, 1));
-                let net = l.network();
-                for (level, f) in net.level_features().iter().enumerate() {
-                    buffers.push(per_point(f, capacity, level + 1));
-                }
-                buffers.push(per_point(net.latent(), capacity, 1));
-                if let Some(p) = net.point_predictions() {
-                    buffers.push(per_point(p, capacity, 1));
-                }
-            }
-            let mut images: Vec<(&str, &crate::gpu::Image)> = Vec::new();
-            if self.learned.is_some() || self.screen_space.is_some() {
-                images.push(("effect image", &self.composite.effect));
-            }
-            if let Some(c) = &self.compare {
-                images.push(("compare: effect image", &c.effect));
-            }
-            images.push(("HDR image", &self.composite.hdr));
-            check.cmd_check(cmd, counts, &buffers, &images)?;
+            let checks = graph.checks();
+            check.prepare(&checks)?;
+            graph.run(cmd, check, &checks);
         }
+        let images = FrameImages {
+            ldr: &self.composite.ldr,
+            hdr: &self.composite.hdr,
+            effect: &self.composite.effect,
+            position: &self.gbuffer.targets.position,
+        };
+        for pass in outputs.iter_mut() {
+            graph.run(cmd, &mut **pass, &images);
+        }
+        graph.finish(cmd);
         Ok(())
     }
 
@@ -734,72 +730,79 @@ impl Renderer {
 
 use bytemuck::Zeroable;
 
-/// Records one method's passes (learned or screen space) into its effect buffer.
+/// Records one method's passes (learned or screen space) into `effect`,
+/// after this frame's shadow maps and g-buffer.
 fn record_method(
+    graph: &mut FrameGraph<'_>,
     cmd: vk::CommandBuffer,
     scene: &Scene,
-    timer: &mut GpuTimer,
+    (shadow, gbuffer, effect): (&Image, &GBuffer, &Image),
     learned: Option<&mut LearnedShading>,
-    screen_space: Option<&ScreenSpacePass>,
+    screen_space: Option<&mut ScreenSpacePass>,
     inputs: Option<Vec<u32>>,
 ) {
     if let Some(l) = learned {
-        l.cmd_record(cmd, scene, timer, inputs);
+        l.record(graph, cmd, scene, shadow, gbuffer, effect, inputs);
     }
     if let Some(ss) = screen_space {
-        timer.begin(cmd, ss.name());
-        ss.cmd_dispatch(cmd, scene.material.medium.as_ref());
+        let args = SsArgs {
+            gbuffer,
+            shadow,
+            effect,
+            medium: scene.material.medium.as_ref(),
+        };
+        graph.run(cmd, ss, &args);
     }
 }
 
-/// Copies host pixels into an effect buffer (GENERAL layout) between the
-/// composite's reads of the last frame and of this one.
-fn cmd_upload_effect(
-    ctx: &Context,
-    cmd: vk::CommandBuffer,
-    upload: &Buffer,
-    effect: &crate::gpu::Image,
-) {
-    let d = &ctx.device;
-    crate::gpu::memory_barrier(
-        d,
-        cmd,
-        vk::PipelineStageFlags2::COMPUTE_SHADER,
-        vk::AccessFlags2::SHADER_STORAGE_READ,
-        vk::PipelineStageFlags2::COPY,
-        vk::AccessFlags2::TRANSFER_WRITE,
-    );
-    let region = vk::BufferImageCopy {
-        image_subresource: vk::ImageSubresourceLayers {
-            aspect_mask: vk::ImageAspectFlags::COLOR,
-            mip_level: 0,
-            base_array_layer: 0,
-            layer_count: 1,
-        },
-        image_extent: vk::Extent3D {
-            width: effect.extent.width,
-            height: effect.extent.height,
-            depth: 1,
-        },
-        ..Default::default()
-    };
-    unsafe {
-        d.cmd_copy_buffer_to_image(
-            cmd,
-            upload.buffer,
-            effect.image,
+/// Copies host pixels into an effect buffer (GENERAL layout): the viewer's
+/// live reference on the second side of a split comparison.
+struct EffectUpload<'a> {
+    device: &'a ash::Device,
+    upload: &'a Buffer,
+    effect: &'a Image,
+}
+
+impl Pass for EffectUpload<'_> {
+    fn name(&self, _: &()) -> &'static str {
+        "compare: upload"
+    }
+
+    fn io(&self, _: &(), io: &mut PassIo) {
+        io.image(
+            self.effect,
+            Access::TransferWrite,
             vk::ImageLayout::GENERAL,
-            &[region],
-        )
-    };
-    crate::gpu::memory_barrier(
-        d,
-        cmd,
-        vk::PipelineStageFlags2::COPY,
-        vk::AccessFlags2::TRANSFER_WRITE,
-        vk::PipelineStageFlags2::COMPUTE_SHADER,
-        vk::AccessFlags2::SHADER_STORAGE_READ,
-    );
+            Contents::Keep,
+        );
+        io.check_image("effect image", self.effect);
+    }
+
+    fn record(&mut self, cmd: vk::CommandBuffer, _: &(), _: &mut Scopes<'_>) {
+        let region = vk::BufferImageCopy {
+            image_subresource: vk::ImageSubresourceLayers {
+                aspect_mask: vk::ImageAspectFlags::COLOR,
+                mip_level: 0,
+                base_array_layer: 0,
+                layer_count: 1,
+            },
+            image_extent: vk::Extent3D {
+                width: self.effect.extent.width,
+                height: self.effect.extent.height,
+                depth: 1,
+            },
+            ..Default::default()
+        };
+        unsafe {
+            self.device.cmd_copy_buffer_to_image(
+                cmd,
+                self.upload.buffer,
+                self.effect.image,
+                vk::ImageLayout::GENERAL,
+                &[region],
+            )
+        };
+    }
 }
 
 fn validate_extent(width: u32, height: u32) -> GpuResult<()> {
@@ -810,16 +813,6 @@ fn validate_extent(width: u32, height: u32) -> GpuResult<()> {
         )));
     }
     Ok(())
-}
-
-/// A per-point buffer of point set `set`: `capacity` rows of a fixed stride.
-fn per_point(buffer: &Buffer, capacity: u64, set: usize) -> Checked<'_> {
-    Checked {
-        name: buffer.name.clone(),
-        buffer,
-        words_per_item: (buffer.size / (4 * capacity)).max(1) as u32,
-        items: Items::Set(set),
-    }
 }
 
 /// What the point cloud, the hierarchy, the light at points and f3D of a

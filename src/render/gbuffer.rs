@@ -4,9 +4,10 @@
 use super::scene_geometry::{SceneGeometry, Vertex, VERTEX_ATTRIBUTES};
 use super::uniforms::{ID_GROUND, ID_OBJECT};
 use crate::gpu::{
-    set_viewport, transition, Buffer, Context, DescriptorSets, DescriptorWriter, GpuResult,
-    GraphicsPipeline, GraphicsPipelineDesc, Image, ImageDesc, Transition,
+    set_viewport, Buffer, Context, DescriptorSets, DescriptorWriter, GpuResult, GraphicsPipeline,
+    GraphicsPipelineDesc, Image, ImageDesc,
 };
+use crate::graph::{Access, Contents, Pass, PassIo, Scopes};
 use crate::shaders;
 use ash::vk;
 use glam::Vec3;
@@ -117,9 +118,9 @@ impl GBufferPass {
         })
     }
 
-    /// Rasterises object and ground; leaves the colour targets in GENERAL
-    /// layout for the compute passes.
-    pub fn cmd_draw(
+    /// Rasterises object and ground (the targets' layout transitions come
+    /// from [`Pass::io`]).
+    fn cmd_draw(
         &self,
         cmd: vk::CommandBuffer,
         geometry: &SceneGeometry,
@@ -127,36 +128,6 @@ impl GBufferPass {
         ground_albedo: Vec3,
     ) {
         let d = &self.ctx.device;
-        let mut to_attachment: Vec<Transition> = self
-            .targets
-            .color_images()
-            .iter()
-            .map(|img| Transition {
-                image: img.image,
-                range: img.full_range(),
-                old: vk::ImageLayout::UNDEFINED,
-                new: vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
-                src_stage: vk::PipelineStageFlags2::COMPUTE_SHADER
-                    | vk::PipelineStageFlags2::TRANSFER,
-                src_access: vk::AccessFlags2::NONE,
-                dst_stage: vk::PipelineStageFlags2::COLOR_ATTACHMENT_OUTPUT,
-                dst_access: vk::AccessFlags2::COLOR_ATTACHMENT_WRITE,
-            })
-            .collect();
-        to_attachment.push(Transition {
-            image: self.targets.depth.image,
-            range: self.targets.depth.full_range(),
-            old: vk::ImageLayout::UNDEFINED,
-            new: vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
-            src_stage: vk::PipelineStageFlags2::LATE_FRAGMENT_TESTS,
-            src_access: vk::AccessFlags2::NONE,
-            dst_stage: vk::PipelineStageFlags2::EARLY_FRAGMENT_TESTS
-                | vk::PipelineStageFlags2::LATE_FRAGMENT_TESTS,
-            dst_access: vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_WRITE
-                | vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_READ,
-        });
-        transition(d, cmd, &to_attachment);
-
         let clear = vk::ClearValue {
             color: vk::ClearColorValue { float32: [0.0; 4] },
         };
@@ -231,23 +202,55 @@ impl GBufferPass {
             }
             d.cmd_end_rendering(cmd);
         }
-        let to_general: Vec<Transition> = self
-            .targets
-            .color_images()
-            .iter()
-            .map(|img| Transition {
-                image: img.image,
-                range: img.full_range(),
-                old: vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
-                new: vk::ImageLayout::GENERAL,
-                src_stage: vk::PipelineStageFlags2::COLOR_ATTACHMENT_OUTPUT,
-                src_access: vk::AccessFlags2::COLOR_ATTACHMENT_WRITE,
-                dst_stage: vk::PipelineStageFlags2::COMPUTE_SHADER
-                    | vk::PipelineStageFlags2::TRANSFER,
-                dst_access: vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::TRANSFER_READ,
-            })
-            .collect();
-        transition(d, cmd, &to_general);
+    }
+}
+
+impl GBuffer {
+    /// Declares a read of the colour targets by a compute pass (storage
+    /// images, GENERAL).
+    pub fn declare_read(&self, io: &mut PassIo) {
+        for image in self.color_images() {
+            io.image(
+                image,
+                Access::ComputeRead,
+                vk::ImageLayout::GENERAL,
+                Contents::Keep,
+            );
+        }
+    }
+}
+
+/// What the g-buffer pass draws this frame.
+pub struct GBufferArgs<'a> {
+    pub geometry: &'a SceneGeometry,
+    pub object_albedo: Vec3,
+    pub ground_albedo: Vec3,
+}
+
+impl Pass<GBufferArgs<'_>> for GBufferPass {
+    fn name(&self, _: &GBufferArgs<'_>) -> &'static str {
+        Self::NAME
+    }
+
+    fn io(&self, _: &GBufferArgs<'_>, io: &mut PassIo) {
+        for image in self.targets.color_images() {
+            io.image(
+                image,
+                Access::ColorAttachment,
+                vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
+                Contents::Discard,
+            );
+        }
+        io.image(
+            &self.targets.depth,
+            Access::DepthAttachment,
+            vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
+            Contents::Discard,
+        );
+    }
+
+    fn record(&mut self, cmd: vk::CommandBuffer, args: &GBufferArgs<'_>, _: &mut Scopes<'_>) {
+        self.cmd_draw(cmd, args.geometry, args.object_albedo, args.ground_albedo);
     }
 }
 

@@ -6,17 +6,16 @@
 //! which the composite shades with.
 
 use super::gbuffer::GBuffer;
-use super::network::{NetworkPass, QueryMedium};
+use super::network::{NetworkFrame, NetworkPass, QueryMedium};
 use super::point_cloud::{min_r0, rest_cloud, sampled_areas, scene_samples, PointCloudPass};
-use super::point_hierarchy::PointHierarchyPass;
+use super::point_hierarchy::{PointHierarchyPass, Refresh, Select};
 use super::point_levels::{SetCounts, POINT_SETS};
-use super::point_light::PointLightPass;
+use super::point_light::{LightArgs, PointLightPass};
 use super::scene_geometry::SceneGeometry;
 use super::shadow_map::ShadowMapPass;
 use crate::core::{weights_file, Effect, NetConfig, Variant};
-use crate::gpu::{
-    host_read_barrier, memory_barrier, Buffer, Context, GpuError, GpuResult, GpuTimer, Image,
-};
+use crate::gpu::{Buffer, Context, GpuError, GpuResult, Image};
+use crate::graph::{Access, FrameGraph, Pass, PassIo, Scopes};
 use crate::scene::Scene;
 use ash::vk;
 use gpu_allocator::MemoryLocation;
@@ -176,17 +175,23 @@ impl LearnedShading {
         Ok(())
     }
 
-    /// Records the learned passes (after the shadow maps and the g-buffer of
-    /// this frame, before the composite). `inputs`: everything but the
-    /// camera that the point cloud, the hierarchy, the light at points and
-    /// f3D depend on (animation time, lights, materials); when it and r0
-    /// equal the last frame's, their outputs are still in the buffers and
-    /// only f2D runs (the latent codes are re-used). None: always run all.
-    pub fn cmd_record(
+    /// Records the learned passes through `graph` (after the shadow maps
+    /// and the g-buffer of this frame, before the composite), writing
+    /// `effect` (the effect buffer the passes were created with).
+    /// `inputs`: everything but the camera that the point cloud, the
+    /// hierarchy, the light at points and f3D depend on (animation time,
+    /// lights, materials); when it and r0 equal the last frame's, their
+    /// outputs are still in the buffers and only f2D runs (the latent codes
+    /// are re-used). None: always run all.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record(
         &mut self,
+        graph: &mut FrameGraph<'_>,
         cmd: vk::CommandBuffer,
         scene: &Scene,
-        timer: &mut GpuTimer,
+        shadow: &Image,
+        gbuffer: &GBuffer,
+        effect: &Image,
         inputs: Option<Vec<u32>>,
     ) {
         let r0 = self.effective_r0();
@@ -205,35 +210,61 @@ impl LearnedShading {
         });
         self.reused = inputs.is_some() && inputs == self.last_inputs;
         self.last_inputs = inputs;
+        let count = self.point_cloud.count;
+        if !self.reused {
+            graph.run(cmd, &mut self.point_cloud, &());
+            if self.selected != Some(r0.to_bits()) {
+                // L0..L3 chosen once on the rest pose, by sample id.
+                let select = Select {
+                    samples: &self.rest_cloud,
+                    count,
+                    r0,
+                    config: &self.config,
+                };
+                graph.run(cmd, &mut self.hierarchy, &select);
+                self.selected = Some(r0.to_bits());
+            }
+            let refresh = Refresh {
+                samples: &self.point_cloud.points,
+                count,
+            };
+            graph.run(cmd, &mut self.hierarchy, &refresh);
+        }
+        let light = LightArgs {
+            levels: self.hierarchy.levels(),
+            shadow,
+            medium: scene.material.medium.as_ref(),
+        };
         if self.reused {
-            self.network
-                .cmd_run_pixels(cmd, self.hierarchy.levels(), r0, medium, Some(timer));
-            self.cmd_copy_counts(cmd);
-            return;
+            // Their outputs, last written by an earlier frame, are checked too.
+            graph.declare(&self.point_cloud, &());
+            let refresh = Refresh {
+                samples: &self.point_cloud.points,
+                count,
+            };
+            graph.declare(&self.hierarchy, &refresh);
+            graph.declare(&self.light, &light);
+        } else {
+            graph.run(cmd, &mut self.light, &light);
         }
-        timer.begin(cmd, PointCloudPass::NAME);
-        self.point_cloud.cmd_dispatch(cmd);
-        if self.selected != Some(r0.to_bits()) {
-            // L0..L3 chosen once on the rest pose, by sample id.
-            timer.begin(cmd, PointHierarchyPass::SELECT_NAME);
-            self.hierarchy.cmd_build(
-                cmd,
-                &self.rest_cloud,
-                self.point_cloud.count,
-                r0,
-                &self.config,
-            );
-            self.selected = Some(r0.to_bits());
-        }
-        timer.begin(cmd, PointHierarchyPass::NAME);
-        self.hierarchy
-            .cmd_refresh(cmd, &self.point_cloud.points, self.point_cloud.count);
-        timer.begin(cmd, PointLightPass::NAME);
-        self.light
-            .cmd_dispatch(cmd, self.hierarchy.levels(), scene.material.medium.as_ref());
-        self.network
-            .cmd_run(cmd, self.hierarchy.levels(), r0, medium, Some(timer));
-        self.cmd_copy_counts(cmd);
+        let frame = NetworkFrame {
+            levels: self.hierarchy.levels(),
+            r0,
+            medium,
+            x0: &self.light.x0,
+            light_scale: &self.light.light_scale,
+            query_position: &gbuffer.position,
+            query_normal: &gbuffer.normal,
+            output: effect,
+        };
+        self.network.run(graph, cmd, frame, !self.reused);
+        let levels = self.hierarchy.levels();
+        let mut readback = CountsReadback {
+            device: &levels.context().device,
+            counts: &levels.counts,
+            readback: &self.counts_readback,
+        };
+        graph.run(cmd, &mut readback, &());
     }
 
     /// The r0 the passes run at: the setting, but not below what the
@@ -255,33 +286,6 @@ impl LearnedShading {
     /// Forgets the last frame's inputs: the next frame runs every pass.
     pub fn invalidate(&mut self) {
         self.last_inputs = None;
-    }
-
-    /// Copies the point-set counts for the host ([`Self::level_counts`]).
-    fn cmd_copy_counts(&self, cmd: vk::CommandBuffer) {
-        let levels = self.hierarchy.levels();
-        let ctx = levels.context();
-        memory_barrier(
-            &ctx.device,
-            cmd,
-            vk::PipelineStageFlags2::ALL_COMMANDS,
-            vk::AccessFlags2::SHADER_STORAGE_WRITE | vk::AccessFlags2::TRANSFER_WRITE,
-            vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::TRANSFER_READ,
-        );
-        unsafe {
-            ctx.device.cmd_copy_buffer(
-                cmd,
-                levels.counts.buffer,
-                self.counts_readback.buffer,
-                &[vk::BufferCopy {
-                    src_offset: 0,
-                    dst_offset: 0,
-                    size: self.counts_readback.size,
-                }],
-            )
-        };
-        host_read_barrier(&ctx.device, cmd);
     }
 
     /// Point counts of the samples and L0..L3 of the last retired frame,
@@ -311,5 +315,43 @@ impl LearnedShading {
 
     pub fn network(&self) -> &NetworkPass {
         &self.network
+    }
+}
+
+/// Copies the point-set counts for the host ([`LearnedShading::level_counts`]).
+struct CountsReadback<'a> {
+    device: &'a ash::Device,
+    counts: &'a Buffer,
+    readback: &'a Buffer,
+}
+
+impl Pass for CountsReadback<'_> {
+    fn name(&self, _: &()) -> &'static str {
+        "learned shading: counts readback"
+    }
+
+    fn io(&self, _: &(), io: &mut PassIo) {
+        io.buffer(self.counts, Access::TransferRead)
+            .buffer(self.readback, Access::TransferWrite);
+    }
+
+    /// Not timed: a copy of a few bytes for the panel.
+    fn timed(&self, _: &()) -> bool {
+        false
+    }
+
+    fn record(&mut self, cmd: vk::CommandBuffer, _: &(), _: &mut Scopes<'_>) {
+        unsafe {
+            self.device.cmd_copy_buffer(
+                cmd,
+                self.counts.buffer,
+                self.readback.buffer,
+                &[vk::BufferCopy {
+                    src_offset: 0,
+                    dst_offset: 0,
+                    size: self.readback.size,
+                }],
+            )
+        };
     }
 }

@@ -2,7 +2,6 @@
 
 pub mod compare;
 pub mod composite;
-pub mod finite_check;
 pub mod frame;
 pub mod gbuffer;
 pub mod learned;
@@ -18,14 +17,14 @@ pub mod screen_space;
 pub mod shadow_map;
 pub mod uniforms;
 
-pub use frame::{RenderSettings, Renderer, PASS_ORDER};
+pub use frame::{FrameImages, OutputPass, RenderSettings, Renderer};
 pub use uniforms::ViewMode;
 
 /// Every push-constant block the renderer pushes, with the shaders it fills
 /// (tests/gpu_layouts.rs checks each against the GLSL).
 pub fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     let mut blocks = Vec::new();
-    blocks.extend(finite_check::push_constant_blocks());
+    blocks.extend(crate::graph::finite_check::push_constant_blocks());
     blocks.extend(gbuffer::push_constant_blocks());
     blocks.extend(network::push_constant_blocks());
     blocks.extend(point_cloud::push_constant_blocks());

@@ -4,9 +4,8 @@
 
 use super::point_layouts::{CloudPoint, SurfaceSample, PART_GROUND, PART_OBJECT};
 use super::scene_geometry::SceneGeometry;
-use crate::gpu::{
-    memory_barrier, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuResult,
-};
+use crate::gpu::{Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuResult};
+use crate::graph::{Access, Items, Pass, PassIo, Scopes};
 use crate::points::sample_surface;
 use crate::scene::Scene;
 use crate::shaders;
@@ -119,7 +118,6 @@ pub struct PointCloudPass {
     _samples: Buffer,
     pub points: Buffer,
     pub count: u32,
-    ctx: Arc<Context>,
 }
 
 impl PointCloudPass {
@@ -172,13 +170,23 @@ impl PointCloudPass {
             _samples: samples_buf,
             points,
             count: samples.len() as u32,
-            ctx: ctx.clone(),
         })
     }
+}
 
-    /// Evaluates the samples; the points are then visible to compute shaders
-    /// and transfers.
-    pub fn cmd_dispatch(&self, cmd: vk::CommandBuffer) {
+/// Evaluates the samples on this frame's triangles (the vertex buffer the
+/// host wrote before the submission).
+impl Pass for PointCloudPass {
+    fn name(&self, _: &()) -> &'static str {
+        Self::NAME
+    }
+
+    fn io(&self, _: &(), io: &mut PassIo) {
+        io.buffer(&self.points, Access::ComputeWrite);
+        io.check_buffer(&self.points.name, &self.points, 8, Items::Fixed(self.count));
+    }
+
+    fn record(&mut self, cmd: vk::CommandBuffer, _: &(), _: &mut Scopes<'_>) {
         let constants = Constants {
             sample_count: self.count,
             pad: [0; 3],
@@ -188,14 +196,6 @@ impl PointCloudPass {
             self.set,
             &constants,
             [self.count.div_ceil(64).max(1), 1, 1],
-        );
-        memory_barrier(
-            &self.ctx.device,
-            cmd,
-            vk::PipelineStageFlags2::COMPUTE_SHADER,
-            vk::AccessFlags2::SHADER_STORAGE_WRITE,
-            vk::PipelineStageFlags2::COMPUTE_SHADER | vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::TRANSFER_READ,
         );
     }
 }

@@ -16,6 +16,7 @@ use crate::gpu::{
     memory_barrier, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuError,
     GpuResult,
 };
+use crate::graph::{Access, Items, Pass, PassIo, Scopes};
 use crate::shaders;
 use ash::vk;
 use gpu_allocator::MemoryLocation;
@@ -303,10 +304,8 @@ impl PointHierarchyPass {
     }
 
     /// Records the build of all five sets from `samples` (CloudPoint[sample_count],
-    /// storage buffer with TRANSFER_SRC usage) at L0 radius `r0`. No host
-    /// synchronisation inside; ends with the levels visible to compute
-    /// shaders, indirect-command reads and transfers.
-    pub fn cmd_build(
+    /// storage buffer with TRANSFER_SRC usage) at L0 radius `r0`.
+    fn cmd_build(
         &mut self,
         cmd: vk::CommandBuffer,
         samples: &Buffer,
@@ -332,8 +331,6 @@ impl PointHierarchyPass {
             set.grid = GridParams::new(cell, capacity);
         }
         let d = &self.ctx.device;
-
-        self.cmd_begin_transfers(cmd);
         let counts = SetCounts::from_counts([sample_count, 0, 0, 0, 0]);
         let mut args = vec![[0u32, 1, 1, 0]; args_len()];
         args[0] = [sample_count.div_ceil(SCAN_BLOCK), 1, 1, 0];
@@ -360,7 +357,6 @@ impl PointHierarchyPass {
                 self.cmd_poisson(cmd, s, radius);
             }
         }
-        self.cmd_end(cmd);
     }
 
     /// Records this frame's hierarchy for the selection of the last
@@ -369,10 +365,9 @@ impl PointHierarchyPass {
     /// takes their positions and normals from set 0, and every set's hash
     /// grid is rebuilt from the moved points. No Poisson rounds: the levels'
     /// membership and counts stay fixed while the object deforms.
-    pub fn cmd_refresh(&mut self, cmd: vk::CommandBuffer, samples: &Buffer, sample_count: u32) {
+    fn cmd_refresh(&mut self, cmd: vk::CommandBuffer, samples: &Buffer, sample_count: u32) {
         assert!(sample_count <= self.levels.capacity);
         assert!(samples.size >= sample_count as u64 * std::mem::size_of::<CloudPoint>() as u64);
-        self.cmd_begin_transfers(cmd);
         self.cmd_load_samples(cmd, samples, sample_count);
         for l in 0..POISSON_LEVELS {
             let c = Constants {
@@ -391,24 +386,6 @@ impl PointHierarchyPass {
         for s in 0..POINT_SETS {
             self.cmd_grid(cmd, s);
         }
-        self.cmd_end(cmd);
-    }
-
-    /// Earlier reads and writes of these buffers (the previous frame's
-    /// consumers, the producer of the samples) before this frame's transfers.
-    fn cmd_begin_transfers(&self, cmd: vk::CommandBuffer) {
-        memory_barrier(
-            &self.ctx.device,
-            cmd,
-            vk::PipelineStageFlags2::COMPUTE_SHADER
-                | vk::PipelineStageFlags2::DRAW_INDIRECT
-                | vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::SHADER_STORAGE_WRITE
-                | vk::AccessFlags2::SHADER_STORAGE_READ
-                | vk::AccessFlags2::TRANSFER_WRITE,
-            vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::TRANSFER_READ | vk::AccessFlags2::TRANSFER_WRITE,
-        );
     }
 
     /// Set 0 := `samples`, every grid emptied; then the transfers visible
@@ -441,23 +418,6 @@ impl PointHierarchyPass {
             vk::AccessFlags2::SHADER_STORAGE_READ
                 | vk::AccessFlags2::SHADER_STORAGE_WRITE
                 | vk::AccessFlags2::INDIRECT_COMMAND_READ,
-        );
-    }
-
-    /// The levels visible to compute shaders, indirect reads and transfers.
-    fn cmd_end(&self, cmd: vk::CommandBuffer) {
-        memory_barrier(
-            &self.ctx.device,
-            cmd,
-            vk::PipelineStageFlags2::COMPUTE_SHADER,
-            vk::AccessFlags2::SHADER_STORAGE_WRITE,
-            vk::PipelineStageFlags2::COMPUTE_SHADER
-                | vk::PipelineStageFlags2::DRAW_INDIRECT
-                | vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::SHADER_STORAGE_READ
-                | vk::AccessFlags2::SHADER_STORAGE_WRITE
-                | vk::AccessFlags2::INDIRECT_COMMAND_READ
-                | vk::AccessFlags2::TRANSFER_READ,
         );
     }
 
@@ -567,6 +527,86 @@ impl PointHierarchyPass {
         self.cmd_scan(cmd, ds, &c);
         self.per_point(cmd, &p.compact_scatter, ds, &c);
         self.barrier(cmd);
+    }
+}
+
+/// The selection of L0..L3 (by sample id) at a new r0, on `samples`.
+pub struct Select<'a> {
+    /// CloudPoint[count] (the rest pose), TRANSFER_SRC usage.
+    pub samples: &'a Buffer,
+    pub count: u32,
+    pub r0: f32,
+    pub config: &'a NetConfig,
+}
+
+/// This frame's hierarchy for the last selection: `samples` (the same
+/// sample set, moved) into set 0, the levels' points by id, every grid.
+pub struct Refresh<'a> {
+    pub samples: &'a Buffer,
+    pub count: u32,
+}
+
+impl PointHierarchyPass {
+    /// Everything the hierarchy writes: the sets, their counts and
+    /// dispatch sizes, its arguments and scratch.
+    fn declare_writes(&self, io: &mut PassIo) {
+        self.levels.declare(io, Access::TransferWrite);
+        self.levels.declare(io, Access::ComputeWrite);
+        io.buffer(&self.args, Access::TransferWrite)
+            .buffer(&self.args, Access::ComputeWrite)
+            .buffer(&self.args, Access::Indirect);
+        for b in self.scratch() {
+            io.buffer(b, Access::ComputeWrite);
+        }
+    }
+
+    fn scratch(&self) -> impl Iterator<Item = &Buffer> {
+        [
+            &self._accepted,
+            &self._grid_slots,
+            &self._grid_temp,
+            &self._block_sums,
+        ]
+        .into_iter()
+        .chain(&self._poisson_state)
+        .chain(&self._sorted)
+    }
+}
+
+impl Pass<Select<'_>> for PointHierarchyPass {
+    fn name(&self, _: &Select<'_>) -> &'static str {
+        Self::SELECT_NAME
+    }
+
+    fn io(&self, args: &Select<'_>, io: &mut PassIo) {
+        io.buffer(args.samples, Access::TransferRead);
+        self.declare_writes(io);
+    }
+
+    fn record(&mut self, cmd: vk::CommandBuffer, a: &Select<'_>, _: &mut Scopes<'_>) {
+        self.cmd_build(cmd, a.samples, a.count, a.r0, a.config);
+    }
+}
+
+impl Pass<Refresh<'_>> for PointHierarchyPass {
+    fn name(&self, _: &Refresh<'_>) -> &'static str {
+        Self::NAME
+    }
+
+    fn io(&self, args: &Refresh<'_>, io: &mut PassIo) {
+        io.buffer(args.samples, Access::TransferRead);
+        self.declare_writes(io);
+        // The sets' points of this frame (the tail past each count is stale).
+        let capacity = self.levels.capacity as u64;
+        io.set_counts(&self.levels.counts);
+        for (s, set) in self.levels.sets.iter().enumerate() {
+            let words = (set.points.size / (4 * capacity)).max(1) as u32;
+            io.check_buffer(&set.points.name, &set.points, words, Items::Set(s));
+        }
+    }
+
+    fn record(&mut self, cmd: vk::CommandBuffer, a: &Refresh<'_>, _: &mut Scopes<'_>) {
+        self.cmd_refresh(cmd, a.samples, a.count);
     }
 }
 

@@ -12,6 +12,7 @@
 use super::point_layouts::CloudPoint;
 use crate::core::NetConfig;
 use crate::gpu::{Buffer, Context, GpuResult};
+use crate::graph::{Access, PassIo};
 use ash::vk;
 use bytemuck::{Pod, Zeroable};
 use glam::{IVec3, Vec3};
@@ -271,6 +272,23 @@ impl PointLevels {
         }
         self.counts.write(0, &[SetCounts::from_counts(counts)])?;
         Ok(())
+    }
+
+    /// Declares every buffer of the sets and the counts with `access`.
+    pub fn declare(&self, io: &mut PassIo, access: Access) {
+        for set in &self.sets {
+            for b in [&set.points, &set.ids, &set.grid_starts, &set.grid_entries] {
+                io.buffer(b, access);
+            }
+        }
+        io.buffer(&self.counts, access);
+    }
+
+    /// Declares a read of the levels by a compute pass dispatched from
+    /// their counts.
+    pub fn declare_read(&self, io: &mut PassIo) {
+        self.declare(io, Access::ComputeRead);
+        io.buffer(&self.counts, Access::Indirect);
     }
 
     pub fn context(&self) -> &Arc<Context> {

@@ -5,12 +5,14 @@
 //! the network passes read (row = point * colours + channel).
 
 use super::point_levels::PointLevels;
-use super::shadow_map::ShadowMapPass;
+use super::shadow_map::{declare_sampled, ShadowMapPass};
 use super::uniforms::{EFFECT_AO, EFFECT_GI, EFFECT_SSS};
 use crate::core::Effect;
 use crate::gpu::{
-    memory_barrier, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuResult,
+    compute_barrier, memory_barrier, Buffer, ComputePipeline, Context, DescriptorSets,
+    DescriptorWriter, GpuResult, Image,
 };
+use crate::graph::{Access, Items, Pass, PassIo, Scopes};
 use crate::scene::Medium;
 use crate::shaders;
 use ash::vk;
@@ -27,17 +29,6 @@ crate::gpu_struct! {
         /// w: ior.
         sigma_s: [f32; 4],
     }
-}
-
-fn compute_to_compute(ctx: &Context, cmd: vk::CommandBuffer) {
-    memory_barrier(
-        &ctx.device,
-        cmd,
-        vk::PipelineStageFlags2::COMPUTE_SHADER,
-        vk::AccessFlags2::SHADER_STORAGE_WRITE,
-        vk::PipelineStageFlags2::COMPUTE_SHADER | vk::PipelineStageFlags2::TRANSFER,
-        vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::TRANSFER_READ,
-    );
 }
 
 pub struct PointLightPass {
@@ -186,15 +177,8 @@ impl PointLightPass {
     }
 
     /// Records direct light (GI, SSS), the light scale and x0 for the L0
-    /// points of `levels` (the hierarchy of this frame, already built; the
-    /// shadow maps of this frame, already rendered). `medium`: the object's
-    /// (SSS). Leaves x0 and the light scale visible to compute and transfer.
-    pub fn cmd_dispatch(
-        &self,
-        cmd: vk::CommandBuffer,
-        levels: &PointLevels,
-        medium: Option<&Medium>,
-    ) {
+    /// points of `levels`. `medium`: the object's (SSS).
+    fn cmd_dispatch(&self, cmd: vk::CommandBuffer, levels: &PointLevels, medium: Option<&Medium>) {
         let l0_args = PointLevels::dispatch_offset(1);
         let effect = match self.effect {
             Effect::Ao => EFFECT_AO,
@@ -212,10 +196,12 @@ impl PointLightPass {
                     1.0f32.to_bits(),
                 )
             };
+            // A fill is a transfer command (not CLEAR, which is for image
+            // clears: the synchronisation layer flagged that barrier).
             memory_barrier(
                 &self.ctx.device,
                 cmd,
-                vk::PipelineStageFlags2::CLEAR,
+                vk::PipelineStageFlags2::TRANSFER,
                 vk::AccessFlags2::TRANSFER_WRITE,
                 vk::PipelineStageFlags2::COMPUTE_SHADER,
                 vk::AccessFlags2::SHADER_STORAGE_READ,
@@ -228,10 +214,10 @@ impl PointLightPass {
                 &levels.counts,
                 l0_args,
             );
-            compute_to_compute(&self.ctx, cmd);
+            compute_barrier(&self.ctx.device, cmd);
             self.scale_pipeline
                 .dispatch(cmd, self.scale_set, &(), [1, 1, 1]);
-            compute_to_compute(&self.ctx, cmd);
+            compute_barrier(&self.ctx.device, cmd);
         }
         let m = medium.copied().unwrap_or(Medium {
             sigma_a: glam::Vec3::ZERO,
@@ -253,7 +239,56 @@ impl PointLightPass {
             &levels.counts,
             l0_args,
         );
-        compute_to_compute(&self.ctx, cmd);
+    }
+}
+
+/// What the light at points reads this frame.
+pub struct LightArgs<'a> {
+    /// The hierarchy of this frame (built before).
+    pub levels: &'a PointLevels,
+    /// The shadow maps of this frame.
+    pub shadow: &'a Image,
+    /// The object's medium (SSS).
+    pub medium: Option<&'a Medium>,
+}
+
+impl Pass<LightArgs<'_>> for PointLightPass {
+    fn name(&self, _: &LightArgs<'_>) -> &'static str {
+        Self::NAME
+    }
+
+    fn io(&self, args: &LightArgs<'_>, io: &mut PassIo) {
+        args.levels.declare_read(io);
+        declare_sampled(io, args.shadow);
+        let capacity = args.levels.capacity as u64;
+        let per_l0 = |b: &Buffer| (b.size / (4 * capacity)).max(1) as u32;
+        // AO's inputs are normals only: it never writes `direct`, and
+        // fills its scale.
+        if self.effect == Effect::Ao {
+            io.buffer(&self.light_scale, Access::TransferWrite);
+        } else {
+            io.buffer(&self.direct, Access::ComputeWrite)
+                .buffer(&self.light_scale, Access::ComputeWrite);
+            io.check_buffer(
+                &self.direct.name,
+                &self.direct,
+                per_l0(&self.direct),
+                Items::Set(1),
+            );
+        }
+        io.buffer(&self.light_scale, Access::ComputeRead)
+            .buffer(&self.x0, Access::ComputeWrite);
+        io.check_buffer(
+            &self.light_scale.name,
+            &self.light_scale,
+            1,
+            Items::Fixed(1),
+        );
+        io.check_buffer(&self.x0.name, &self.x0, per_l0(&self.x0), Items::Set(1));
+    }
+
+    fn record(&mut self, cmd: vk::CommandBuffer, args: &LightArgs<'_>, _: &mut Scopes<'_>) {
+        self.cmd_dispatch(cmd, args.levels, args.medium);
     }
 }
 

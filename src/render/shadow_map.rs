@@ -4,9 +4,10 @@
 
 use super::scene_geometry::{SceneGeometry, Vertex, VERTEX_ATTRIBUTES};
 use crate::gpu::{
-    set_viewport, transition, Context, GpuResult, GraphicsPipeline, GraphicsPipelineDesc, Image,
-    ImageDesc, Sampler, Transition,
+    set_viewport, Context, GpuResult, GraphicsPipeline, GraphicsPipelineDesc, Image, ImageDesc,
+    Sampler,
 };
+use crate::graph::{Access, Contents, Pass, PassIo, Scopes};
 use crate::shaders;
 use ash::vk;
 use glam::Mat4;
@@ -78,26 +79,11 @@ impl ShadowMapPass {
         self.depth.layers
     }
 
-    /// Renders `views` (world -> clip, one per layer); leaves the map ready
-    /// for sampling in compute shaders.
-    pub fn cmd_draw(&self, cmd: vk::CommandBuffer, geometry: &SceneGeometry, views: &[Mat4]) {
+    /// Renders `views` (world -> clip, one per layer). The map's layout
+    /// transitions come from [`Pass::io`] (readers sample it in
+    /// DEPTH_READ_ONLY_OPTIMAL).
+    fn cmd_draw(&self, cmd: vk::CommandBuffer, geometry: &SceneGeometry, views: &[Mat4]) {
         let d = &self.ctx.device;
-        transition(
-            d,
-            cmd,
-            &[Transition {
-                image: self.depth.image,
-                range: self.depth.full_range(),
-                old: vk::ImageLayout::UNDEFINED,
-                new: vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
-                src_stage: vk::PipelineStageFlags2::COMPUTE_SHADER,
-                src_access: vk::AccessFlags2::NONE,
-                dst_stage: vk::PipelineStageFlags2::EARLY_FRAGMENT_TESTS
-                    | vk::PipelineStageFlags2::LATE_FRAGMENT_TESTS,
-                dst_access: vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_WRITE
-                    | vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_READ,
-            }],
-        );
         let extent = self.depth.extent;
         for layer in 0..self.depth.layers as usize {
             let depth_attachment = vk::RenderingAttachmentInfo::default()
@@ -142,20 +128,43 @@ impl ShadowMapPass {
                 d.cmd_end_rendering(cmd);
             }
         }
-        transition(
-            d,
-            cmd,
-            &[Transition {
-                image: self.depth.image,
-                range: self.depth.full_range(),
-                old: vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
-                new: vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
-                src_stage: vk::PipelineStageFlags2::LATE_FRAGMENT_TESTS,
-                src_access: vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_WRITE,
-                dst_stage: vk::PipelineStageFlags2::COMPUTE_SHADER,
-                dst_access: vk::AccessFlags2::SHADER_SAMPLED_READ,
-            }],
+    }
+}
+
+/// Declares a read of the shadow maps by a compute pass that samples them
+/// (in the layout their descriptors name).
+pub fn declare_sampled(io: &mut PassIo, depth: &Image) {
+    io.image(
+        depth,
+        Access::ComputeSampled,
+        vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
+        Contents::Keep,
+    );
+}
+
+/// What the shadow pass draws this frame.
+pub struct ShadowArgs<'a> {
+    pub geometry: &'a SceneGeometry,
+    /// World -> clip of each layer.
+    pub views: &'a [Mat4],
+}
+
+impl Pass<ShadowArgs<'_>> for ShadowMapPass {
+    fn name(&self, _: &ShadowArgs<'_>) -> &'static str {
+        Self::NAME
+    }
+
+    fn io(&self, _: &ShadowArgs<'_>, io: &mut PassIo) {
+        io.image(
+            &self.depth,
+            Access::DepthAttachment,
+            vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
+            Contents::Discard,
         );
+    }
+
+    fn record(&mut self, cmd: vk::CommandBuffer, args: &ShadowArgs<'_>, _: &mut Scopes<'_>) {
+        self.cmd_draw(cmd, args.geometry, args.views);
     }
 }
 

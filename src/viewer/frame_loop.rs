@@ -2,13 +2,13 @@
 //! the window, run the panel, apply its settings, record, present.
 
 use super::panel::{divider, panel, PanelState};
+use super::present;
 use super::stress::{stress_settings, STRESS_MINIMISED};
 use super::*;
-use crate::gpu::swapchain::color_range;
-use crate::gpu::{transition, Buffer, Transition, VkContext};
-use crate::headless::{copy_to_buffer, write_rgba8_png};
+use crate::gpu::{Buffer, VkContext};
+use crate::headless::write_rgba8_png;
 use crate::render::compare::CompareMethod;
-use crate::render::{RenderSettings, ViewMode};
+use crate::render::{OutputPass, RenderSettings, ViewMode};
 use anyhow::Context as _;
 use ash::vk;
 use gpu_allocator::MemoryLocation;
@@ -524,171 +524,58 @@ impl ViewerState {
                 .vk("vkBeginCommandBuffer")?;
         }
         let camera = self.orbit.camera();
-        self.renderer
-            .record(cmd, scene, self.playback.time, &camera)?;
-        if let Some(r) = self.error_readback.as_mut().filter(|r| !r.recorded) {
-            copy_to_buffer(&self.ctx, cmd, self.renderer.effect(), &r.effect);
-            copy_to_buffer(
-                &self.ctx,
-                cmd,
-                self.renderer.gbuffer_position(),
-                &r.position_id,
-            );
-            r.recorded = true;
+        let mut outputs: Vec<&mut dyn OutputPass> = Vec::new();
+        let mut error_readback = self
+            .error_readback
+            .as_mut()
+            .filter(|r| !r.recorded)
+            .map(|r| {
+                r.recorded = true;
+                present::ErrorReadback {
+                    device: &d,
+                    effect: &r.effect,
+                    position_id: &r.position_id,
+                }
+            });
+        if let Some(r) = error_readback.as_mut() {
+            outputs.push(r);
         }
-
-        // Blit the display image into the swapchain image, then draw egui on top.
-        transition(
-            &d,
-            cmd,
-            &[Transition {
-                image: swap_image,
-                range: color_range(),
-                old: vk::ImageLayout::UNDEFINED,
-                new: vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-                src_stage: vk::PipelineStageFlags2::TRANSFER,
-                src_access: vk::AccessFlags2::NONE,
-                dst_stage: vk::PipelineStageFlags2::TRANSFER,
-                dst_access: vk::AccessFlags2::TRANSFER_WRITE,
-            }],
-        );
-        let src = self.renderer.ldr();
-        let (x0, view) = self.viewport;
-        let region = vk::ImageBlit {
-            src_subresource: layers(),
-            src_offsets: [vk::Offset3D::default(), corner(src.extent)],
-            dst_subresource: layers(),
-            dst_offsets: [
-                vk::Offset3D {
-                    x: x0 as i32,
-                    y: 0,
-                    z: 0,
-                },
-                vk::Offset3D {
-                    x: (x0 + view.width) as i32,
-                    y: view.height as i32,
-                    z: 1,
-                },
-            ],
+        let mut blit = present::Blit {
+            device: &d,
+            image: swap_image,
+            viewport: self.viewport,
         };
-        unsafe {
-            // The docked panel's strip: egui paints it, but nothing may show
-            // an undefined image where it is not opaque.
-            d.cmd_clear_color_image(
-                cmd,
-                swap_image,
-                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-                &vk::ClearColorValue {
-                    float32: [0.1, 0.1, 0.1, 1.0],
-                },
-                &[color_range()],
-            );
-            crate::gpu::memory_barrier(
-                &d,
-                cmd,
-                vk::PipelineStageFlags2::CLEAR,
-                vk::AccessFlags2::TRANSFER_WRITE,
-                vk::PipelineStageFlags2::BLIT,
-                vk::AccessFlags2::TRANSFER_WRITE,
-            );
-            d.cmd_blit_image(
-                cmd,
-                src.image,
-                vk::ImageLayout::GENERAL,
-                swap_image,
-                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-                &[region],
-                vk::Filter::NEAREST,
-            );
-        }
-        transition(
-            &d,
-            cmd,
-            &[Transition {
+        let mut overlay = present::Overlay {
+            device: &d,
+            renderer: &mut self.egui_renderer,
+            image: swap_image,
+            view: swap_view,
+            extent,
+            pixels_per_point,
+            primitives,
+            result: Ok(()),
+        };
+        outputs.push(&mut blit);
+        outputs.push(&mut overlay);
+        let mut screenshot = self
+            .screenshot_buffer
+            .as_ref()
+            .filter(|_| take_screenshot)
+            .map(|buffer| present::Screenshot {
+                device: &d,
                 image: swap_image,
-                range: color_range(),
-                old: vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-                new: vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
-                src_stage: vk::PipelineStageFlags2::TRANSFER,
-                src_access: vk::AccessFlags2::TRANSFER_WRITE,
-                dst_stage: vk::PipelineStageFlags2::COLOR_ATTACHMENT_OUTPUT,
-                dst_access: vk::AccessFlags2::COLOR_ATTACHMENT_WRITE
-                    | vk::AccessFlags2::COLOR_ATTACHMENT_READ,
-            }],
-        );
-        let attachment = [vk::RenderingAttachmentInfo::default()
-            .image_view(swap_view)
-            .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
-            .load_op(vk::AttachmentLoadOp::LOAD)
-            .store_op(vk::AttachmentStoreOp::STORE)];
-        let info = vk::RenderingInfo::default()
-            .render_area(vk::Rect2D {
-                offset: vk::Offset2D::default(),
                 extent,
-            })
-            .layer_count(1)
-            .color_attachments(&attachment);
-        unsafe { d.cmd_begin_rendering(cmd, &info) };
-        self.egui_renderer
-            .cmd_draw(cmd, extent, pixels_per_point, primitives)
-            .map_err(|e| anyhow::anyhow!("egui draw: {e}"))?;
-        unsafe { d.cmd_end_rendering(cmd) };
-
-        let mut last_layout = vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL;
-        let mut last_stage = vk::PipelineStageFlags2::COLOR_ATTACHMENT_OUTPUT;
-        let mut last_access = vk::AccessFlags2::COLOR_ATTACHMENT_WRITE;
-        if let (true, Some(buffer)) = (take_screenshot, &self.screenshot_buffer) {
-            transition(
-                &d,
-                cmd,
-                &[Transition {
-                    image: swap_image,
-                    range: color_range(),
-                    old: last_layout,
-                    new: vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-                    src_stage: last_stage,
-                    src_access: last_access,
-                    dst_stage: vk::PipelineStageFlags2::TRANSFER,
-                    dst_access: vk::AccessFlags2::TRANSFER_READ,
-                }],
-            );
-            let copy = vk::BufferImageCopy {
-                image_subresource: layers(),
-                image_extent: vk::Extent3D {
-                    width: extent.width,
-                    height: extent.height,
-                    depth: 1,
-                },
-                ..Default::default()
-            };
-            unsafe {
-                d.cmd_copy_image_to_buffer(
-                    cmd,
-                    swap_image,
-                    vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-                    buffer.buffer,
-                    &[copy],
-                )
-            };
-            crate::gpu::host_read_barrier(&d, cmd);
-            last_layout = vk::ImageLayout::TRANSFER_SRC_OPTIMAL;
-            last_stage = vk::PipelineStageFlags2::TRANSFER;
-            last_access = vk::AccessFlags2::TRANSFER_READ;
+                buffer,
+            });
+        if let Some(s) = screenshot.as_mut() {
+            outputs.push(s);
         }
-        transition(
-            &d,
-            cmd,
-            &[Transition {
-                image: swap_image,
-                range: color_range(),
-                old: last_layout,
-                new: vk::ImageLayout::PRESENT_SRC_KHR,
-                src_stage: last_stage,
-                src_access: last_access,
-                dst_stage: vk::PipelineStageFlags2::BOTTOM_OF_PIPE,
-                dst_access: vk::AccessFlags2::NONE,
-            }],
-        );
+        let mut present = present::Present { image: swap_image };
+        outputs.push(&mut present);
+        self.renderer
+            .record_with(cmd, scene, self.playback.time, &camera, &mut outputs)?;
+        drop(outputs);
+        overlay.result?;
         unsafe { d.end_command_buffer(cmd) }.vk("vkEndCommandBuffer")?;
         Ok(())
     }
@@ -760,22 +647,5 @@ impl ViewerState {
         write_rgba8_png(path, extent.width, extent.height, &rgba)
             .with_context(|| format!("saving the screenshot {}", path.display()))?;
         Ok(())
-    }
-}
-
-fn layers() -> vk::ImageSubresourceLayers {
-    vk::ImageSubresourceLayers {
-        aspect_mask: vk::ImageAspectFlags::COLOR,
-        mip_level: 0,
-        base_array_layer: 0,
-        layer_count: 1,
-    }
-}
-
-fn corner(e: vk::Extent2D) -> vk::Offset3D {
-    vk::Offset3D {
-        x: e.width as i32,
-        y: e.height as i32,
-        z: 1,
     }
 }

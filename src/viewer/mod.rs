@@ -7,6 +7,7 @@ pub mod error_map;
 mod frame_loop;
 pub mod live_reference;
 mod panel;
+mod present;
 mod reference_view;
 pub mod shader_warmup;
 mod stress;

@@ -5,7 +5,7 @@ use super::*;
 
 #[allow(clippy::too_many_arguments)]
 pub(super) fn eval_effect(
-    a: &EvalArgs,
+    a: &EvalOptions,
     ctx: &Arc<Context>,
     effect: Effect,
     scenes: &[EvalScene],

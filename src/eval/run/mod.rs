@@ -16,6 +16,7 @@ use self::effect::eval_effect;
 use self::temporal::temporal_rows;
 pub use self::temporal::EPS_KEYFRAMES;
 use self::timing::timings_and_sweeps;
+use crate::core::{Effect, Method};
 use crate::eval::grid::Tile;
 use crate::eval::report::{
     AccuracyRow, CurvePoint, FloorRow, LevelRow, Report, ReportMeta, TemporalRow, TimingRow,
@@ -25,7 +26,6 @@ use crate::eval::tonemap::ToneMap;
 use crate::eval::{dssim, flip, mse, mse_tonemapped, temporal_metrics, ImageRgb, Mask};
 use crate::gpu::{live_gpu_bytes, Context, PassTime};
 use crate::headless::{new_renderer, render_with, HeadlessFrame, HeadlessOptions};
-use crate::net::{Effect, Variant};
 use crate::reference::{self, SamplerKind, TraceScene};
 use crate::render::learned::{weights_path, LearnedSettings};
 use crate::render::screen_space::{ScreenSpacePass, SsQuality};
@@ -33,7 +33,6 @@ use crate::render::RenderSettings;
 use crate::scene::Scene;
 use crate::util::cancel::cancel_flag;
 use anyhow::{bail, ensure, Context as _, Result};
-use clap::Args;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -56,116 +55,62 @@ fn default_scenes(effect: Effect) -> Vec<PathBuf> {
     names.iter().map(|n| dir.join(n)).collect()
 }
 
-/// A shading method of the comparison.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum EvalMethod {
-    /// The screen-space baseline (SSAO, SSGI, SSSS) at the paper's settings.
-    Ss,
-    TwoDOnly,
-    ThreeDOnly,
-    Ours,
-}
-
-impl EvalMethod {
-    fn name(self) -> &'static str {
-        match self {
-            EvalMethod::Ss => "ss",
-            EvalMethod::TwoDOnly => "2d-only",
-            EvalMethod::ThreeDOnly => "3d-only",
-            EvalMethod::Ours => "ours",
-        }
-    }
-
-    fn variant(self) -> Option<Variant> {
-        match self {
-            EvalMethod::Ss => None,
-            EvalMethod::TwoDOnly => Some(Variant::TwoDOnly),
-            EvalMethod::ThreeDOnly => Some(Variant::ThreeDOnly),
-            EvalMethod::Ours => Some(Variant::Ours),
-        }
-    }
-}
-
-#[derive(Args, Debug, Clone)]
-pub struct EvalArgs {
+/// What `deeplight eval` measures and where it writes (the command line's
+/// `cli::eval::EvalOptions`, as plain data).
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
     /// Effects to evaluate (comma-separated: ao,gi,sss).
-    #[arg(
-        long,
-        value_enum,
-        value_delimiter = ',',
-        required_unless_present = "replot"
-    )]
     pub effect: Vec<Effect>,
     /// Evaluate nothing: redraw --out's report (report.md, the plots, and
     /// --markdown) from its results.json, e.g. after a change of the plots.
-    #[arg(long)]
     pub replot: bool,
     /// With --replot: take the temporal table (and its note) from the
     /// report in this folder (a `--temporal-only` run), writing the merged
     /// results.json.
-    #[arg(long, requires = "replot", value_name = "REPORT_DIR")]
     pub temporal_from: Option<PathBuf>,
     /// Scene files (default: the shipped test scenes of each effect; a
     /// scene without a medium is skipped for SSS).
-    #[arg(long, num_args = 1..)]
     pub scenes: Vec<PathBuf>,
     /// Baked dataset folders for the 3D MSE on their test split (one per
     /// effect; the effect is read from the manifest). Without one, the 3D
     /// MSE column stays empty for that effect.
-    #[arg(long)]
     pub data: Vec<PathBuf>,
     /// Split of the datasets for the 3D MSE.
-    #[arg(long, default_value = "test")]
     pub split: String,
     /// Methods to compare (comma-separated).
-    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [EvalMethod::Ss, EvalMethod::TwoDOnly, EvalMethod::ThreeDOnly, EvalMethod::Ours])]
-    pub methods: Vec<EvalMethod>,
+    pub methods: Vec<Method>,
     /// Evaluation resolution (images, timings, memory).
-    #[arg(long, default_value = "512x512", value_parser = crate::util::parse_size)]
     pub size: (u32, u32),
     /// Keyframe of the image comparison.
-    #[arg(long, default_value_t = 0)]
     pub frame: usize,
     /// Consecutive keyframes of the temporal clip (from --frame; 0 or 1: no
     /// temporal measurement).
-    #[arg(long, default_value_t = 8)]
     pub frames: usize,
     /// Resolution of the temporal clip (default: half of --size).
-    #[arg(long, value_parser = crate::util::parse_size)]
     pub temporal_size: Option<(u32, u32)>,
     /// Only the temporal table (every animated scene, the reference's own
     /// floor, the eps-flicker): no still images, timings or sweeps.
-    #[arg(long)]
     pub temporal_only: bool,
     /// Reference samples per pixel.
-    #[arg(long, default_value_t = 512)]
     pub spp: u32,
     /// Poisson radius of the learned methods (images, Table 1, 3D MSE).
-    #[arg(long, default_value_t = LearnedSettings::DEFAULT_R0)]
     pub r0: f32,
     /// r0 values of Table 2 and the speed/accuracy curve (comma-separated).
-    #[arg(long, value_delimiter = ',', default_values_t = [0.01f32, 0.015, 0.02, 0.03, 0.04, 0.05])]
     pub r0_sweep: Vec<f32>,
     /// Frames timed per method (after the warm-up; median, min, max).
-    #[arg(long, default_value_t = 10)]
     pub timing_frames: usize,
     /// Frames rendered before timing.
-    #[arg(long, default_value_t = 2)]
     pub warmup: usize,
     /// Reference image cache (default: $XDG_CACHE_HOME/deeplight/reference
     /// or ~/.cache/deeplight/reference).
-    #[arg(long)]
     pub cache: Option<PathBuf>,
     /// Report folder: report.md, results.json, curve.csv/png, grids.
-    #[arg(long)]
     pub out: PathBuf,
     /// Largest tile side of the image grids: bigger images are shown
     /// box-filtered by an integer factor (metrics always use full size).
-    #[arg(long, default_value_t = 256)]
     pub grid_max: u32,
     /// Also write the report's markdown here, its links pointing into --out
     /// (e.g. docs/results.md next to --out docs/results).
-    #[arg(long)]
     pub markdown: Option<PathBuf>,
 }
 
@@ -189,7 +134,7 @@ fn render_method(
     r: &mut crate::render::Renderer,
     scene: &Scene,
     o: &HeadlessOptions,
-    method: EvalMethod,
+    method: Method,
 ) -> Result<MethodFrame> {
     let mut f = MethodFrame::new(render_with(ctx, r, scene, o)?, method)?;
     f.effective_r0 = r.learned().map(|l| l.effective_r0());
@@ -197,7 +142,7 @@ fn render_method(
 }
 
 impl MethodFrame {
-    fn new(f: HeadlessFrame, method: EvalMethod) -> Result<MethodFrame> {
+    fn new(f: HeadlessFrame, method: Method) -> Result<MethodFrame> {
         let effect = ImageRgb::from_rgba(f.width, f.height, &f.effect)?;
         let mask = Mask::from_position_id(f.width, f.height, &f.position_id)?;
         Ok(MethodFrame {
@@ -223,9 +168,9 @@ impl MethodFrame {
 /// GPU time of the passes that belong to `method`: the learned passes
 /// (point cloud, hierarchy, f3D, f2D) or the screen-space pass; direct
 /// light is left out as in the paper.
-fn method_gpu_ms(passes: &[PassTime], method: EvalMethod) -> f64 {
+fn method_gpu_ms(passes: &[PassTime], method: Method) -> f64 {
     let own: &[&str] = match method {
-        EvalMethod::Ss => &ScreenSpacePass::PASSES,
+        Method::Ss => &ScreenSpacePass::PASSES,
         _ => &crate::render::learned::LearnedShading::PASSES,
     };
     passes
@@ -235,7 +180,7 @@ fn method_gpu_ms(passes: &[PassTime], method: EvalMethod) -> f64 {
         .sum()
 }
 
-fn settings_for(effect: Effect, method: EvalMethod, r0: f32) -> RenderSettings {
+fn settings_for(effect: Effect, method: Method, r0: f32) -> RenderSettings {
     let e = effect;
     RenderSettings {
         learned: method.variant().map(|variant| LearnedSettings {
@@ -244,7 +189,7 @@ fn settings_for(effect: Effect, method: EvalMethod, r0: f32) -> RenderSettings {
             r0,
             samples: LearnedSettings::DEFAULT_SAMPLES,
         }),
-        screen_space: (method == EvalMethod::Ss).then_some((e, SsQuality::Paper)),
+        screen_space: (method == Method::Ss).then_some((e, SsQuality::Paper)),
         ..RenderSettings::default()
     }
 }
@@ -327,7 +272,7 @@ fn load_scenes(effect: Effect, explicit: &[PathBuf]) -> Result<Vec<EvalScene>> {
     Ok(out)
 }
 
-fn check_args(a: &EvalArgs) -> Result<()> {
+fn check_args(a: &EvalOptions) -> Result<()> {
     ensure!(!a.methods.is_empty(), "--methods: give at least one method");
     ensure!(
         a.spp > 0,
@@ -371,7 +316,7 @@ fn check_args(a: &EvalArgs) -> Result<()> {
     Ok(())
 }
 
-pub fn run_eval(a: EvalArgs) -> Result<()> {
+pub fn run_eval(a: EvalOptions) -> Result<()> {
     if a.replot {
         return replot(&a);
     }
@@ -565,7 +510,7 @@ pub fn run_eval(a: EvalArgs) -> Result<()> {
 }
 
 /// `--replot`: the report of --out rewritten from its results.json.
-fn replot(a: &EvalArgs) -> Result<()> {
+fn replot(a: &EvalOptions) -> Result<()> {
     if let Some(md) = &a.markdown {
         ensure!(
             md.extension().is_some_and(|e| e == "md"),
@@ -698,7 +643,7 @@ fn tone(reference: &ImageRgb, img: &ImageRgb, mask: &Mask) -> Result<ImageRgb> {
 fn options(
     scene: &Scene,
     effect: Effect,
-    method: EvalMethod,
+    method: Method,
     r0: f32,
     size: (u32, u32),
     frame: usize,
@@ -717,7 +662,7 @@ fn render_once(
     ctx: &Arc<Context>,
     scene: &Scene,
     effect: Effect,
-    method: EvalMethod,
+    method: Method,
     r0: f32,
     size: (u32, u32),
     frame: usize,

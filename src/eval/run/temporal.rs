@@ -11,7 +11,7 @@ pub const EPS_KEYFRAMES: [f64; 3] = [0.5, 0.05, 0.005];
 /// second reference of the same frames with another seed, scored as a
 /// method), the eps-flicker and the static flicker.
 pub(super) fn temporal_rows(
-    a: &EvalArgs,
+    a: &EvalOptions,
     ctx: &Arc<Context>,
     effect: Effect,
     sc: &EvalScene,

@@ -14,8 +14,8 @@ fn method_time_leaves_out_direct_light_and_raster_passes() {
         p("SSAO", 7.0),
         p("composite", 4.0),
     ];
-    assert_eq!(method_gpu_ms(&passes, EvalMethod::Ours), 15.0);
-    assert_eq!(method_gpu_ms(&passes, EvalMethod::Ss), 7.0);
+    assert_eq!(method_gpu_ms(&passes, Method::Ours), 15.0);
+    assert_eq!(method_gpu_ms(&passes, Method::Ss), 7.0);
 }
 
 #[test]

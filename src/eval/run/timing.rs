@@ -10,7 +10,7 @@ pub(super) fn time_frames(
     ctx: &Arc<Context>,
     scene: &Scene,
     effect: Effect,
-    method: EvalMethod,
+    method: Method,
     r0: f32,
     size: (u32, u32),
     first: usize,
@@ -53,7 +53,7 @@ pub(super) fn method_memory(
     ctx: &Arc<Context>,
     scene: &Scene,
     effect: Effect,
-    method: EvalMethod,
+    method: Method,
     r0: f32,
     size: (u32, u32),
 ) -> Result<f64> {
@@ -78,7 +78,7 @@ pub(super) fn method_memory(
 /// ours) on one scene.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn timings_and_sweeps(
-    a: &EvalArgs,
+    a: &EvalOptions,
     ctx: &Arc<Context>,
     effect: Effect,
     sc: &EvalScene,
@@ -111,7 +111,7 @@ pub(super) fn timings_and_sweeps(
         progress.done();
     }
     // r0 sweep: Table 2 (ours) and the curve (every learned method).
-    let learned: Vec<EvalMethod> = a
+    let learned: Vec<Method> = a
         .methods
         .iter()
         .copied()
@@ -133,7 +133,7 @@ pub(super) fn timings_and_sweeps(
                 gpu_ms: ms,
                 error,
             });
-            if m == EvalMethod::Ours {
+            if m == Method::Ours {
                 let l0 = f.level_counts.map_or(0, |c| c[1]) as u64;
                 report.levels.push(LevelRow {
                     effect: ename.into(),
@@ -147,16 +147,16 @@ pub(super) fn timings_and_sweeps(
         }
     }
     // Screen space: its presets as points.
-    if a.methods.contains(&EvalMethod::Ss) {
+    if a.methods.contains(&Method::Ss) {
         progress.step(format!("{ename} {}: screen-space presets", sc.name));
         for q in [SsQuality::Paper, SsQuality::Fast] {
-            let mut o = options(&sc.scene, effect, EvalMethod::Ss, a.r0, a.size, a.frame);
+            let mut o = options(&sc.scene, effect, Method::Ss, a.r0, a.size, a.frame);
             o.settings.screen_space = Some((effect, q));
             let mut r = new_renderer(ctx, &sc.scene, &o)?;
             let mut ms = Vec::new();
             let mut last = None;
             for _ in 0..a.warmup.min(1) + a.timing_frames.min(3) {
-                let f = render_method(ctx, &mut r, &sc.scene, &o, EvalMethod::Ss)?;
+                let f = render_method(ctx, &mut r, &sc.scene, &o, Method::Ss)?;
                 ms.push(f.method_ms);
                 last = Some(f);
             }
@@ -172,7 +172,7 @@ pub(super) fn timings_and_sweeps(
     }
     progress.done();
     // Resolution sweep of ours at the evaluation r0 (references per size).
-    if a.methods.contains(&EvalMethod::Ours) {
+    if a.methods.contains(&Method::Ours) {
         progress.step(format!("{ename} {}: resolution sweep", sc.name));
         for div in [4u32, 2, 1] {
             let size = (a.size.0 / div, a.size.1 / div);
@@ -190,7 +190,7 @@ pub(super) fn timings_and_sweeps(
                 },
                 progress,
             )?;
-            let (f, timed) = sweep_point(a, ctx, &sc.scene, effect, EvalMethod::Ours, a.r0, size)?;
+            let (f, timed) = sweep_point(a, ctx, &sc.scene, effect, Method::Ours, a.r0, size)?;
             report.curve.push(CurvePoint {
                 effect: ename.into(),
                 method: "ours (size sweep)".into(),
@@ -207,11 +207,11 @@ pub(super) fn timings_and_sweeps(
 /// One point of a sweep with one renderer: the frame `--frame` (for the
 /// error; it is also the warm-up) and up to 3 timed frames after it.
 pub(super) fn sweep_point(
-    a: &EvalArgs,
+    a: &EvalOptions,
     ctx: &Arc<Context>,
     scene: &Scene,
     effect: Effect,
-    method: EvalMethod,
+    method: Method,
     r0: f32,
     size: (u32, u32),
 ) -> Result<(MethodFrame, Vec<MethodFrame>)> {

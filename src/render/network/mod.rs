@@ -4,7 +4,7 @@
 //! the L0 latent codes, as Vulkan compute passes. The CPU network in
 //! `src/net/` is the oracle (tests/gpu_network.rs checks the two agree).
 //!
-//! One frame ([`NetworkPass::cmd_run`]):
+//! One frame ([`NetworkPass::run`]: the passes [`record::F3d`] and [`record::F2d`]):
 //! 1. density: the KDE of every distinct (point set, kernel width) the
 //!    convolutions use, one thread per point;
 //! 2. f3D: the ten convolutions (one dispatch per kernel-MLP block, or per
@@ -19,6 +19,8 @@
 mod build;
 pub mod layers;
 mod record;
+
+pub use record::{F2d, F3d, NetworkFrame};
 pub mod weights;
 
 use self::layers::{ConvSpec, DenseSpec, Features, Step, LEVEL_STRIDES};
@@ -28,8 +30,7 @@ use crate::core::weights_file::WeightsSource;
 use crate::core::{kernel_width, Effect, NetConfig, Variant};
 use crate::gpu::ComputePipeline;
 use crate::gpu::{
-    compute_bindings, memory_barrier, Buffer, Context, DescriptorSets, DescriptorWriter, GpuError,
-    GpuResult, GpuTimer,
+    compute_bindings, Buffer, Context, DescriptorSets, DescriptorWriter, GpuError, GpuResult,
 };
 use crate::shaders;
 use ash::vk;
@@ -528,7 +529,7 @@ impl NetworkPass {
     /// `query_position`: rgba32f (xyz position, w = id: 0 nothing, 1 object,
     /// 2 ground); `query_normal`: rgba16f (xyz unit normal); `output`:
     /// rgba32f (rgb = the effect, a = 1; 0 where id = 0). All STORAGE images,
-    /// in GENERAL layout when `cmd_run` records.
+    /// in GENERAL layout when the pass records.
     pub fn set_images(
         &mut self,
         query_position: vk::ImageView,
@@ -549,7 +550,7 @@ impl NetworkPass {
         self.extent = extent;
     }
 
-    /// With `on`, `cmd_run` times every layer as its own scope (named
+    /// With `on`, f3D times every layer as its own scope (named
     /// "density", the layer's tensor prefix, e.g. "f3d.conv0", then "f2D")
     /// instead of one "f3D" scope: for profiling.
     pub fn set_layer_timing(&mut self, on: bool) {

@@ -1,74 +1,128 @@
 //! Recording the network's dispatches for a frame: the densities, f3D's
-//! layers in order, the per-L0 heads and the per-pixel gather.
+//! layers in order, the per-L0 heads (pass [`F3d`]) and the per-pixel
+//! gather (pass [`F2d`]). The barriers between the layers are the pass's
+//! own; those before and after it come from the frame graph.
 
 use super::*;
+use crate::gpu::Image;
+use crate::graph::{Access, Contents, FrameGraph, Items, Pass, PassIo, Scopes};
+
+/// What the network reads this frame: the levels it was created with
+/// (their points, grids and counts written before), x0 and the light scale
+/// (f3D), the query images and the output (f2D).
+pub struct NetworkFrame<'a> {
+    pub levels: &'a PointLevels,
+    pub r0: f32,
+    pub medium: QueryMedium,
+    pub x0: &'a Buffer,
+    pub light_scale: &'a Buffer,
+    pub query_position: &'a Image,
+    pub query_normal: &'a Image,
+    /// The effect buffer the pass writes (the one bound by `set_images`).
+    pub output: &'a Image,
+}
+
+/// f3D of a frame ([`F3D`]): the densities, the encoder-decoder and the
+/// per-point head.
+pub struct F3d<'a>(pub NetworkFrame<'a>);
+
+/// f2D of a frame ([`F2D`]): the per-pixel gather (or splat) over the latent
+/// codes and densities of the last f3D with the same levels and r0.
+pub struct F2d<'a>(pub NetworkFrame<'a>);
 
 impl NetworkPass {
-    /// Records the network for this frame: density and f3D (timer scope
-    /// [`F3D`]), then the per-pixel pass ([`F2D`]). `levels` must be the
-    /// levels the pass was created with (their grids' parameters are read
-    /// here); their points, grids and counts, x0, the light scale and the
-    /// query images must be written (and made visible) before. Ends with
-    /// `output` visible to later compute shaders and transfers.
-    pub fn cmd_run(
+    /// Runs f3D (when `f3d`) and f2D through `graph`.
+    pub fn run(
         &mut self,
+        graph: &mut FrameGraph<'_>,
         cmd: vk::CommandBuffer,
-        levels: &PointLevels,
-        r0: f32,
-        medium: QueryMedium,
-        timer: Option<&mut GpuTimer>,
-    ) {
-        self.cmd_record(cmd, levels, r0, medium, timer, true);
-    }
-
-    /// Records f2D only, over the latent codes (and densities) of the last
-    /// frame that ran f3D with the same levels and r0: for a scene where
-    /// nothing f3D sees has changed.
-    pub fn cmd_run_pixels(
-        &mut self,
-        cmd: vk::CommandBuffer,
-        levels: &PointLevels,
-        r0: f32,
-        medium: QueryMedium,
-        timer: Option<&mut GpuTimer>,
-    ) {
-        self.cmd_record(cmd, levels, r0, medium, timer, false);
-    }
-
-    fn cmd_record(
-        &mut self,
-        cmd: vk::CommandBuffer,
-        levels: &PointLevels,
-        r0: f32,
-        medium: QueryMedium,
-        mut timer: Option<&mut GpuTimer>,
+        frame: NetworkFrame<'_>,
         f3d: bool,
     ) {
-        debug_assert_eq!(
-            levels.counts.buffer, self.counts,
-            "cmd_run with other levels than the pass was created with"
-        );
-        let device = &self.ctx.device;
-        let grids: [GridParams; POINT_SETS] = std::array::from_fn(|s| levels.sets[s].grid);
-        // Whatever wrote the levels, counts, x0 and the query images (and
-        // last frame's readers of our buffers) come before.
-        memory_barrier(
-            device,
-            cmd,
-            vk::PipelineStageFlags2::ALL_COMMANDS,
-            vk::AccessFlags2::MEMORY_WRITE,
-            vk::PipelineStageFlags2::COMPUTE_SHADER | vk::PipelineStageFlags2::DRAW_INDIRECT,
-            vk::AccessFlags2::SHADER_STORAGE_READ
-                | vk::AccessFlags2::SHADER_STORAGE_WRITE
-                | vk::AccessFlags2::INDIRECT_COMMAND_READ,
-        );
-        let (slots, uses) = self.density_plan(r0);
+        let f3d_args = F3d(frame);
         if f3d {
-            self.cmd_f3d(cmd, &grids, &slots, &uses, r0, timer.as_deref_mut());
+            graph.run(cmd, self, &f3d_args);
+        } else {
+            // The latent codes of an earlier frame: checked all the same.
+            graph.declare(self, &f3d_args);
         }
-        self.cmd_f2d(cmd, &grids, &uses, medium, timer);
+        graph.run(cmd, self, &F2d(f3d_args.0));
     }
 
+    fn per_point_words(&self, b: &Buffer) -> u32 {
+        (b.size / (4 * self.capacity as u64)).max(1) as u32
+    }
+}
+
+impl Pass<F3d<'_>> for NetworkPass {
+    fn name(&self, _: &F3d<'_>) -> &'static str {
+        F3D
+    }
+
+    fn io(&self, F3d(f): &F3d<'_>, io: &mut PassIo) {
+        debug_assert_eq!(
+            f.levels.counts.buffer, self.counts,
+            "the network runs with other levels than it was created with"
+        );
+        f.levels.declare_read(io);
+        io.buffer(f.x0, Access::ComputeRead)
+            .buffer(f.light_scale, Access::ComputeRead)
+            .buffer(&self.densities, Access::ComputeWrite);
+        for b in self
+            .features
+            .iter()
+            .chain([&self.latent])
+            .chain(&self.predictions)
+        {
+            io.buffer(b, Access::ComputeWrite);
+        }
+        for (level, b) in self.features.iter().enumerate() {
+            io.check_buffer(&b.name, b, self.per_point_words(b), Items::Set(level + 1));
+        }
+        for b in [&self.latent].into_iter().chain(&self.predictions) {
+            io.check_buffer(&b.name, b, self.per_point_words(b), Items::Set(1));
+        }
+    }
+
+    /// With layer timing the layers open their own scopes.
+    fn timed(&self, _: &F3d<'_>) -> bool {
+        !self.layer_timing
+    }
+
+    fn record(&mut self, cmd: vk::CommandBuffer, F3d(f): &F3d<'_>, scopes: &mut Scopes<'_>) {
+        let grids: [GridParams; POINT_SETS] = std::array::from_fn(|s| f.levels.sets[s].grid);
+        let (slots, uses) = self.density_plan(f.r0);
+        self.cmd_f3d(cmd, &grids, &slots, &uses, f.r0, scopes);
+    }
+}
+
+impl Pass<F2d<'_>> for NetworkPass {
+    fn name(&self, _: &F2d<'_>) -> &'static str {
+        F2D
+    }
+
+    fn io(&self, F2d(f): &F2d<'_>, io: &mut PassIo) {
+        let general = vk::ImageLayout::GENERAL;
+        f.levels.declare_read(io);
+        io.buffer(&self.densities, Access::ComputeRead);
+        for b in [&self.latent].into_iter().chain(&self.predictions) {
+            io.buffer(b, Access::ComputeRead);
+        }
+        for q in [f.query_position, f.query_normal] {
+            io.image(q, Access::ComputeRead, general, Contents::Keep);
+        }
+        io.image(f.output, Access::ComputeWrite, general, Contents::Keep);
+        io.check_image("effect image", f.output);
+    }
+
+    fn record(&mut self, cmd: vk::CommandBuffer, F2d(f): &F2d<'_>, _: &mut Scopes<'_>) {
+        let grids: [GridParams; POINT_SETS] = std::array::from_fn(|s| f.levels.sets[s].grid);
+        let (_, uses) = self.density_plan(f.r0);
+        self.cmd_f2d(cmd, &grids, &uses, f.medium);
+    }
+}
+
+impl NetworkPass {
     /// Density, the encoder-decoder and the per-point head.
     fn cmd_f3d(
         &self,
@@ -77,26 +131,14 @@ impl NetworkPass {
         slots: &[(usize, f32)],
         uses: &[usize],
         r0: f32,
-        mut timer: Option<&mut GpuTimer>,
+        scopes: &mut Scopes<'_>,
     ) {
         let device = &self.ctx.device;
-        let compute_barrier = || {
-            memory_barrier(
-                device,
-                cmd,
-                vk::PipelineStageFlags2::COMPUTE_SHADER,
-                vk::AccessFlags2::SHADER_STORAGE_WRITE,
-                vk::PipelineStageFlags2::COMPUTE_SHADER,
-                vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::SHADER_STORAGE_WRITE,
-            )
-        };
+        let compute_barrier = || crate::gpu::compute_barrier(device, cmd);
         let layer_timing = self.layer_timing;
-        if let (false, Some(t)) = (layer_timing, timer.as_deref_mut()) {
-            t.begin(cmd, F3D);
-        }
         let mut scope = |cmd, name: &'static str| {
-            if let (true, Some(t)) = (layer_timing, timer.as_deref_mut()) {
-                t.begin(cmd, name);
+            if layer_timing {
+                scopes.begin(cmd, name);
             }
         };
         scope(cmd, "density");
@@ -124,7 +166,10 @@ impl NetworkPass {
         compute_barrier();
 
         let mut conv_index = 0;
-        for layer in &self.layers {
+        let layer_count = self.layers.len();
+        for (i, layer) in self.layers.iter().enumerate() {
+            // After the pass's last dispatch the graph places the barrier.
+            let more = i + 1 < layer_count || self.point.is_some();
             match layer {
                 Layer::Conv {
                     spec,
@@ -136,6 +181,7 @@ impl NetworkPass {
                     scope(cmd, spec.name);
                     let r = self.conv_radius(spec, r0);
                     let out_set = set_of(spec.out_level);
+                    let last_block = (0..*blocks).step_by(*group as usize).next_back();
                     for block in (0..*blocks).step_by(*group as usize) {
                         let constants = ConvConstants {
                             grid: grids[set_of(spec.in_level)],
@@ -155,11 +201,11 @@ impl NetworkPass {
                         );
                         // Full mode: the blocks add to each other's sums.
                         // Depthwise: they write disjoint channels.
-                        if spec.full {
+                        if spec.full && (more || Some(block) != last_block) {
                             compute_barrier();
                         }
                     }
-                    if !spec.full {
+                    if !spec.full && more {
                         compute_barrier();
                     }
                     conv_index += 1;
@@ -182,7 +228,9 @@ impl NetworkPass {
                         self.counts,
                         PointLevels::dispatch_offset(s),
                     );
-                    compute_barrier();
+                    if more {
+                        compute_barrier();
+                    }
                 }
             }
         }
@@ -199,24 +247,18 @@ impl NetworkPass {
                 self.counts,
                 PointLevels::dispatch_offset(set_of(0)),
             );
-            compute_barrier();
         }
     }
 
-    /// The per-pixel pass (timer scope [`F2D`]).
+    /// The per-pixel pass.
     fn cmd_f2d(
         &self,
         cmd: vk::CommandBuffer,
         grids: &[GridParams; POINT_SETS],
         uses: &[usize],
         medium: QueryMedium,
-        mut timer: Option<&mut GpuTimer>,
     ) {
-        let device = &self.ctx.device;
         let capacity = self.capacity;
-        if let Some(t) = timer.as_deref_mut() {
-            t.begin(cmd, F2D);
-        }
         let groups = [
             self.extent.width.div_ceil(8),
             self.extent.height.div_ceil(8),
@@ -247,21 +289,6 @@ impl NetworkPass {
             };
             self.pixel_pipeline
                 .dispatch(cmd, self.pixel_set, &constants, groups);
-        }
-        memory_barrier(
-            device,
-            cmd,
-            vk::PipelineStageFlags2::COMPUTE_SHADER,
-            vk::AccessFlags2::SHADER_STORAGE_WRITE,
-            vk::PipelineStageFlags2::COMPUTE_SHADER | vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::SHADER_STORAGE_READ
-                | vk::AccessFlags2::SHADER_SAMPLED_READ
-                | vk::AccessFlags2::TRANSFER_READ,
-        );
-        // After the barrier: the timestamp then covers the gather's work
-        // (lavapipe runs dispatches asynchronously up to a barrier).
-        if let Some(t) = timer {
-            t.end(cmd);
         }
     }
 }

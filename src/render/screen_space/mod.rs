@@ -21,13 +21,15 @@ pub use ssss::{SssProfile, SsssParams, GAUSSIANS};
 
 use super::composite::EFFECT_FORMAT;
 use super::gbuffer::GBuffer;
-use super::shadow_map::ShadowMapPass;
+use super::shadow_map::{declare_sampled, ShadowMapPass};
 use crate::core::Effect;
 use crate::gpu::{
-    memory_barrier, transition, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter,
-    GpuResult, Image, ImageDesc, Transition,
+    compute_barrier, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuResult,
+    Image, ImageDesc,
 };
+use crate::graph::{Access, Contents, Pass, PassIo, Scopes};
 use crate::scene::Medium;
+use crate::shaders;
 use ash::vk;
 use gpu_allocator::MemoryLocation;
 use std::sync::{Arc, Mutex};
@@ -170,19 +172,42 @@ impl ScreenSpacePass {
         let bindings: Vec<_> = BINDINGS.iter().map(|&(b, t)| (b, t, c)).collect();
         let sets = DescriptorSets::new(ctx, name, &bindings, 1)?;
         let set = sets.allocate()?;
+        let layouts = [sets.layout];
+        let direct = |name| {
+            ComputePipeline::with_push::<ssgi::DirectConstants>(
+                ctx,
+                name,
+                shaders::SS_DIRECT_COMP,
+                &layouts,
+            )
+        };
         let (main, direct_pipeline) = match effect {
-            Effect::Ao => (ssao::pipeline(ctx, sets.layout)?, None),
-            Effect::Gi => (
-                ssgi::pipeline(ctx, sets.layout)?,
-                Some(ssgi::direct_pipeline(
+            Effect::Ao => (
+                ComputePipeline::with_push::<ssao::Constants>(
                     ctx,
-                    "SSGI direct light",
-                    sets.layout,
-                )?),
+                    "SSAO",
+                    shaders::SS_AO_COMP,
+                    &layouts,
+                )?,
+                None,
+            ),
+            Effect::Gi => (
+                ComputePipeline::with_push::<ssgi::Constants>(
+                    ctx,
+                    "SSGI gather",
+                    shaders::SS_GI_COMP,
+                    &layouts,
+                )?,
+                Some(direct("SSGI direct light")?),
             ),
             Effect::Sss => (
-                ssss::pipeline(ctx, sets.layout)?,
-                Some(ssgi::direct_pipeline(ctx, "SSSS irradiance", sets.layout)?),
+                ComputePipeline::with_push::<ssss::Constants>(
+                    ctx,
+                    "SSSS blur",
+                    shaders::SS_SSS_COMP,
+                    &layouts,
+                )?,
+                Some(direct("SSSS irradiance")?),
             ),
         };
         DescriptorWriter::default()
@@ -284,50 +309,22 @@ impl ScreenSpacePass {
         }
     }
 
-    /// Records the pass (after this frame's shadow maps and g-buffer):
-    /// writes the effect buffer (rgb in the reference units; a = 1 on
-    /// surfaces, 0 where nothing is seen) and ends with a barrier that makes
-    /// it visible to compute shaders and transfers. `medium`: the object's
-    /// (SSSS; None gives 0).
-    pub fn cmd_dispatch(&self, cmd: vk::CommandBuffer, medium: Option<&Medium>) {
-        let d = &self.ctx.device;
+    /// Records the pass: writes the effect buffer (rgb in the reference
+    /// units; a = 1 on surfaces, 0 where nothing is seen). `medium`: the
+    /// object's (SSSS; None gives 0).
+    fn cmd_dispatch(&self, cmd: vk::CommandBuffer, medium: Option<&Medium>) {
         let groups = [
             self.extent.width.div_ceil(8),
             self.extent.height.div_ceil(8),
             1,
         ];
-        // Earlier readers of what this pass rewrites (the effect buffer, the
-        // horizontal results) finish first.
-        memory_barrier(
-            d,
-            cmd,
-            vk::PipelineStageFlags2::COMPUTE_SHADER | vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::TRANSFER_READ,
-            vk::PipelineStageFlags2::COMPUTE_SHADER,
-            vk::AccessFlags2::SHADER_STORAGE_WRITE,
-        );
-        if let (Some(direct), Some(pipeline)) = (&self.direct, &self.direct_pipeline) {
-            transition(
-                d,
-                cmd,
-                &[Transition {
-                    image: direct.image,
-                    range: direct.full_range(),
-                    old: vk::ImageLayout::UNDEFINED,
-                    new: vk::ImageLayout::GENERAL,
-                    src_stage: vk::PipelineStageFlags2::COMPUTE_SHADER
-                        | vk::PipelineStageFlags2::TRANSFER,
-                    src_access: vk::AccessFlags2::NONE,
-                    dst_stage: vk::PipelineStageFlags2::COMPUTE_SHADER,
-                    dst_access: vk::AccessFlags2::SHADER_STORAGE_WRITE,
-                }],
-            );
+        if let (Some(_), Some(pipeline)) = (&self.direct, &self.direct_pipeline) {
             let constants = match self.effect {
                 Effect::Sss => ssgi::DirectConstants::irradiance(medium.map_or(1.0, |m| m.ior)),
                 _ => ssgi::DirectConstants::radiance(),
             };
             pipeline.dispatch(cmd, self.set, &constants, groups);
-            compute_to_compute(&self.ctx, cmd);
+            compute_barrier(&self.ctx.device, cmd);
         }
         match self.effect {
             Effect::Ao => {
@@ -343,31 +340,46 @@ impl ScreenSpacePass {
                 let params = self.quality.ssss();
                 let h = ssss::Constants::new(&profile, params, 0);
                 self.main.dispatch(cmd, self.set, &h, groups);
-                compute_to_compute(&self.ctx, cmd);
+                compute_barrier(&self.ctx.device, cmd);
                 let v = ssss::Constants::new(&profile, params, 1);
                 self.main.dispatch(cmd, self.set, &v, groups);
             }
         }
-        memory_barrier(
-            d,
-            cmd,
-            vk::PipelineStageFlags2::COMPUTE_SHADER,
-            vk::AccessFlags2::SHADER_STORAGE_WRITE,
-            vk::PipelineStageFlags2::COMPUTE_SHADER | vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::TRANSFER_READ,
-        );
     }
 }
 
-fn compute_to_compute(ctx: &Context, cmd: vk::CommandBuffer) {
-    memory_barrier(
-        &ctx.device,
-        cmd,
-        vk::PipelineStageFlags2::COMPUTE_SHADER,
-        vk::AccessFlags2::SHADER_STORAGE_WRITE,
-        vk::PipelineStageFlags2::COMPUTE_SHADER,
-        vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::SHADER_STORAGE_WRITE,
-    );
+/// What a screen-space pass reads and writes besides its own buffers.
+pub struct SsArgs<'a> {
+    pub gbuffer: &'a GBuffer,
+    pub shadow: &'a Image,
+    /// The effect buffer it writes (the one it was created with).
+    pub effect: &'a Image,
+    /// The object's medium (SSSS).
+    pub medium: Option<&'a Medium>,
+}
+
+impl Pass<SsArgs<'_>> for ScreenSpacePass {
+    fn name(&self, _: &SsArgs<'_>) -> &'static str {
+        Self::name_of(self.effect)
+    }
+
+    fn io(&self, args: &SsArgs<'_>, io: &mut PassIo) {
+        let general = vk::ImageLayout::GENERAL;
+        args.gbuffer.declare_read(io);
+        declare_sampled(io, args.shadow);
+        if let Some(direct) = &self.direct {
+            io.image(direct, Access::ComputeWrite, general, Contents::Discard);
+        }
+        if let Some(h) = &self.horizontal {
+            io.buffer(h, Access::ComputeWrite);
+        }
+        io.image(args.effect, Access::ComputeWrite, general, Contents::Keep);
+        io.check_image("effect image", args.effect);
+    }
+
+    fn record(&mut self, cmd: vk::CommandBuffer, args: &SsArgs<'_>, _: &mut Scopes<'_>) {
+        self.cmd_dispatch(cmd, args.medium);
+    }
 }
 
 /// The push-constant blocks of this module's shaders (tests/gpu_layouts.rs).

@@ -1,11 +1,6 @@
 //! SSAO: horizon-based ambient occlusion (shaders-glsl/ss_ao.comp; the CPU
 //! twin is [`super::cpu::ssao`]).
 
-use crate::gpu::{ComputePipeline, Context, GpuResult};
-use crate::shaders;
-use ash::vk;
-use std::sync::Arc;
-
 /// Screen-space directions (two per slice: both sides of the pixel) and
 /// march steps per direction.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -39,19 +34,6 @@ impl Constants {
             pad: 0,
         }
     }
-}
-
-pub(super) fn pipeline(
-    ctx: &Arc<Context>,
-    layout: vk::DescriptorSetLayout,
-) -> GpuResult<ComputePipeline> {
-    ComputePipeline::new(
-        ctx,
-        "SSAO",
-        shaders::SS_AO_COMP,
-        &[layout],
-        std::mem::size_of::<Constants>() as u32,
-    )
 }
 
 /// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).

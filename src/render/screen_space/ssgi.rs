@@ -2,11 +2,6 @@
 //! (shaders-glsl/ss_gi.comp), and the direct-light pass it shares with SSSS
 //! (shaders-glsl/ss_direct.comp). The CPU twin is [`super::cpu::ssgi`].
 
-use crate::gpu::{ComputePipeline, Context, GpuResult};
-use crate::shaders;
-use ash::vk;
-use std::sync::Arc;
-
 /// The gather pattern: `grid` x `grid` samples `stride` pixels apart
 /// (window `grid * stride` pixels wide), and the points per sample of the
 /// visibility test.
@@ -81,33 +76,6 @@ impl DirectConstants {
             pad: [0; 2],
         }
     }
-}
-
-pub(super) fn pipeline(
-    ctx: &Arc<Context>,
-    layout: vk::DescriptorSetLayout,
-) -> GpuResult<ComputePipeline> {
-    ComputePipeline::new(
-        ctx,
-        "SSGI gather",
-        shaders::SS_GI_COMP,
-        &[layout],
-        std::mem::size_of::<Constants>() as u32,
-    )
-}
-
-pub(super) fn direct_pipeline(
-    ctx: &Arc<Context>,
-    name: &str,
-    layout: vk::DescriptorSetLayout,
-) -> GpuResult<ComputePipeline> {
-    ComputePipeline::new(
-        ctx,
-        name,
-        shaders::SS_DIRECT_COMP,
-        &[layout],
-        std::mem::size_of::<DirectConstants>() as u32,
-    )
 }
 
 /// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).

@@ -3,14 +3,10 @@
 //! of Jensen et al. 2001 fitted by a sum of Gaussians as in d'Eon & Luebke
 //! 2007, filtered separably in screen space as in Jimenez et al. 2009.
 
-use crate::gpu::{ComputePipeline, Context, GpuResult};
 use crate::reference::sss::fresnel_mean;
 use crate::scene::Medium;
-use crate::shaders;
-use ash::vk;
 use glam::Vec3;
 use std::f64::consts::PI;
-use std::sync::Arc;
 
 /// Gaussians of the profile (ss_sss.comp `GAUSSIANS`).
 pub const GAUSSIANS: usize = 4;
@@ -323,19 +319,6 @@ impl Constants {
             pad: 0,
         }
     }
-}
-
-pub(super) fn pipeline(
-    ctx: &Arc<Context>,
-    layout: vk::DescriptorSetLayout,
-) -> GpuResult<ComputePipeline> {
-    ComputePipeline::new(
-        ctx,
-        "SSSS blur",
-        shaders::SS_SSS_COMP,
-        &[layout],
-        std::mem::size_of::<Constants>() as u32,
-    )
 }
 
 /// The push-constant blocks of this file's shaders (tests/gpu_layouts.rs).
