@@ -513,10 +513,14 @@ fn a_static_scene_reuses_its_latents_until_something_changes() {
     assert!(worst <= 1e-4, "reused vs full frame differ by {worst}");
     drop(fresh);
 
-    // r0 changes: everything reruns, then is reused again.
+    // r0 changes: everything reruns, then is reused again. (Up, not down:
+    // 6000 samples over a 4x4 ground patch raise any r0 below ~0.036 to
+    // what they support, so a smaller one would not change the levels.)
+    let before = r.learned().unwrap().effective_r0();
     let mut r0 = o.clone();
-    r0.settings.learned.as_mut().unwrap().r0 = 0.02;
+    r0.settings.learned.as_mut().unwrap().r0 = 0.05;
     r.set_learned(&scene, r0.settings.learned, None).unwrap();
+    assert_ne!(r.learned().unwrap().effective_r0(), before, "r0 did not change");
     let f4 = render_with(&ctx, &mut r, &scene, &r0).unwrap();
     assert!(!f4.latents_reused && has_pass(&f4, "f3D"));
     assert!(
