@@ -520,7 +520,11 @@ fn a_static_scene_reuses_its_latents_until_something_changes() {
     let mut r0 = o.clone();
     r0.settings.learned.as_mut().unwrap().r0 = 0.05;
     r.set_learned(&scene, r0.settings.learned, None).unwrap();
-    assert_ne!(r.learned().unwrap().effective_r0(), before, "r0 did not change");
+    assert_ne!(
+        r.learned().unwrap().effective_r0(),
+        before,
+        "r0 did not change"
+    );
     let f4 = render_with(&ctx, &mut r, &scene, &r0).unwrap();
     assert!(!f4.latents_reused && has_pass(&f4, "f3D"));
     assert!(

@@ -547,3 +547,66 @@ fn the_gather_is_continuous_in_the_query_position() {
         );
     }
 }
+
+/// The steepest |output change| / step of the shipped GI model (trained
+/// with the gather window) along a line of queries across a patch edge:
+/// flat ground, normals up, unit direct light, albedo 0.5.
+fn shipped_gi_slope(step: f32) -> f32 {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/weights/gi.safetensors");
+    let loaded = deeplight::net::weights::load(&path, Some((Effect::Gi, Variant::Ours))).unwrap();
+    let config = loaded.net.config.clone();
+    assert!(
+        config.gather_window,
+        "the shipped GI model runs with the window"
+    );
+    let mut r = Pcg32::new(5, 5);
+    let pos: Vec<Vec3> = (0..6000)
+        .map(|_| Vec3::new(r.next_f32() - 0.5, 0.0, r.next_f32() - 0.5) * 0.6)
+        .collect();
+    let nrm = vec![Vec3::Y; pos.len()];
+    let ids: Vec<u32> = (0..pos.len() as u32).collect();
+    let n = (0.3 / step) as usize;
+    let queries: Vec<Vec3> = (0..n)
+        .map(|i| Vec3::new(0.1 + step * i as f32, 0.0, 0.013))
+        .collect();
+    let qn = vec![Vec3::Y; n];
+    let g = NetGeometry::build(&config, &pos, &nrm, &ids, 0.03, &queries, &qn, DType::F32).unwrap();
+    let channels = Effect::Gi.channels();
+    let n0 = g.level_sizes[0];
+    // Channel-major rows: normal, direct / light scale, albedo.
+    let x0: Vec<f32> = (0..channels * n0)
+        .flat_map(|_| [0.0, 1.0, 0.0, 1.0, 0.5])
+        .collect();
+    let x0 = Tensor::from_vec(x0, (channels * n0, 5), &Device::Cpu).unwrap();
+    let q: Vec<f32> = (0..channels * n).flat_map(|_| [0.0, 1.0, 0.0]).collect();
+    let q = Tensor::from_vec(q, (channels * n, 3), &Device::Cpu).unwrap();
+    let v: Vec<f32> = loaded
+        .net
+        .forward(&x0, &q, &g, false)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1()
+        .unwrap();
+    // Neighbouring queries of the same channel.
+    v.chunks(n)
+        .flat_map(|c| c.windows(2).map(|w| (w[1] - w[0]).abs() / step))
+        .fold(0.0, f32::max)
+}
+
+/// The trained GI model is Lipschitz in the query's position: its steepest
+/// slope (normalised units of unit direct light per world unit) is the
+/// same at two step sizes and below L = 10 (measured: 2.8). A point
+/// crossing the gather radius without the window would be a jump, whose
+/// slope grows 10x with the 10x smaller step.
+#[test]
+fn the_shipped_gi_model_is_lipschitz_in_the_query_position() {
+    let (coarse, fine) = (shipped_gi_slope(1e-4), shipped_gi_slope(1e-5));
+    eprintln!("shipped GI: steepest slope {coarse} at step 1e-4, {fine} at 1e-5");
+    assert!(
+        fine.is_finite() && fine < 1.5 * coarse.max(1e-3),
+        "slope {coarse} at 1e-4, {fine} at 1e-5"
+    );
+    assert!(fine < 10.0, "slope {fine} above L = 10");
+}
