@@ -466,25 +466,32 @@ fn fused_conv_sum_matches_the_composed_ops() {
     }
 }
 
-/// The largest |output change| / step over queries moving along a line in
-/// steps of `step`, for a random network of `variant` (AO) with or without
-/// the gather window.
-fn max_slope(variant: Variant, window: bool, step: f32) -> f32 {
+/// A flat 0.6 x 0.6 patch of 6000 points (normals up) and queries along a
+/// line from inside it to beyond its edge (x = 0.3 + the radius), `step`
+/// apart: every L0 point near the line enters or leaves the gather radius
+/// on the way.
+#[allow(clippy::type_complexity)]
+fn patch_and_line(step: f32) -> (Vec<Vec3>, Vec<Vec3>, Vec<u32>, Vec<Vec3>, Vec<Vec3>) {
     let mut r = Pcg32::new(5, 5);
-    let mut pos = Vec::new();
-    let mut nrm = Vec::new();
-    for _ in 0..6000 {
-        pos.push(Vec3::new(r.next_f32() - 0.5, 0.0, r.next_f32() - 0.5) * 0.6);
-        nrm.push(Vec3::Y);
-    }
+    let pos: Vec<Vec3> = (0..6000)
+        .map(|_| Vec3::new(r.next_f32() - 0.5, 0.0, r.next_f32() - 0.5) * 0.6)
+        .collect();
+    let nrm = vec![Vec3::Y; pos.len()];
     let ids: Vec<u32> = (0..pos.len() as u32).collect();
-    // From inside the patch to beyond its edge (x = 0.3 + the radius):
-    // every L0 point near the line enters or leaves the radius on the way.
     let n = (0.3 / step) as usize;
     let queries: Vec<Vec3> = (0..n)
         .map(|i| Vec3::new(0.1 + step * i as f32, 0.0, 0.013))
         .collect();
     let qn = vec![Vec3::Y; n];
+    (pos, nrm, ids, queries, qn)
+}
+
+/// The largest |output change| / step over queries moving along a line in
+/// steps of `step`, for a random network of `variant` (AO) with or without
+/// the gather window.
+fn max_slope(variant: Variant, window: bool, step: f32) -> f32 {
+    let (pos, nrm, ids, queries, qn) = patch_and_line(step);
+    let n = queries.len();
     let mut config = NetConfig::new(Effect::Ao, variant);
     config.gather_window = window;
     let mut p = Params::new(DType::F64, 4);
@@ -560,17 +567,8 @@ fn shipped_gi_slope(step: f32) -> f32 {
         config.gather_window,
         "the shipped GI model runs with the window"
     );
-    let mut r = Pcg32::new(5, 5);
-    let pos: Vec<Vec3> = (0..6000)
-        .map(|_| Vec3::new(r.next_f32() - 0.5, 0.0, r.next_f32() - 0.5) * 0.6)
-        .collect();
-    let nrm = vec![Vec3::Y; pos.len()];
-    let ids: Vec<u32> = (0..pos.len() as u32).collect();
-    let n = (0.3 / step) as usize;
-    let queries: Vec<Vec3> = (0..n)
-        .map(|i| Vec3::new(0.1 + step * i as f32, 0.0, 0.013))
-        .collect();
-    let qn = vec![Vec3::Y; n];
+    let (pos, nrm, ids, queries, qn) = patch_and_line(step);
+    let n = queries.len();
     let g = NetGeometry::build(&config, &pos, &nrm, &ids, 0.03, &queries, &qn, DType::F32).unwrap();
     let channels = Effect::Gi.channels();
     let n0 = g.level_sizes[0];

@@ -137,24 +137,10 @@ impl Renderer {
         let composite = CompositePass::create(ctx, &uniforms, &gbuffer.targets, &shadow)?;
         // A split comparison runs some passes twice.
         let timer = GpuTimer::new(ctx, 32)?;
-        let learned = match settings.learned {
-            Some(l) => Some(LearnedShading::create(
-                ctx,
-                scene,
-                &geometry,
-                &uniforms,
-                &shadow,
-                &gbuffer.targets,
-                &composite.effect,
-                l,
-                None,
-            )?),
-            None => None,
-        };
         let mut renderer = Renderer {
             compare: None,
             split: width / 2,
-            learned,
+            learned: None,
             screen_space: None,
             weights_override: None,
             ctx: ctx.clone(),
@@ -169,9 +155,56 @@ impl Renderer {
             finite_check: None,
             settings,
         };
+        renderer.learned = match settings.learned {
+            Some(l) => Some(renderer.new_learned(scene, &renderer.composite.effect, l, None)?),
+            None => None,
+        };
         renderer.set_finite_check(finite_check_requested())?;
         renderer.set_screen_space(scene, settings.screen_space)?;
         Ok(renderer)
+    }
+
+    /// Learned passes over this renderer's geometry, shadow maps and
+    /// g-buffer, writing `effect`.
+    fn new_learned(
+        &self,
+        scene: &Scene,
+        effect: &crate::gpu::Image,
+        settings: LearnedSettings,
+        weights: Option<&Path>,
+    ) -> GpuResult<LearnedShading> {
+        LearnedShading::create(
+            &self.ctx,
+            scene,
+            &self.geometry,
+            &self.uniforms,
+            &self.shadow,
+            &self.gbuffer.targets,
+            effect,
+            settings,
+            weights,
+        )
+    }
+
+    /// The screen-space pass of `effect` over this renderer's shadow maps
+    /// and g-buffer, writing `effect_image`.
+    fn new_screen_space(
+        &self,
+        scene: &Scene,
+        effect_image: &crate::gpu::Image,
+        effect: Effect,
+        quality: SsQuality,
+    ) -> GpuResult<ScreenSpacePass> {
+        ScreenSpacePass::create(
+            &self.ctx,
+            &self.uniforms,
+            &self.gbuffer.targets,
+            &self.shadow,
+            effect_image,
+            effect,
+            scene.ao_radius,
+            quality,
+        )
     }
 
     /// Turns the NaN/Inf check of every later frame on or off (read the
@@ -240,16 +273,8 @@ impl Renderer {
                         "the SSS effect needs a scene whose object has a medium ([object.medium] in the scene file, docs/scene-format.md)".into(),
                     ));
                 }
-                self.screen_space = Some(ScreenSpacePass::create(
-                    &self.ctx,
-                    &self.uniforms,
-                    &self.gbuffer.targets,
-                    &self.shadow,
-                    &self.composite.effect,
-                    effect,
-                    scene.ao_radius,
-                    quality,
-                )?);
+                let pass = self.new_screen_space(scene, &self.composite.effect, effect, quality)?;
+                self.screen_space = Some(pass);
             }
         }
         self.settings.screen_space = screen_space;
@@ -354,17 +379,7 @@ impl Renderer {
         } else {
             self.learned = None;
             self.learned = match learned {
-                Some(l) => Some(LearnedShading::create(
-                    &self.ctx,
-                    scene,
-                    &self.geometry,
-                    &self.uniforms,
-                    &self.shadow,
-                    &self.gbuffer.targets,
-                    &self.composite.effect,
-                    l,
-                    weights,
-                )?),
+                Some(l) => Some(self.new_learned(scene, &self.composite.effect, l, weights)?),
                 None => None,
             };
             self.weights_override = weights.map(Path::to_path_buf);
@@ -440,32 +455,14 @@ impl Renderer {
         match method {
             CompareMethod::Off | CompareMethod::Reference => {}
             CompareMethod::Learned(variant) => {
-                c.learned = Some(LearnedShading::create(
-                    &self.ctx,
-                    scene,
-                    &self.geometry,
-                    &self.uniforms,
-                    &self.shadow,
-                    &self.gbuffer.targets,
-                    &c.effect,
-                    LearnedSettings {
-                        variant,
-                        ..settings
-                    },
-                    weights,
-                )?)
+                let settings = LearnedSettings {
+                    variant,
+                    ..settings
+                };
+                c.learned = Some(self.new_learned(scene, &c.effect, settings, weights)?)
             }
             CompareMethod::ScreenSpace(quality) => {
-                c.screen_space = Some(ScreenSpacePass::create(
-                    &self.ctx,
-                    &self.uniforms,
-                    &self.gbuffer.targets,
-                    &self.shadow,
-                    &c.effect,
-                    effect,
-                    scene.ao_radius,
-                    quality,
-                )?)
+                c.screen_space = Some(self.new_screen_space(scene, &c.effect, effect, quality)?)
             }
         }
         self.composite.bind_compare(Some(&c.effect));
