@@ -6,87 +6,38 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-/// Each top-level module and the modules it may use (README: Architecture).
+/// Each top-level module and the modules it may use (README: Architecture),
+/// the latter as one space-separated string (short to read, whatever the count).
 /// Lower layers first; a module never uses one listed after it.
-const LAYERS: &[(&str, &[&str])] = &[
-    ("util", &[]),
-    ("core", &["util"]),
-    ("shaders", &[]),
-    ("scene", &["util"]),
-    ("points", &["core", "scene", "util"]),
-    ("reference", &["core", "scene", "util"]),
-    ("gpu", &["util"]),
-    ("graph", &["gpu", "shaders"]),
-    ("net", &["core", "points", "util"]),
-    (
-        "bake",
-        &["core", "net", "points", "reference", "scene", "util"],
-    ),
+const LAYERS: &[(&str, &str)] = &[
+    ("util", ""),
+    ("core", "util"),
+    ("shaders", ""),
+    ("scene", "util"),
+    ("points", "core scene util"),
+    ("reference", "core scene util"),
+    ("gpu", "util"),
+    ("graph", "gpu shaders"),
+    ("net", "core points util"),
+    ("bake", "core net points reference scene util"),
     (
         "render",
-        &[
-            "core",
-            "gpu",
-            "graph",
-            "points",
-            "reference",
-            "scene",
-            "shaders",
-            "util",
-        ],
+        "core gpu graph points reference scene shaders util",
     ),
-    (
-        "headless",
-        &["core", "gpu", "graph", "render", "scene", "util"],
-    ),
+    ("headless", "core gpu graph render scene util"),
     (
         "eval",
-        &[
-            "bake",
-            "core",
-            "gpu",
-            "headless",
-            "net",
-            "points",
-            "reference",
-            "render",
-            "scene",
-            "util",
-        ],
+        "bake core gpu headless net points reference render scene util",
     ),
     (
         "viewer",
-        &[
-            "core",
-            "eval",
-            "gpu",
-            "graph",
-            "headless",
-            "points",
-            "reference",
-            "render",
-            "scene",
-            "util",
-        ],
+        "core eval gpu graph headless points reference render scene util",
     ),
     (
         "cli",
-        &[
-            "bake",
-            "core",
-            "eval",
-            "gpu",
-            "headless",
-            "net",
-            "points",
-            "reference",
-            "render",
-            "scene",
-            "util",
-            "viewer",
-        ],
+        "bake core eval gpu headless net points reference render scene util viewer",
     ),
-    ("fuzzing", &["scene", "util"]),
+    ("fuzzing", "scene util"),
 ];
 
 /// Modules that must build without candle (the renderer and what it needs).
@@ -157,7 +108,10 @@ fn files() -> Vec<PathBuf> {
 
 #[test]
 fn every_module_uses_only_the_layers_below_it() {
-    let allowed: BTreeMap<&str, &[&str]> = LAYERS.iter().copied().collect();
+    let allowed: BTreeMap<&str, Vec<&str>> = LAYERS
+        .iter()
+        .map(|(m, deps)| (*m, deps.split_whitespace().collect()))
+        .collect();
     let mut seen = BTreeSet::new();
     for file in files() {
         let Some(module) = module_of(&file) else {
@@ -191,33 +145,44 @@ fn every_module_uses_only_the_layers_below_it() {
     // The table itself is layered: a module may only use modules listed
     // before it (no cycles).
     for (i, (m, deps)) in LAYERS.iter().enumerate() {
-        for d in *deps {
-            let j = LAYERS.iter().position(|(n, _)| n == d).unwrap();
+        for d in deps.split_whitespace() {
+            let j = LAYERS.iter().position(|(n, _)| *n == d).unwrap();
             assert!(j < i, "{m} may use {d}, listed after it");
         }
     }
 }
 
-#[test]
-fn the_renderer_does_not_need_the_training_framework() {
+/// No code line (comments cut off) of the source files of the modules that
+/// `checked` picks contains `word`; `why(module)` ends the failure message.
+fn assert_code_lacks(word: &str, checked: impl Fn(&str) -> bool, why: impl Fn(&str) -> String) {
     for file in files() {
         let Some(module) = module_of(&file) else {
             continue;
         };
-        if !CANDLE_FREE.contains(&module.as_str()) {
+        if !checked(&module) {
             continue;
         }
         let text = std::fs::read_to_string(&file).unwrap();
         for (n, line) in text.lines().enumerate() {
             let code = line.split("//").next().unwrap();
             assert!(
-                !code.contains("candle"),
-                "{}:{}: the {module} module must not use candle",
+                !code.contains(word),
+                "{}:{}: {}",
                 file.display(),
-                n + 1
+                n + 1,
+                why(&module)
             );
         }
     }
+}
+
+#[test]
+fn the_renderer_does_not_need_the_training_framework() {
+    assert_code_lacks(
+        "candle",
+        |module| CANDLE_FREE.contains(&module),
+        |module| format!("the {module} module must not use candle"),
+    );
 }
 
 #[test]
@@ -246,22 +211,9 @@ fn main_only_parses_and_dispatches() {
 /// clap values in cli/values.rs.
 #[test]
 fn clap_only_in_the_command_line_layer() {
-    for file in files() {
-        let Some(module) = module_of(&file) else {
-            continue;
-        };
-        if module == "cli" {
-            continue;
-        }
-        let text = std::fs::read_to_string(&file).unwrap();
-        for (n, line) in text.lines().enumerate() {
-            let code = line.split("//").next().unwrap();
-            assert!(
-                !code.contains("clap"),
-                "{}:{}: clap outside cli/ (give the type its values in cli/values.rs)",
-                file.display(),
-                n + 1
-            );
-        }
-    }
+    assert_code_lacks(
+        "clap",
+        |module| module != "cli",
+        |_| "clap outside cli/ (give the type its values in cli/values.rs)".to_string(),
+    );
 }

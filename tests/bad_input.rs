@@ -38,14 +38,7 @@ fn scene_text(object: &str, light: &str) -> String {
 /// the output must not appear when the command fails.
 fn export(dir: &Path, scene: &str) -> (Output, PathBuf) {
     let out = dir.join("export.obj");
-    let o = deeplight(&[
-        "scene",
-        "export",
-        "--scene",
-        scene,
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = deeplight(&argv("scene export --scene {} --out {}", &[&scene, &out]));
     (o, out)
 }
 
@@ -504,21 +497,10 @@ fn dataset() -> &'static Path {
         let p =
             std::env::temp_dir().join(format!("deeplight-bad-input-data-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&p);
-        assert_ok(&deeplight(&[
-            "bake",
-            "--effect",
-            "ao",
-            "--procedural",
-            "3",
-            "--points",
-            "1500",
-            "--spp",
-            "4",
-            "--split",
-            "0.34,0.33,0.33",
-            "--out",
-            p.to_str().unwrap(),
-        ]));
+        assert_ok(&deeplight(&argv(
+            "bake --effect ao --procedural 3 --points 1500 --spp 4 --split 0.34,0.33,0.33 --out {}",
+            &[&p],
+        )));
         p
     })
 }
@@ -572,17 +554,10 @@ fn weights_files() {
     let data = dataset().to_str().unwrap().to_string();
     let infer = |w: &str| {
         let json = d.join("infer.json");
-        let o = deeplight(&[
-            "infer",
-            "--weights",
-            w,
-            "--data",
-            &data,
-            "--split",
-            "test",
-            "--json",
-            json.to_str().unwrap(),
-        ]);
+        let o = deeplight(&argv(
+            "infer --weights {} --data {} --split test --json {}",
+            &[&w, &data, &json],
+        ));
         (o, json)
     };
     let (o, json) = infer(&asset("weights/ao.safetensors"));
@@ -761,28 +736,16 @@ fn dataset_files() {
     let d = &dir.0;
     let weights = d.join("w.safetensors");
     let train = |data: &Path| {
-        deeplight(&[
-            "train",
-            "--effect",
-            "ao",
-            "--data",
-            data.to_str().unwrap(),
-            "--out",
-            weights.to_str().unwrap(),
-            "--epochs",
-            "1",
-        ])
+        deeplight(&argv(
+            "train --effect ao --data {} --out {} --epochs 1",
+            &[&data, &weights],
+        ))
     };
     let infer = |data: &Path| {
-        deeplight(&[
-            "infer",
-            "--weights",
-            &asset("weights/ao.safetensors"),
-            "--data",
-            data.to_str().unwrap(),
-            "--split",
-            "test",
-        ])
+        deeplight(&argv(
+            "infer --weights {} --data {} --split test",
+            &[&asset("weights/ao.safetensors"), &data],
+        ))
     };
     let stats = |data: &Path| deeplight(&["dataset", "stats", data.to_str().unwrap()]);
     assert_ok(&stats(dataset()));
@@ -842,15 +805,10 @@ fn dataset_files() {
     assert_clean_failure(&stats(&garbage), "manifest.json: not a valid manifest");
 
     // The wrong effect for the dataset.
-    let o = deeplight(&[
-        "train",
-        "--effect",
-        "gi",
-        "--data",
-        dataset().to_str().unwrap(),
-        "--out",
-        weights.to_str().unwrap(),
-    ]);
+    let o = deeplight(&argv(
+        "train --effect gi --data {} --out {}",
+        &[&dataset(), &weights],
+    ));
     assert_clean_failure(&o, "a ao dataset, but --effect gi was given");
     assert!(!weights.exists());
 }
@@ -891,17 +849,10 @@ fn command_line_values() {
         "at most 8192x8192",
     );
     assert_clean_failure(
-        &deeplight(&[
-            "reference",
-            "--effect",
-            "ao",
-            "--spp",
-            "1",
-            "--size",
-            "100000x100000",
-            "--out",
-            exr,
-        ]),
+        &deeplight(&argv(
+            "reference --effect ao --spp 1 --size 100000x100000 --out {}",
+            &[&exr],
+        )),
         "at most 8192x8192",
     );
     // Unknown effect and method.
@@ -930,19 +881,13 @@ fn command_line_values() {
         &render(&["--frame", "2", "--time", "0.5"]),
         "'--frame <FRAME>' cannot be used with '--time <TIME>'",
     );
+    let ao = asset("weights/ao.safetensors");
     assert_clean_failure(
-        &render(&["--weights", &asset("weights/ao.safetensors")]),
+        &render(&["--weights", &ao]),
         "--weights needs --effect ao|gi|sss",
     );
     assert_clean_failure(
-        &render(&[
-            "--effect",
-            "ao",
-            "--method",
-            "ss",
-            "--weights",
-            &asset("weights/ao.safetensors"),
-        ]),
+        &render(&["--effect", "ao", "--method", "ss", "--weights", &ao]),
         "--weights is for the learned methods, not --method ss",
     );
     assert_clean_failure(

@@ -6,6 +6,7 @@ mod common;
 
 use common::cli::*;
 use common::*;
+use std::ffi::OsString;
 use std::path::Path;
 use std::process::Command;
 
@@ -15,19 +16,10 @@ fn render_writes_png_and_exr() {
     let png = dir.path("a.png");
     let exr = dir.path("a.exr");
     let timings = dir.path("t.json");
-    let o = deeplight(&[
-        "render",
-        "--size",
-        "64x48",
-        "--frame",
-        "2",
-        "--out",
-        png.to_str().unwrap(),
-        "--exr",
-        exr.to_str().unwrap(),
-        "--timings",
-        timings.to_str().unwrap(),
-    ]);
+    let o = deeplight(&argv(
+        "render --size 64x48 --frame 2 --out {} --exr {} --timings {}",
+        &[&png, &exr, &timings],
+    ));
     assert_ok(&o);
     let img = image::open(&png).unwrap();
     assert_eq!((img.width(), img.height()), (64, 48));
@@ -74,14 +66,10 @@ fn render_writes_png_and_exr() {
 fn scene_export_writes_object_and_ground() {
     let dir = TempDir::new("cli-export");
     let obj = dir.path("scene.obj");
-    assert_ok(&deeplight(&[
-        "scene",
-        "export",
-        "--frame",
-        "1",
-        "--out",
-        obj.to_str().unwrap(),
-    ]));
+    assert_ok(&deeplight(&argv(
+        "scene export --frame 1 --out {}",
+        &[&obj],
+    )));
     let text = std::fs::read_to_string(&obj).unwrap();
     assert!(text.contains("o object") && text.contains("o ground"));
     assert!(text.lines().any(|l| l.starts_with("vn ")));
@@ -98,18 +86,10 @@ fn viewer_opens_on_learned_gi_and_captures_timings() {
     let capture = dir.path("t.csv");
     let o = deeplight_under_xvfb(
         "640x480x24",
-        &[
-            "--size",
-            "320x240",
-            "--samples",
-            "6000",
-            "--exit-after-frames",
-            "8",
-            "--screenshot",
-            shot.to_str().unwrap(),
-            "--capture",
-            capture.to_str().unwrap(),
-        ],
+        &argv(
+            "--size 320x240 --samples 6000 --exit-after-frames 8 --screenshot {} --capture {}",
+            &[&shot, &capture],
+        ),
     );
     assert_ok(&o);
     let csv = std::fs::read_to_string(&capture).unwrap();
@@ -169,16 +149,10 @@ fn viewer_survives_stress_switching_resizes_and_minimise() {
     let o = xvfb
         .args(["sh", "-c", with_wm])
         .arg(env!("CARGO_BIN_EXE_deeplight"))
-        .args([
-            "view",
-            "--size",
-            "160x120",
-            "--exit-after-frames",
-            "24",
-            "--stress",
-            "--capture",
-        ])
-        .arg(&capture)
+        .args(argv(
+            "view --size 160x120 --exit-after-frames 24 --stress --capture {}",
+            &[&capture],
+        ))
         .env("DEEPLIGHT_CHECK_FINITE", "1")
         .output()
         .unwrap();
@@ -225,30 +199,18 @@ fn viewer_under_xvfb_renders_scene_and_panel() {
     let headless = dir.path("h.png");
     let o = deeplight_under_xvfb(
         "1024x768x24",
-        &[
-            "view",
-            "--effect",
-            "off",
-            "--size",
-            "800x600",
-            "--exit-after-frames",
-            "30",
-            "--screenshot",
-            shot.to_str().unwrap(),
-        ],
+        &argv(
+            "view --effect off --size 800x600 --exit-after-frames 30 --screenshot {}",
+            &[&shot],
+        ),
     );
     assert_ok(&o);
     // The viewer's 30th frame shows keyframe 29; the panel is docked at the
     // left (300 px at Xvfb's scale 1) and the scene framed in the other 500.
-    assert_ok(&deeplight(&[
-        "render",
-        "--size",
-        "500x600",
-        "--frame",
-        "29",
-        "--out",
-        headless.to_str().unwrap(),
-    ]));
+    assert_ok(&deeplight(&argv(
+        "render --size 500x600 --frame 29 --out {}",
+        &[&headless],
+    )));
     let s = image::open(&shot).unwrap().to_rgb8();
     let h = image::open(&headless).unwrap().to_rgb8();
     assert_eq!(s.dimensions(), (800, 600));
@@ -298,38 +260,22 @@ fn viewer_under_xvfb_renders_scene_and_panel() {
 #[test]
 fn viewer_compare_shows_the_second_method_right_of_the_divider() {
     let dir = TempDir::new("cli-view-compare");
-    let run = |shot: &Path, extra: &[&str]| {
-        let mut args = vec![
-            "--effect",
-            "ao",
-            "--view-mode",
-            "effect",
-            "--size",
-            "700x300",
-            "--samples",
-            "6000",
-            "--exit-after-frames",
-            "3",
-            "--screenshot",
-            shot.to_str().unwrap(),
-        ];
-        args.extend_from_slice(extra);
+    let run = |shot: &Path, extra: Vec<OsString>| {
+        let mut args = argv(
+            "--effect ao --view-mode effect --size 700x300 --samples 6000 --exit-after-frames 3 \
+             --screenshot {}",
+            &[&shot],
+        );
+        args.extend(extra);
         let o = deeplight_under_xvfb("800x400x24", &args);
         assert_ok(&o);
         image::open(shot).unwrap().to_rgb8()
     };
     let capture = dir.path("c.csv");
-    let alone = run(&dir.path("a.png"), &[]);
+    let alone = run(&dir.path("a.png"), Vec::new());
     let split = run(
         &dir.path("b.png"),
-        &[
-            "--compare",
-            "ss",
-            "--ss-quality",
-            "fast",
-            "--capture",
-            capture.to_str().unwrap(),
-        ],
+        argv("--compare ss --ss-quality fast --capture {}", &[&capture]),
     );
     // Scene region x 300..700 (docked panel), divider at 500; the labels
     // sit in the top rows.
@@ -372,22 +318,11 @@ fn viewer_reference_view_restarts_when_the_scene_moves() {
         let shot = dir.path(&format!("{scene}.png"));
         let o = deeplight_under_xvfb(
             "640x480x24",
-            &[
-                "--scene",
-                assets().join("scenes").join(scene).to_str().unwrap(),
-                "--effect",
-                "ao",
-                "--view-mode",
-                "reference",
-                "--size",
-                "200x150",
-                "--samples",
-                "6000",
-                "--exit-after-frames",
-                "5",
-                "--screenshot",
-                shot.to_str().unwrap(),
-            ],
+            &argv(
+                "--scene {} --effect ao --view-mode reference --size 200x150 --samples 6000 \
+                 --exit-after-frames 5 --screenshot {}",
+                &[&assets().join("scenes").join(scene), &shot],
+            ),
         );
         assert_ok(&o);
         let out = String::from_utf8_lossy(&o.stdout).to_string();
@@ -424,16 +359,10 @@ fn viewer_draws_while_the_start_effect_compiles() {
     let cache = dir.path("cache");
     let o = xvfb_run("640x480x24")
         .arg(env!("CARGO_BIN_EXE_deeplight"))
-        .args([
-            "--size",
-            "320x240",
-            "--samples",
-            "6000",
-            "--exit-after-frames",
-            "3",
-            "--capture",
-        ])
-        .arg(&capture)
+        .args(argv(
+            "--size 320x240 --samples 6000 --exit-after-frames 3 --capture {}",
+            &[&capture],
+        ))
         .env("DEEPLIGHT_WARMUP", "async")
         .env("DEEPLIGHT_CACHE_DIR", &cache)
         .output()
@@ -485,15 +414,10 @@ fn bad_input_fails_cleanly() {
     let d = &dir.0;
     let render_scene = |scene: &str| {
         let out = d.join("out.png");
-        deeplight(&[
-            "render",
-            "--size",
-            "16x16",
-            "--scene",
-            scene,
-            "--out",
-            out.to_str().unwrap(),
-        ])
+        deeplight(&argv(
+            "render --size 16x16 --scene {} --out {}",
+            &[&scene, &out],
+        ))
     };
     let with_mesh = |name: &str, obj: &[u8]| {
         write(d, &format!("{name}.obj"), obj);
@@ -583,13 +507,10 @@ fn bad_input_fails_cleanly() {
     assert_clean_failure(&deeplight(&["--effect", "sss", "--compare", "ss"]), "SSS");
     // The live reference is the viewer's; headless it points to `reference`.
     assert_clean_failure(
-        &deeplight(&[
-            "render",
-            "--view-mode",
-            "reference",
-            "--out",
-            d.join("out.png").to_str().unwrap(),
-        ]),
+        &deeplight(&argv(
+            "render --view-mode reference --out {}",
+            &[&d.join("out.png")],
+        )),
         "deeplight reference",
     );
     // Nothing was written by any failing command.
@@ -609,38 +530,18 @@ fn viewer_reference_converges_to_the_cli_reference() {
     let scene = scene.to_str().unwrap();
     let o = deeplight_under_xvfb(
         "640x480x24",
-        &[
-            "--scene",
-            scene,
-            "--effect",
-            "ao",
-            "--view-mode",
-            "reference",
-            "--size",
-            "96x72",
-            "--exit-at-spp",
-            "32",
-            "--reference-out",
-            live.to_str().unwrap(),
-        ],
+        &argv(
+            "--scene {} --effect ao --view-mode reference --size 96x72 --exit-at-spp 32 \
+             --reference-out {}",
+            &[&scene, &live],
+        ),
     );
     assert_ok(&o);
     let dense = dir.path("dense.exr");
-    assert_ok(&deeplight(&[
-        "reference",
-        "--scene",
-        scene,
-        "--effect",
-        "ao",
-        "--size",
-        "96x72",
-        "--spp",
-        "512",
-        "--seed",
-        "7",
-        "--out",
-        dense.to_str().unwrap(),
-    ]));
+    assert_ok(&deeplight(&argv(
+        "reference --scene {} --effect ao --size 96x72 --spp 512 --seed 7 --out {}",
+        &[&scene, &dense],
+    )));
     let truth = deeplight::eval::run::read_rgb_exr(&dense).unwrap();
     let rmse = |path: &Path| {
         let img = deeplight::eval::run::read_rgb_exr(path)
@@ -708,24 +609,11 @@ fn viewer_error_map_is_the_flip_of_the_method_against_the_reference() {
     // 600 px wide: the panel docks (300 px) and the scene is the other 300.
     let o = deeplight_under_xvfb(
         "800x600x24",
-        &[
-            "--scene",
-            scene,
-            "--effect",
-            "ao",
-            "--samples",
-            "6000",
-            "--view-mode",
-            "error",
-            "--size",
-            "600x160",
-            "--exit-at-spp",
-            "16",
-            "--reference-out",
-            live.to_str().unwrap(),
-            "--screenshot",
-            shot.to_str().unwrap(),
-        ],
+        &argv(
+            "--scene {} --effect ao --samples 6000 --view-mode error --size 600x160 \
+             --exit-at-spp 16 --reference-out {} --screenshot {}",
+            &[&scene, &live, &shot],
+        ),
     );
     assert_ok(&o);
     let out = String::from_utf8_lossy(&o.stdout);
@@ -740,21 +628,10 @@ fn viewer_error_map_is_the_flip_of_the_method_against_the_reference() {
     assert!(mean > 0.0 && mean < 0.5, "{line}");
 
     let effect = dir.path("effect.exr");
-    assert_ok(&deeplight(&[
-        "render",
-        "--scene",
-        scene,
-        "--effect",
-        "ao",
-        "--samples",
-        "6000",
-        "--size",
-        "300x160",
-        "--out",
-        dir.path("render.png").to_str().unwrap(),
-        "--exr",
-        effect.to_str().unwrap(),
-    ]));
+    assert_ok(&deeplight(&argv(
+        "render --scene {} --effect ao --samples 6000 --size 300x160 --out {} --exr {}",
+        &[&scene, &dir.path("render.png"), &effect],
+    )));
     let rgba = |path: &Path| -> Vec<f32> {
         let img = deeplight::eval::run::read_rgb_exr(path).unwrap();
         assert_eq!((img.width, img.height), (300, 160), "{}", path.display());

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::cli::{assert_clean_failure, assert_ok, deeplight};
+use common::cli::{argv, assert_clean_failure, assert_ok, deeplight};
 use common::{assets, TempDir};
 use deeplight::eval::Report;
 use std::process::Output;
@@ -32,54 +32,19 @@ fn miniature_eval_writes_a_complete_report() {
     let cache = tmp.path("cache");
     let out = tmp.path("report");
     let md = tmp.path("results.md");
-    ok_stdout(&deeplight(&[
-        "bake",
-        "--effect",
-        "ao",
-        "--procedural",
-        "3",
-        "--points",
-        "600",
-        "--spp",
-        "4",
-        "--split",
-        "0.34,0.33,0.33",
-        "--out",
-        data.to_str().unwrap(),
-    ]));
+    ok_stdout(&deeplight(&argv(
+        "bake --effect ao --procedural 3 --points 600 --spp 4 --split 0.34,0.33,0.33 --out {}",
+        &[&data],
+    )));
     let scene = assets().join("scenes/default.toml");
-    let args = [
-        "eval",
-        "--effect",
-        "ao",
-        "--scenes",
-        scene.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-        "--size",
-        "32x32",
-        "--spp",
-        "4",
-        "--frames",
-        "2",
-        "--temporal-size",
-        "16x16",
-        "--timing-frames",
-        "2",
-        "--warmup",
-        "0",
-        "--r0-sweep",
-        "0.03,0.05",
-        "--cache",
-        cache.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--markdown",
-        md.to_str().unwrap(),
-        // Grids at half size: the metrics must still use the full images.
-        "--grid-max",
-        "16",
-    ];
+    // --grid-max 16: grids at half size; the metrics must still use the
+    // full images.
+    let args = argv(
+        "eval --effect ao --scenes {} --data {} --size 32x32 --spp 4 --frames 2 \
+         --temporal-size 16x16 --timing-frames 2 --warmup 0 --r0-sweep 0.03,0.05 \
+         --cache {} --out {} --markdown {} --grid-max 16",
+        &[&scene, &data, &cache, &out, &md],
+    );
     let stdout = ok_stdout(&deeplight(&args));
     assert!(stdout.contains("references: "), "{stdout}");
     let report = Report::read_json(&out.join("results.json")).unwrap();
@@ -205,14 +170,10 @@ fn miniature_eval_writes_a_complete_report() {
     std::fs::remove_file(out.join("report.md")).unwrap();
     std::fs::remove_file(out.join("curve-ao.png")).unwrap();
     std::fs::remove_file(&md).unwrap();
-    let o = ok_stdout(&deeplight(&[
-        "eval",
-        "--replot",
-        "--out",
-        out.to_str().unwrap(),
-        "--markdown",
-        md.to_str().unwrap(),
-    ]));
+    let o = ok_stdout(&deeplight(&argv(
+        "eval --replot --out {} --markdown {}",
+        &[&out, &md],
+    )));
     assert!(o.contains("redrew"), "{o}");
     assert_eq!(
         std::fs::read_to_string(out.join("report.md")).unwrap(),
@@ -224,14 +185,11 @@ fn miniature_eval_writes_a_complete_report() {
     // --temporal-only: the same temporal rows from the cached references,
     // nothing else.
     let only = tmp.path("temporal");
-    let mut args_only: Vec<&str> = args.to_vec();
-    let at = args_only
-        .iter()
-        .position(|a| *a == out.to_str().unwrap())
-        .unwrap();
-    args_only[at] = only.to_str().unwrap();
-    args_only.retain(|a| *a != "--markdown" && *a != md.to_str().unwrap());
-    args_only.push("--temporal-only");
+    let mut args_only = args.clone();
+    let at = args_only.iter().position(|a| *a == out).unwrap();
+    args_only[at] = only.clone().into();
+    args_only.retain(|a| *a != "--markdown" && *a != md);
+    args_only.push("--temporal-only".into());
     let stdout = ok_stdout(&deeplight(&args_only));
     assert!(stdout.contains("references: 0 rendered"), "{stdout}");
     let t = Report::read_json(&only.join("results.json")).unwrap();
@@ -244,14 +202,10 @@ fn miniature_eval_writes_a_complete_report() {
     let mut edited = t.clone();
     edited.temporal[0].temporal_error = 0.123;
     edited.write(&only).unwrap();
-    ok_stdout(&deeplight(&[
-        "eval",
-        "--replot",
-        "--out",
-        out.to_str().unwrap(),
-        "--temporal-from",
-        only.to_str().unwrap(),
-    ]));
+    ok_stdout(&deeplight(&argv(
+        "eval --replot --out {} --temporal-from {}",
+        &[&out, &only],
+    )));
     let merged = Report::read_json(&out.join("results.json")).unwrap();
     assert_eq!(merged.temporal, edited.temporal);
     assert_eq!(merged.accuracy, again.accuracy);

@@ -10,7 +10,7 @@ use common::*;
 use deeplight::gpu::{one_shot, Buffer, GpuTimer};
 use deeplight::graph::FrameGraph;
 use deeplight::net::{Effect, NetConfig, Variant};
-use deeplight::points::{poisson_disk_rounds, rank, PointHierarchy, SurfaceSample as CpuSample};
+use deeplight::points::{poisson_disk_rounds, rank, PointHierarchy};
 use deeplight::render::point_cloud::scene_samples;
 use deeplight::render::point_hierarchy::{
     poisson_rounds, PointHierarchyPass, Select, MAX_POISSON_ROUNDS, POISSON_LEVELS,
@@ -216,12 +216,7 @@ fn default_scene_points(scene: &Scene, n: usize, seed: u64) -> Vec<CloudPoint> {
         .iter()
         .map(|s| {
             let (p, normal) = if s.part == PART_OBJECT {
-                CpuSample {
-                    triangle: s.triangle,
-                    u: s.u,
-                    v: s.v,
-                }
-                .evaluate(&g.object)
+                evaluate_on_object(s, &g.object)
             } else {
                 assert_eq!(s.part, PART_GROUND);
                 (Vec3::new(s.u, 0.0, s.v), Vec3::Y)

@@ -894,60 +894,42 @@ fn compare(
 /// AO with the shipped weights, every variant; the latent codes for ours.
 #[test]
 fn ao_shipped_weights_match_the_cpu_network() {
-    let ctx = context();
-    let c = cloud();
-    let rec = record(Effect::Ao, c, false);
-    for (file, variant) in [
-        ("ao.safetensors", Variant::Ours),
-        ("ao-2d-only.safetensors", Variant::TwoDOnly),
-        ("ao-3d-only.safetensors", Variant::ThreeDOnly),
-    ] {
-        let w = shipped(file, variant);
-        let o = compare(
-            &ctx,
-            &w,
-            c,
-            &rec,
-            0.03,
-            Queries::Mixed,
-            false,
-            variant != Variant::ThreeDOnly,
-        );
-        assert!(o.n0 > 1000, "{} L0 points", o.n0);
-        assert!(o.empty_queries > 100, "far queries: {}", o.empty_queries);
-    }
-    drop(ctx);
-    assert_no_validation_errors();
+    with_context(|ctx| {
+        let c = cloud();
+        let rec = record(Effect::Ao, c, false);
+        for (file, variant) in [
+            ("ao.safetensors", Variant::Ours),
+            ("ao-2d-only.safetensors", Variant::TwoDOnly),
+            ("ao-3d-only.safetensors", Variant::ThreeDOnly),
+        ] {
+            let w = shipped(file, variant);
+            let check_latent = variant != Variant::ThreeDOnly;
+            let o = compare(ctx, &w, c, &rec, 0.03, Queries::Mixed, false, check_latent);
+            assert!(o.n0 > 1000, "{} L0 points", o.n0);
+            assert!(o.empty_queries > 100, "far queries: {}", o.empty_queries);
+        }
+    });
 }
 
 /// GI and SSS (three colour channels, medium attributes) with random
 /// networks of every variant.
 #[test]
 fn gi_and_sss_random_networks_match_the_cpu_network() {
-    let ctx = context();
-    let c = cloud();
-    for effect in [Effect::Gi, Effect::Sss] {
-        let rec = record(effect, c, false);
-        for (seed, variant) in [
-            (1, Variant::Ours),
-            (2, Variant::TwoDOnly),
-            (3, Variant::ThreeDOnly),
-        ] {
-            let w = random_network(effect, variant, seed, &rec);
-            compare(
-                &ctx,
-                &w,
-                c,
-                &rec,
-                0.03,
-                Queries::Mixed,
-                false,
-                variant == Variant::Ours,
-            );
+    with_context(|ctx| {
+        let c = cloud();
+        for effect in [Effect::Gi, Effect::Sss] {
+            let rec = record(effect, c, false);
+            for (seed, variant) in [
+                (1, Variant::Ours),
+                (2, Variant::TwoDOnly),
+                (3, Variant::ThreeDOnly),
+            ] {
+                let w = random_network(effect, variant, seed, &rec);
+                let check_latent = variant == Variant::Ours;
+                compare(ctx, &w, c, &rec, 0.03, Queries::Mixed, false, check_latent);
+            }
         }
-    }
-    drop(ctx);
-    assert_no_validation_errors();
+    });
 }
 
 /// Very small r0 (L0 = nearly every sample), very large r0 (a handful of
@@ -955,26 +937,25 @@ fn gi_and_sss_random_networks_match_the_cpu_network() {
 /// receptive field: finite outputs, parity holds.
 #[test]
 fn extreme_radii_and_empty_receptive_fields() {
-    let ctx = context();
-    let c = cloud();
-    let ao = record(Effect::Ao, c, false);
-    let ours = shipped("ao.safetensors", Variant::Ours);
-    let small = compare(&ctx, &ours, c, &ao, 0.01, Queries::Mixed, false, true);
-    assert!(small.n0 > 4000, "{} L0 points at r0 = 0.01", small.n0);
-    let large = compare(&ctx, &ours, c, &ao, 0.5, Queries::Mixed, false, true);
-    assert!(large.n0 < 40, "{} L0 points at r0 = 0.5", large.n0);
-    compare(&ctx, &ours, c, &ao, 0.03, Queries::AllFar, false, false);
-    let three = shipped("ao-3d-only.safetensors", Variant::ThreeDOnly);
-    let far = compare(&ctx, &three, c, &ao, 0.03, Queries::AllFar, false, false);
-    assert_eq!(
-        far.output_error, 0.0,
-        "3D-only without neighbours is exactly the empty value (AO: 1)"
-    );
-    let sss = record(Effect::Sss, c, false);
-    let w = random_network(Effect::Sss, Variant::Ours, 4, &sss);
-    compare(&ctx, &w, c, &sss, 0.5, Queries::AllFar, false, true);
-    drop(ctx);
-    assert_no_validation_errors();
+    with_context(|ctx| {
+        let c = cloud();
+        let ao = record(Effect::Ao, c, false);
+        let ours = shipped("ao.safetensors", Variant::Ours);
+        let small = compare(ctx, &ours, c, &ao, 0.01, Queries::Mixed, false, true);
+        assert!(small.n0 > 4000, "{} L0 points at r0 = 0.01", small.n0);
+        let large = compare(ctx, &ours, c, &ao, 0.5, Queries::Mixed, false, true);
+        assert!(large.n0 < 40, "{} L0 points at r0 = 0.5", large.n0);
+        compare(ctx, &ours, c, &ao, 0.03, Queries::AllFar, false, false);
+        let three = shipped("ao-3d-only.safetensors", Variant::ThreeDOnly);
+        let far = compare(ctx, &three, c, &ao, 0.03, Queries::AllFar, false, false);
+        assert_eq!(
+            far.output_error, 0.0,
+            "3D-only without neighbours is exactly the empty value (AO: 1)"
+        );
+        let sss = record(Effect::Sss, c, false);
+        let w = random_network(Effect::Sss, Variant::Ours, 4, &sss);
+        compare(ctx, &w, c, &sss, 0.5, Queries::AllFar, false, true);
+    });
 }
 
 /// Zero albedo and zero light: the inputs x0 are all zero (the outputs are
@@ -982,29 +963,20 @@ fn extreme_radii_and_empty_receptive_fields() {
 /// match the CPU.
 #[test]
 fn zero_inputs_give_finite_outputs() {
-    let ctx = context();
-    let c = cloud();
-    for (effect, seed) in [(Effect::Gi, 5), (Effect::Sss, 6)] {
-        let rec = record(effect, c, true);
-        for variant in [Variant::Ours, Variant::ThreeDOnly] {
-            let w = random_network(effect, variant, seed, &record(effect, c, false));
-            let o = compare(&ctx, &w, c, &rec, 0.03, Queries::Mixed, true, false);
-            assert!(o.output_error.is_finite());
+    with_context(|ctx| {
+        let c = cloud();
+        for (effect, seed) in [(Effect::Gi, 5), (Effect::Sss, 6)] {
+            let rec = record(effect, c, true);
+            for variant in [Variant::Ours, Variant::ThreeDOnly] {
+                let w = random_network(effect, variant, seed, &record(effect, c, false));
+                let o = compare(ctx, &w, c, &rec, 0.03, Queries::Mixed, true, false);
+                assert!(o.output_error.is_finite());
+            }
         }
-    }
-    let ao = shipped("ao.safetensors", Variant::Ours);
-    compare(
-        &ctx,
-        &ao,
-        c,
-        &record(Effect::Ao, c, true),
-        0.03,
-        Queries::Mixed,
-        true,
-        true,
-    );
-    drop(ctx);
-    assert_no_validation_errors();
+        let ao = shipped("ao.safetensors", Variant::Ours);
+        let zero = record(Effect::Ao, c, true);
+        compare(ctx, &ao, c, &zero, 0.03, Queries::Mixed, true, true);
+    });
 }
 
 /// The default scene's g-buffer at t = 0 seen by its camera as query texels

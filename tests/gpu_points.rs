@@ -6,7 +6,6 @@ use common::gpu::{cmd_copy_buffer, cmd_host_read_barrier, readback};
 use common::*;
 use deeplight::gpu::one_shot;
 use deeplight::graph::FrameGraph;
-use deeplight::points::SurfaceSample as CpuSample;
 use deeplight::points::LEGACY_GROUND_PATCH;
 use deeplight::render::point_cloud::{scene_samples, PointCloudPass};
 use deeplight::render::point_layouts::{CloudPoint, PART_GROUND, PART_OBJECT};
@@ -47,12 +46,7 @@ fn point_cloud_matches_cpu_evaluation() {
         let mut worst_n = 0.0f32;
         for (s, p) in samples.iter().zip(gpu) {
             let (cp, cn) = if s.part == PART_OBJECT {
-                CpuSample {
-                    triangle: s.triangle,
-                    u: s.u,
-                    v: s.v,
-                }
-                .evaluate(&g.object)
+                evaluate_on_object(s, &g.object)
             } else {
                 assert!(
                     s.u.abs() <= LEGACY_GROUND_PATCH * 0.5

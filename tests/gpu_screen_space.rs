@@ -19,8 +19,9 @@ use deeplight::headless::copy_to_buffer;
 use deeplight::net::Effect;
 use deeplight::reference::sss::fresnel_dielectric;
 use deeplight::render::composite::CompositePass;
+use deeplight::render::frame::clip_range;
 use deeplight::render::gbuffer::{GBufferArgs, GBufferPass};
-use deeplight::render::lights::{raster_lights, shadow_views, RasterLight};
+use deeplight::render::lights::{raster_lights, shadow_views};
 use deeplight::render::scene_geometry::SceneGeometry;
 use deeplight::render::screen_space::{cpu, ScreenSpacePass, SsArgs, SsQuality};
 use deeplight::render::shadow_map::{ShadowArgs, ShadowMapPass};
@@ -55,21 +56,22 @@ fn floats(b: &Buffer, n: usize) -> Vec<Vec4> {
     f.chunks_exact(4).map(Vec4::from_slice).collect()
 }
 
-/// Near/far planes as the renderer picks them (frame.rs `clip_range`).
-fn clip_range(camera: &Camera, bounds: (Vec3, Vec3)) -> (f32, f32) {
-    let center = (bounds.0 + bounds.1) * 0.5;
-    let radius = (bounds.1 - bounds.0).length() * 0.5;
-    let dist = camera.position.distance(center);
-    let far = (dist + radius) * 1.1 + 0.1;
-    let near = (far * 1e-4).max(1e-3);
-    (near, far)
+/// [`render_from`] the scene's own camera, untimed: what most tests need.
+fn render(
+    ctx: &Arc<Context>,
+    scene: &Scene,
+    size: (u32, u32),
+    effect: Effect,
+    quality: SsQuality,
+) -> Frame {
+    render_from(ctx, scene, &scene.camera, size, effect, quality, 0)
 }
 
 /// Renders shadow maps and g-buffer of `scene` at time 0 as the renderer
 /// does (same uniforms), then the screen-space pass of `effect`; reads
 /// everything back. `timed_repeats` > 0 re-runs the pass alone that often
 /// and reports the median GPU time.
-fn render(
+fn render_from(
     ctx: &Arc<Context>,
     scene: &Scene,
     camera: &Camera,
@@ -90,7 +92,7 @@ fn render(
     )
 }
 
-/// [`render`]; with `first_size`, the pass is created for g-buffer and
+/// [`render_from`]; with `first_size`, the pass is created for g-buffer and
 /// effect images of that size, which are then recreated at `size` and
 /// rebound with `ScreenSpacePass::resize`.
 #[allow(clippy::too_many_arguments)]
@@ -147,16 +149,7 @@ fn render_resized(
     u.inv_view_proj = view_proj.inverse();
     u.camera_position = camera.position.extend(1.0);
     for (i, light) in lights.iter().enumerate() {
-        let (pos, intensity) = match *light {
-            RasterLight::Point {
-                position,
-                intensity,
-            } => (position.extend(1.0), intensity),
-            RasterLight::Directional {
-                direction,
-                irradiance,
-            } => (direction.extend(0.0), irradiance),
-        };
+        let (pos, intensity) = light.uniform();
         u.light_position[i] = pos;
         u.light_intensity[i] = intensity.extend(0.0);
         u.light_shadow[i] = UVec4::new(ranges[i].0, ranges[i].1, 0, 0);
@@ -311,6 +304,20 @@ fn assert_finite(what: &str, frame: &Frame) {
     }
 }
 
+/// The shipped scene `name` and the position and intensity of its point
+/// light.
+fn scene_with_point_light(name: &str) -> (Scene, Vec3, Vec3) {
+    let scene = scene(name);
+    let Light::Point {
+        position,
+        intensity,
+    } = scene.light.clone()
+    else {
+        panic!("{name} has a point light")
+    };
+    (scene, position, intensity)
+}
+
 #[test]
 fn ssao_matches_cpu_and_is_one_on_open_ground() {
     let scene = scene("default.toml");
@@ -318,15 +325,7 @@ fn ssao_matches_cpu_and_is_one_on_open_ground() {
     let object = scene.geometry_at(0.0).object;
     let r = scene.ao_radius;
     for quality in SsQuality::ALL {
-        let f = render(
-            &ctx,
-            &scene,
-            &scene.camera,
-            (96, 96),
-            Effect::Ao,
-            quality,
-            0,
-        );
+        let f = render(&ctx, &scene, (96, 96), Effect::Ao, quality);
         let reference = cpu::ssao(&f.gbuffer, &f.uniforms, r, quality);
         assert_parity(&format!("SSAO {}", quality.name()), &f, &reference);
         assert_finite("SSAO", &f);
@@ -388,25 +387,10 @@ fn ssao_matches_cpu_and_is_one_on_open_ground() {
 
 #[test]
 fn ssgi_matches_cpu_and_is_non_negative() {
-    let scene = scene("default.toml");
-    let Light::Point {
-        position: light_pos,
-        intensity,
-    } = scene.light.clone()
-    else {
-        panic!("default.toml has a point light")
-    };
+    let (scene, light_pos, intensity) = scene_with_point_light("default.toml");
     let ctx = context();
     for quality in SsQuality::ALL {
-        let f = render(
-            &ctx,
-            &scene,
-            &scene.camera,
-            (64, 64),
-            Effect::Gi,
-            quality,
-            0,
-        );
+        let f = render(&ctx, &scene, (64, 64), Effect::Gi, quality);
         let direct = f.direct.as_ref().unwrap();
         let reference = cpu::ssgi(&f.gbuffer, &f.uniforms, direct, quality);
         assert_parity(&format!("SSGI {}", quality.name()), &f, &reference);
@@ -458,15 +442,7 @@ fn ssgi_matches_cpu_and_is_non_negative() {
 /// frame that does cover pixels (alpha 1 somewhere).
 fn assert_effect_is_zero(what: &str, scene: &Scene, effect: Effect) {
     let ctx = context();
-    let f = render(
-        &ctx,
-        scene,
-        &scene.camera,
-        (48, 48),
-        effect,
-        SsQuality::Fast,
-        0,
-    );
+    let f = render(&ctx, scene, (48, 48), effect, SsQuality::Fast);
     assert_finite(what, &f);
     assert!(f.effect.iter().all(|v| v.truncate() == Vec3::ZERO));
     assert!(f.effect.iter().any(|v| v.w == 1.0));
@@ -484,26 +460,11 @@ fn ssgi_is_zero_without_albedo() {
 
 #[test]
 fn ssss_matches_cpu_and_stays_on_the_object() {
-    let scene = scene("sss.toml");
+    let (scene, light_pos, _) = scene_with_point_light("sss.toml");
     let medium = scene.material.medium.unwrap();
-    let Light::Point {
-        position: light_pos,
-        ..
-    } = scene.light.clone()
-    else {
-        panic!("sss.toml has a point light")
-    };
     let ctx = context();
     for quality in SsQuality::ALL {
-        let f = render(
-            &ctx,
-            &scene,
-            &scene.camera,
-            (64, 64),
-            Effect::Sss,
-            quality,
-            0,
-        );
+        let f = render(&ctx, &scene, (64, 64), Effect::Sss, quality);
         let profile = deeplight::render::screen_space::SssProfile::new(&medium);
         let irradiance = f.direct.as_ref().unwrap();
         let reference = cpu::ssss(&f.gbuffer, &f.uniforms, irradiance, &profile, quality);
@@ -523,15 +484,7 @@ fn ssss_matches_cpu_and_stays_on_the_object() {
         // E_in is T_ext(cos) times the composite's E_direct: compare with
         // SSGI's direct-light buffer (albedo/π · E_direct) of the same frame.
         if quality == SsQuality::Fast {
-            let gi = render(
-                &ctx,
-                &scene,
-                &scene.camera,
-                (64, 64),
-                Effect::Gi,
-                quality,
-                0,
-            );
+            let gi = render(&ctx, &scene, (64, 64), Effect::Gi, quality);
             let radiance = gi.direct.as_ref().unwrap();
             let mut checked = 0;
             for i in 0..radiance.len() {
@@ -633,7 +586,7 @@ fn no_nan_or_inf_at_borders_close_up_and_16x16() {
                 ("close-up", &close, (32, 24)),
                 ("border", &border, (40, 40)),
             ] {
-                let f = render(&ctx, &sss, camera, size, effect, quality, 0);
+                let f = render_from(&ctx, &sss, camera, size, effect, quality, 0);
                 assert_finite(&format!("{effect:?} {} {what}", quality.name()), &f);
                 let (w, h) = size;
                 let on_border = (0..w * h).any(|i| {
@@ -671,7 +624,7 @@ fn timings() {
                 } else {
                     &default
                 };
-                let f = render(&ctx, s, &s.camera, (size, size), effect, quality, 5);
+                let f = render_from(&ctx, s, &s.camera, (size, size), effect, quality, 5);
                 eprintln!(
                     "{size}x{size} {:>5} {}: {:.1} ms",
                     quality.name(),
@@ -692,14 +645,10 @@ fn timings() {
 #[ignore]
 fn baselines_vs_reference() {
     let ctx = context();
-    for (name, effect) in [
-        ("default.toml", Effect::Ao),
-        ("default.toml", Effect::Gi),
-        ("sss.toml", Effect::Sss),
-    ] {
+    for (name, effect) in EFFECT_SCENES {
         let scene = scene(name);
         for quality in SsQuality::ALL {
-            let f = render(&ctx, &scene, &scene.camera, (64, 64), effect, quality, 0);
+            let f = render(&ctx, &scene, (64, 64), effect, quality);
             let pixels: Vec<usize> = (0..f.effect.len())
                 .filter(|&i| {
                     f.id(i) == ID_OBJECT || (f.id(i) == ID_GROUND && effect != Effect::Sss)
@@ -833,15 +782,7 @@ fn units_agree_with_the_path_tracer_where_screen_space_is_exact() {
         (Effect::Gi, 48, SsQuality::Fast, 0.2, 0.2),
     ];
     for (effect, size, quality, ratio_bound, diff_bound) in cases {
-        let f = render(
-            &ctx,
-            &scene,
-            &scene.camera,
-            (size, size),
-            effect,
-            quality,
-            0,
-        );
+        let f = render(&ctx, &scene, (size, size), effect, quality);
         for part in [ID_GROUND, ID_OBJECT] {
             // The ground in front of the wall and the wall's lower half, away
             // from its ends.
@@ -907,15 +848,7 @@ fn units_agree_with_the_path_tracer_where_screen_space_is_exact() {
          [camera]\nposition = [0.0, 2.0, 1.2]\ntarget = [0.0, 0.4, 0.0]\nfov_y_deg = 40.0\n",
     );
     for quality in SsQuality::ALL {
-        let f = render(
-            &ctx,
-            &scene,
-            &scene.camera,
-            (64, 64),
-            Effect::Sss,
-            quality,
-            0,
-        );
+        let f = render(&ctx, &scene, (64, 64), Effect::Sss, quality);
         // The middle of the top face.
         let pixels: Vec<usize> = (0..f.effect.len())
             .filter(|&i| {

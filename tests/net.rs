@@ -26,6 +26,44 @@ fn random_tensor(rows: usize, cols: usize, seed: u64, dtype: DType) -> Tensor {
         .unwrap()
 }
 
+/// The elements of `t`, flattened in row-major order.
+fn values<T: candle_core::WithDType>(t: &Tensor) -> Vec<T> {
+    t.flatten_all().unwrap().to_vec1().unwrap()
+}
+
+/// `n` ground points (y = 0) drawn from `r`, uniform over the square of
+/// side `side` centred on the origin.
+fn ground_points(r: &mut Pcg32, n: usize, side: f32) -> Vec<Vec3> {
+    (0..n)
+        .map(|_| Vec3::new(r.next_f32() - 0.5, 0.0, r.next_f32() - 0.5) * side)
+        .collect()
+}
+
+/// A random network of `effect` / `variant` (parameters seeded `seed`) run
+/// forward (`train`: in training mode) on random point and query features:
+/// the points `(positions, normals)` of `cloud` (ids 0..n) at radius `r0`,
+/// queried at `(positions, normals)` of `queries`. The output has a row per
+/// channel and query.
+fn random_network_forward(
+    effect: Effect,
+    variant: Variant,
+    seed: u64,
+    (pos, nrm): (&[Vec3], &[Vec3]),
+    (queries, qn): (&[Vec3], &[Vec3]),
+    r0: f32,
+    train: bool,
+) -> Tensor {
+    let ids: Vec<u32> = (0..pos.len() as u32).collect();
+    let config = NetConfig::new(effect, variant);
+    let mut p = Params::new(DType::F32, seed);
+    let net = Network::new(config.clone(), &mut p).unwrap();
+    let g = NetGeometry::build(&config, pos, nrm, &ids, r0, queries, qn, DType::F32).unwrap();
+    let ch = effect.channels();
+    let x0 = random_tensor(ch * g.level_sizes[0], effect.point_inputs(), 1, DType::F32);
+    let q = random_tensor(ch * queries.len(), effect.query_inputs(), 2, DType::F32);
+    net.forward(&x0, &q, &g, train).unwrap()
+}
+
 fn scalar(t: &Tensor) -> f64 {
     t.to_dtype(DType::F64).unwrap().to_scalar::<f64>().unwrap()
 }
@@ -76,8 +114,8 @@ fn gradient_check(full: bool, channels: usize) {
         let g = grads
             .get(var.as_tensor())
             .unwrap_or_else(|| panic!("no gradient for {name}"));
-        let g: Vec<f64> = g.flatten_all().unwrap().to_vec1().unwrap();
-        let base: Vec<f64> = var.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+        let g: Vec<f64> = values(g);
+        let base: Vec<f64> = values(var.as_tensor());
         let shape = var.as_tensor().shape().clone();
         for k in (0..base.len()).step_by((base.len() / 5).max(1)) {
             let mut plus = base.clone();
@@ -133,7 +171,7 @@ fn empty_neighbourhood_is_exactly_zero() {
     let out = conv
         .forward(&random_tensor(50, 3, 1, DType::F32), &pairs)
         .unwrap();
-    let v: Vec<f32> = out.flatten_all().unwrap().to_vec1().unwrap();
+    let v: Vec<f32> = values(&out);
     assert_eq!(v, vec![0.0; 16]);
 }
 
@@ -165,12 +203,7 @@ fn mcconv_is_density_invariant() {
         let list = PairList::build(pts, &density, &centres, r);
         let pairs = Pairs::new(&list, 1, DType::F32, &Device::Cpu).unwrap();
         let f = Tensor::from_vec(f, (n, 2), &Device::Cpu).unwrap();
-        conv.forward(&f, &pairs)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap()
+        values(&conv.forward(&f, &pairs).unwrap())
     };
     let run = |pts: &[Vec3]| run_with(pts, true);
     let stepped = |n: usize, seed: u64| -> Vec<Vec3> {
@@ -260,31 +293,20 @@ fn networks_run_for_every_effect_and_variant() {
         pos.push(d * 0.4 + Vec3::Y * 0.4);
         nrm.push(d);
     }
-    for _ in 0..500 {
-        pos.push(Vec3::new(r.next_f32() - 0.5, 0.0, r.next_f32() - 0.5) * 1.5);
-        nrm.push(Vec3::Y);
-    }
-    let ids: Vec<u32> = (0..pos.len() as u32).collect();
-    let queries = &pos[..300];
-    let qn = &nrm[..300];
+    pos.extend(ground_points(&mut r, 500, 1.5));
+    nrm.resize(pos.len(), Vec3::Y);
+    let queries = (&pos[..300], &nrm[..300]);
     for effect in [Effect::Ao, Effect::Gi, Effect::Sss] {
         for variant in [Variant::Ours, Variant::TwoDOnly, Variant::ThreeDOnly] {
             for r0 in [0.002, 0.03, 0.6] {
-                let config = NetConfig::new(effect, variant);
-                let mut p = Params::new(DType::F32, 1);
-                let net = Network::new(config.clone(), &mut p).unwrap();
-                let g = NetGeometry::build(&config, &pos, &nrm, &ids, r0, queries, qn, DType::F32)
-                    .unwrap();
-                let ch = effect.channels();
-                let x0 = random_tensor(ch * g.level_sizes[0], effect.point_inputs(), 1, DType::F32);
-                let q = random_tensor(ch * queries.len(), effect.query_inputs(), 2, DType::F32);
-                let out = net.forward(&x0, &q, &g, true).unwrap();
+                let out =
+                    random_network_forward(effect, variant, 1, (&pos, &nrm), queries, r0, true);
                 assert_eq!(
                     out.dims(),
-                    &[ch * queries.len(), 1],
+                    &[effect.channels() * queries.0.len(), 1],
                     "{effect:?} {variant:?}"
                 );
-                let v: Vec<f32> = out.flatten_all().unwrap().to_vec1().unwrap();
+                let v: Vec<f32> = values(&out);
                 assert!(
                     v.iter().all(|x| x.is_finite()),
                     "{effect:?} {variant:?} r0 {r0}: non-finite output"
@@ -299,14 +321,8 @@ fn networks_run_for_every_effect_and_variant() {
 /// get the splat.
 #[test]
 fn three_d_only_queries_out_of_reach_get_the_empty_value() {
-    let mut r = Pcg32::new(11, 0);
-    let mut pos = Vec::new();
-    let mut nrm = Vec::new();
-    for _ in 0..800 {
-        pos.push(Vec3::new(r.next_f32() - 0.5, 0.0, r.next_f32() - 0.5));
-        nrm.push(Vec3::Y);
-    }
-    let ids: Vec<u32> = (0..pos.len() as u32).collect();
+    let pos = ground_points(&mut Pcg32::new(11, 0), 800, 1.0);
+    let nrm = vec![Vec3::Y; pos.len()];
     // Two queries on the patch, two 10 units away.
     let queries = [
         Vec3::ZERO,
@@ -317,21 +333,17 @@ fn three_d_only_queries_out_of_reach_get_the_empty_value() {
     let qn = [Vec3::Y; 4];
     for (effect, empty) in [(Effect::Ao, 1.0f32), (Effect::Gi, 0.0), (Effect::Sss, 0.0)] {
         assert_eq!(effect.empty_splat_value(), empty);
-        let config = NetConfig::new(effect, Variant::ThreeDOnly);
-        let mut p = Params::new(DType::F32, 3);
-        let net = Network::new(config.clone(), &mut p).unwrap();
-        let g =
-            NetGeometry::build(&config, &pos, &nrm, &ids, 0.03, &queries, &qn, DType::F32).unwrap();
+        let out = random_network_forward(
+            effect,
+            Variant::ThreeDOnly,
+            3,
+            (&pos, &nrm),
+            (&queries, &qn),
+            0.03,
+            false,
+        );
         let ch = effect.channels();
-        let x0 = random_tensor(ch * g.level_sizes[0], effect.point_inputs(), 1, DType::F32);
-        let q = random_tensor(ch * queries.len(), effect.query_inputs(), 2, DType::F32);
-        let v: Vec<f32> = net
-            .forward(&x0, &q, &g, false)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap();
+        let v: Vec<f32> = values(&out);
         // Rows are channel-major: row c * 4 + query.
         for c in 0..ch {
             assert_eq!(v[c * 4 + 2], empty, "{effect:?} channel {c}");
@@ -427,27 +439,11 @@ fn fused_conv_sum_matches_the_composed_ops() {
                 .unwrap()
                 .backward()
                 .unwrap();
-            let mut all: Vec<Vec<f64>> = vec![out.flatten_all().unwrap().to_vec1().unwrap()];
+            let mut all: Vec<Vec<f64>> = vec![values(&out)];
             for (_, v) in p.named() {
-                all.push(
-                    grads
-                        .get(v.as_tensor())
-                        .unwrap()
-                        .flatten_all()
-                        .unwrap()
-                        .to_vec1()
-                        .unwrap(),
-                );
+                all.push(values(grads.get(v.as_tensor()).unwrap()));
             }
-            all.push(
-                grads
-                    .get(features.as_tensor())
-                    .unwrap()
-                    .flatten_all()
-                    .unwrap()
-                    .to_vec1()
-                    .unwrap(),
-            );
+            all.push(values(grads.get(features.as_tensor()).unwrap()));
             all
         };
         let (fused, composed) = (run(false), run(true));
@@ -472,10 +468,7 @@ fn fused_conv_sum_matches_the_composed_ops() {
 /// on the way.
 #[allow(clippy::type_complexity)]
 fn patch_and_line(step: f32) -> (Vec<Vec3>, Vec<Vec3>, Vec<u32>, Vec<Vec3>, Vec<Vec3>) {
-    let mut r = Pcg32::new(5, 5);
-    let pos: Vec<Vec3> = (0..6000)
-        .map(|_| Vec3::new(r.next_f32() - 0.5, 0.0, r.next_f32() - 0.5) * 0.6)
-        .collect();
+    let pos = ground_points(&mut Pcg32::new(5, 5), 6000, 0.6);
     let nrm = vec![Vec3::Y; pos.len()];
     let ids: Vec<u32> = (0..pos.len() as u32).collect();
     let n = (0.3 / step) as usize;
@@ -514,13 +507,7 @@ fn max_slope(variant: Variant, window: bool, step: f32) -> f32 {
         &Device::Cpu,
     )
     .unwrap();
-    let v: Vec<f64> = net
-        .forward(&x0, &q, &g, false)
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .to_vec1()
-        .unwrap();
+    let v: Vec<f64> = values(&net.forward(&x0, &q, &g, false).unwrap());
     v.windows(2)
         .map(|w| ((w[1] - w[0]).abs() / step as f64) as f32)
         .fold(0.0, f32::max)
@@ -579,14 +566,7 @@ fn shipped_gi_slope(step: f32) -> f32 {
     let x0 = Tensor::from_vec(x0, (channels * n0, 5), &Device::Cpu).unwrap();
     let q: Vec<f32> = (0..channels * n).flat_map(|_| [0.0, 1.0, 0.0]).collect();
     let q = Tensor::from_vec(q, (channels * n, 3), &Device::Cpu).unwrap();
-    let v: Vec<f32> = loaded
-        .net
-        .forward(&x0, &q, &g, false)
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .to_vec1()
-        .unwrap();
+    let v: Vec<f32> = values(&loaded.net.forward(&x0, &q, &g, false).unwrap());
     // Neighbouring queries of the same channel.
     v.chunks(n)
         .flat_map(|c| c.windows(2).map(|w| (w[1] - w[0]).abs() / step))

@@ -482,30 +482,19 @@ fn preview_sheet() {
                 continue;
             }
             let back = area > 0.0; // screen y points down: counter-clockwise appears clockwise
-            let x0 = s
-                .iter()
-                .map(|v| v.0)
-                .fold(f32::INFINITY, f32::min)
-                .floor()
-                .max(0.0) as u32;
-            let x1 = s
-                .iter()
-                .map(|v| v.0)
-                .fold(f32::NEG_INFINITY, f32::max)
-                .ceil()
-                .min(tile as f32 - 1.0) as u32;
-            let y0 = s
-                .iter()
-                .map(|v| v.1)
-                .fold(f32::INFINITY, f32::min)
-                .floor()
-                .max(0.0) as u32;
-            let y1 = s
-                .iter()
-                .map(|v| v.1)
-                .fold(f32::NEG_INFINITY, f32::max)
-                .ceil()
-                .min(tile as f32 - 1.0) as u32;
+
+            // The pixels the triangle's bounding box covers along one axis,
+            // clamped to the tile.
+            let span = |axis: fn(&(f32, f32, f32)) -> f32| {
+                let lo = s.iter().map(axis).fold(f32::INFINITY, f32::min);
+                let hi = s.iter().map(axis).fold(f32::NEG_INFINITY, f32::max);
+                (
+                    lo.floor().max(0.0) as u32,
+                    hi.ceil().min(tile as f32 - 1.0) as u32,
+                )
+            };
+            let (x0, x1) = span(|v| v.0);
+            let (y0, y1) = span(|v| v.1);
             for y in y0..=y1 {
                 for x in x0..=x1 {
                     let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);

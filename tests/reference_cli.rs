@@ -5,7 +5,9 @@
 mod common;
 
 // Without the validation layers, as these tests have always run.
-use common::cli::{assert_clean_failure, deeplight_unvalidated as deeplight, interrupt, stderr};
+use common::cli::{
+    argv, assert_clean_failure, deeplight_unvalidated as deeplight, interrupt, stderr,
+};
 use common::{assets, TempDir};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
@@ -62,23 +64,10 @@ fn reference_writes_exr_and_png_for_every_effect() {
     ] {
         let exr = dir.path(&format!("{effect}.exr"));
         let png = dir.path(&format!("{effect}.png"));
-        let o = deeplight(&[
-            "reference",
-            "--scene",
-            &scene_path(scene),
-            "--frame",
-            "2",
-            "--effect",
-            effect,
-            "--spp",
-            "2",
-            "--size",
-            "24x16",
-            "--out",
-            exr.to_str().unwrap(),
-            "--png",
-            png.to_str().unwrap(),
-        ]);
+        let o = deeplight(&argv(
+            "reference --scene {} --frame 2 --effect {} --spp 2 --size 24x16 --out {} --png {}",
+            &[&scene_path(scene), &effect, &exr, &png],
+        ));
         assert!(o.status.success(), "{effect}: {}", stderr(&o));
         assert!(png.is_file());
         let (w, h, px) = read_exr(&exr);
@@ -105,54 +94,38 @@ fn reference_bad_input_is_a_one_line_error() {
     let dir = TempDir::new("bad");
     let out = dir.path("o.exr");
     let o = out.to_str().unwrap();
-    let base = |extra: &[&str]| {
-        let mut a = vec!["reference", "--out", o, "--size", "8x8"];
-        a.extend_from_slice(extra);
-        a.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    // `deeplight reference --out OUT --size 8x8 EXTRA`.
+    let run = |extra: &[&str]| {
+        let fixed = ["reference", "--out", o, "--size", "8x8"];
+        deeplight(&[&fixed[..], extra].concat())
     };
-    let run = |args: Vec<String>| deeplight(&args.iter().map(String::as_str).collect::<Vec<_>>());
     // clap errors are several lines (usage); check the essentials.
-    let e = run(base(&["--effect", "foo", "--spp", "4"]));
+    let e = run(&["--effect", "foo", "--spp", "4"]);
     assert!(
         !e.status.success() && stderr(&e).contains("invalid value 'foo'"),
         "{}",
         stderr(&e)
     );
     assert!(!stderr(&e).contains("panicked"));
-    let e = run(vec![
-        "reference".into(),
-        "--effect".into(),
-        "ao".into(),
-        "--spp".into(),
-        "4".into(),
-        "--size".into(),
-        "0x0".into(),
-        "--out".into(),
-        o.into(),
-    ]);
+    let e = deeplight(&argv(
+        "reference --effect ao --spp 4 --size 0x0 --out {}",
+        &[&o],
+    ));
     assert!(
         !e.status.success() && stderr(&e).contains("at least 1"),
         "{}",
         stderr(&e)
     );
-    assert_clean_failure(&run(base(&["--effect", "ao", "--spp", "0"])), "--spp 0");
-    let e = deeplight(&[
-        "reference",
-        "--effect",
-        "ao",
-        "--spp",
-        "4",
-        "--out",
-        "x.png",
-    ]);
+    assert_clean_failure(&run(&["--effect", "ao", "--spp", "0"]), "--spp 0");
+    let e = deeplight(&argv("reference --effect ao --spp 4 --out x.png", &[]));
     assert_clean_failure(&e, "expected a .exr file");
     assert_clean_failure(
-        &run(base(&["--effect", "ao", "--spp", "4", "--png", "x.jpg"])),
+        &run(&["--effect", "ao", "--spp", "4", "--png", "x.jpg"]),
         "expected a .png file",
     );
     // sss on a scene without a medium.
     assert_clean_failure(
-        &run(base(&["--effect", "sss", "--spp", "4"])),
+        &run(&["--effect", "sss", "--spp", "4"]),
         "needs an object with a medium",
     );
     // gi / sss / radiance without light.
@@ -163,7 +136,7 @@ fn reference_bad_input_is_a_one_line_error() {
     );
     for effect in ["gi", "radiance"] {
         assert_clean_failure(
-            &run(base(&["--scene", &dark, "--effect", effect, "--spp", "4"])),
+            &run(&["--scene", &dark, "--effect", effect, "--spp", "4"]),
             "gives none",
         );
     }
@@ -177,23 +150,16 @@ fn reference_bad_input_is_a_one_line_error() {
         ),
     );
     assert_clean_failure(
-        &run(base(&["--scene", &black, "--effect", "gi", "--spp", "4"])),
+        &run(&["--scene", &black, "--effect", "gi", "--spp", "4"]),
         "gives none",
     );
     // AO needs no light.
-    let ok = run(base(&["--scene", &dark, "--effect", "ao", "--spp", "1"]));
+    let ok = run(&["--scene", &dark, "--effect", "ao", "--spp", "1"]);
     assert!(ok.status.success(), "{}", stderr(&ok));
     std::fs::remove_file(&out).unwrap();
     // A missing scene names the file.
     assert_clean_failure(
-        &run(base(&[
-            "--scene",
-            "/no/such.toml",
-            "--effect",
-            "ao",
-            "--spp",
-            "1",
-        ])),
+        &run(&["--scene", "/no/such.toml", "--effect", "ao", "--spp", "1"]),
         "/no/such.toml",
     );
     assert!(!out.exists(), "nothing may be written on error");
@@ -263,37 +229,16 @@ fn screen_space_exr_is_the_effect_in_reference_units() {
         let radiance = dir.path(&format!("radiance-{effect}.exr"));
         let reference = dir.path(&format!("ref-{effect}.exr"));
         let png = dir.path("x.png");
-        let o = deeplight(&[
-            "render",
-            "--scene",
-            &scene,
-            "--effect",
-            effect,
-            "--method",
-            "ss",
-            "--size",
-            "64x64",
-            "--out",
-            png.to_str().unwrap(),
-            "--exr",
-            ss.to_str().unwrap(),
-            "--radiance-exr",
-            radiance.to_str().unwrap(),
-        ]);
+        let o = deeplight(&argv(
+            "render --scene {} --effect {} --method ss --size 64x64 --out {} --exr {} \
+             --radiance-exr {}",
+            &[&scene, &effect, &png, &ss, &radiance],
+        ));
         assert!(o.status.success(), "{}", stderr(&o));
-        let o = deeplight(&[
-            "reference",
-            "--scene",
-            &scene,
-            "--effect",
-            effect,
-            "--spp",
-            "64",
-            "--size",
-            "64x64",
-            "--out",
-            reference.to_str().unwrap(),
-        ]);
+        let o = deeplight(&argv(
+            "reference --scene {} --effect {} --spp 64 --size 64x64 --out {}",
+            &[&scene, &effect, &reference],
+        ));
         assert!(o.status.success(), "{}", stderr(&o));
         let (_, _, r) = read_exr(&reference);
         let (_, _, s) = read_exr(&ss);

@@ -33,25 +33,25 @@ fn render(scene: &Scene, size: u32, time: f32, view_mode: ViewMode) -> HeadlessF
     frame
 }
 
+/// The lit 128x128 frame of `scene_file` at time 0 matches the golden `golden`.
+fn assert_lit_frame_matches_golden(scene_file: &str, golden: &str) {
+    let frame = render(&scene(scene_file), 128, 0.0, ViewMode::Lit);
+    check_golden(golden, 128, 128, &frame.ldr);
+}
+
 #[test]
 fn default_scene_matches_golden() {
-    let scene = scene("default.toml");
-    let frame = render(&scene, 128, 0.0, ViewMode::Lit);
-    check_golden("default_128.png", 128, 128, &frame.ldr);
+    assert_lit_frame_matches_golden("default.toml", "default_128.png");
 }
 
 #[test]
 fn static_mesh_matches_golden() {
-    let scene = scene("static.toml");
-    let frame = render(&scene, 128, 0.0, ViewMode::Lit);
-    check_golden("static_128.png", 128, 128, &frame.ldr);
+    assert_lit_frame_matches_golden("static.toml", "static_128.png");
 }
 
 #[test]
 fn envmap_scene_matches_golden() {
-    let scene = scene("envmap.toml");
-    let frame = render(&scene, 128, 0.0, ViewMode::Lit);
-    check_golden("envmap_128.png", 128, 128, &frame.ldr);
+    assert_lit_frame_matches_golden("envmap.toml", "envmap_128.png");
 }
 
 /// Every effect with every method (the learned ones with the shipped
@@ -59,15 +59,11 @@ fn envmap_scene_matches_golden() {
 /// image, and the effect buffer is finite and set exactly on surfaces.
 #[test]
 fn effects_and_methods_match_goldens() {
-    use deeplight::net::{Effect, Variant};
+    use deeplight::net::Variant;
     use deeplight::render::learned::LearnedSettings;
     use deeplight::render::screen_space::SsQuality;
     let ctx = context();
-    for (file, effect) in [
-        ("default.toml", Effect::Ao),
-        ("default.toml", Effect::Gi),
-        ("sss.toml", Effect::Sss),
-    ] {
+    for (file, effect) in EFFECT_SCENES {
         let scene = scene(file);
         for method in [
             Some(Variant::Ours),
@@ -237,15 +233,7 @@ fn exported_geometry_lines_up_with_the_raster() {
     let dir = TempDir::new("export");
     let obj = dir.path("scene.obj");
     deeplight::scene::write_obj(&scene.geometry_at(t), &obj).unwrap();
-    let (models, _) = tobj::load_obj(
-        &obj,
-        &tobj::LoadOptions {
-            triangulate: true,
-            single_index: true,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let models = load_obj(&obj);
     let mut tris: Vec<(u32, [Vec3; 3])> = Vec::new();
     for m in &models {
         let id = match m.name.as_str() {

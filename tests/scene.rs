@@ -1,6 +1,8 @@
 //! Integration tests of the scene module: shipped assets, normalisation,
 //! animation, normals, camera, env maps, bad input and OBJ export.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
 use deeplight::scene::{
@@ -817,77 +819,102 @@ fn bad_scene_files() {
     assert!(e.starts_with("scenes/x.toml:2:8: "), "{e}");
     let e = toml_error("ao_radius = = 1\n");
     assert!(e.starts_with("scenes/x.toml:1:13: "), "{e}");
-    let e = toml_error(&good.replace("size = 4.0", "size = -4.0"));
-    assert!(
-        e.contains(":7:8: ground.size must be a finite number > 0 (got -4)"),
-        "{e}"
-    );
-    let e = toml_error(&good.replace("fov_y_deg = 40.0", "fov_y_deg = 0.0"));
-    assert!(e.contains("camera.fov_y_deg must be in (0, 180)"), "{e}");
-    let e = toml_error(&good.replace("fov_y_deg = 40.0", "fov_y_deg = 200"));
-    assert!(e.contains("camera.fov_y_deg must be in (0, 180)"), "{e}");
-    let e = toml_error(&good.replace("mesh = \"m.obj\"", "mesh = \"m.obj\"\nanimation = \"a\""));
-    assert!(
-        e.contains(":4:13: [object] has both 'mesh' and 'animation'"),
-        "{e}"
-    );
-    let e = toml_error(&good.replace("mesh = \"m.obj\"", ""));
-    assert!(e.contains("needs exactly one of 'mesh'"), "{e}");
-    let e = toml_error(&good.replace("target = [0.0, 0.4, 0.0]", "target = [0.0, 0.6, 2.2]"));
-    assert!(e.contains("camera.target equals camera.position"), "{e}");
-    let e = toml_error(&good.replace("ao_radius = 0.1", "ao_radius = 0"));
-    assert!(
-        e.contains("scenes/x.toml:1:13: ao_radius must be a finite number > 0"),
-        "{e}"
-    );
-    let e = toml_error(&good.replace("albedo = [0.8, 0.7, 0.6]", "albedo = [0.8, 1.7, 0.6]"));
-    assert!(
-        e.contains("object.albedo must be 3 numbers in [0, 1]"),
-        "{e}"
-    );
-    let e = toml_error(&good.replace("albedo = [0.8, 0.7, 0.6]", "albedo = [0.8, 0.7]"));
-    assert!(e.contains("object.albedo: invalid length 2"), "{e}");
-    let e = toml_error(&good.replace(
-        "albedo = [0.8, 0.7, 0.6]",
-        "albedo = [0.8, 0.7, 0.6]\nfps = -24",
-    ));
-    assert!(e.contains("object.fps must be a finite number > 0"), "{e}");
-    let e = toml_error(&good.replace(
-        "albedo = [0.8, 0.7, 0.6]",
-        "albedo = [0.8, 0.7, 0.6]\nfps = nan",
-    ));
-    assert!(e.contains("object.fps must be a finite number > 0"), "{e}");
-    let e = toml_error(&good.replace("kind = \"point\"", "kind = \"point\"\nscale = 2.0"));
-    assert!(
-        e.contains("unknown key 'scale' in [light] (expected one of: position, intensity)"),
-        "{e}"
-    );
-    let e = toml_error(&good.replace("kind = \"point\"", "kind = \"area\""));
-    assert!(
-        e.contains("unknown value 'area' for light.kind (expected one of: point, envmap)"),
-        "{e}"
-    );
-    let e = toml_error(&good.replace("intensity = [10.0", "intensity = [-10.0"));
-    assert!(e.contains("light.intensity"), "{e}");
-    let e = toml_error(&good.replace("[camera]", "[camera]\nup = [0, 1, 0]"));
-    assert!(e.contains("unknown key 'up' in [camera]"), "{e}");
-    let e = toml_error(&good.replace("[camera]", "[camra]"));
-    assert!(e.contains("unknown key 'camra' at the top level"), "{e}");
-    let e = toml_error(&good.replace(
-        "albedo = [0.8, 0.7, 0.6]\n",
-        "albedo = [0.8, 0.7, 0.6]\n[object.medium]\nsigma_a = [0, 0, 0]\nsigma_s = [1, 1, 1]\nior = 0.5\n",
-    ));
-    assert!(e.contains("object.medium.ior must be in [1, 3]"), "{e}");
-    let e = toml_error(&good.replace(
-        "albedo = [0.8, 0.7, 0.6]\n",
-        "albedo = [0.8, 0.7, 0.6]\n[object.medium]\nsigma_a = [0, -1, 0]\nsigma_s = [1, 1, 1]\nior = 1.3\n",
-    ));
-    assert!(
-        e.contains("object.medium.sigma_a must be 3 finite numbers >= 0"),
-        "{e}"
-    );
-    let e = toml_error(&good.replace("[ground]\nsize = 4.0\nalbedo = [0.5, 0.5, 0.5]\n", ""));
-    assert!(e.contains("missing table [ground]"), "{e}");
+    // (what is replaced, by what, what the error says)
+    let cases = [
+        (
+            "size = 4.0",
+            "size = -4.0",
+            ":7:8: ground.size must be a finite number > 0 (got -4)",
+        ),
+        (
+            "fov_y_deg = 40.0",
+            "fov_y_deg = 0.0",
+            "camera.fov_y_deg must be in (0, 180)",
+        ),
+        (
+            "fov_y_deg = 40.0",
+            "fov_y_deg = 200",
+            "camera.fov_y_deg must be in (0, 180)",
+        ),
+        (
+            "mesh = \"m.obj\"",
+            "mesh = \"m.obj\"\nanimation = \"a\"",
+            ":4:13: [object] has both 'mesh' and 'animation'",
+        ),
+        ("mesh = \"m.obj\"", "", "needs exactly one of 'mesh'"),
+        (
+            "target = [0.0, 0.4, 0.0]",
+            "target = [0.0, 0.6, 2.2]",
+            "camera.target equals camera.position",
+        ),
+        (
+            "ao_radius = 0.1",
+            "ao_radius = 0",
+            "scenes/x.toml:1:13: ao_radius must be a finite number > 0",
+        ),
+        (
+            "albedo = [0.8, 0.7, 0.6]",
+            "albedo = [0.8, 1.7, 0.6]",
+            "object.albedo must be 3 numbers in [0, 1]",
+        ),
+        (
+            "albedo = [0.8, 0.7, 0.6]",
+            "albedo = [0.8, 0.7]",
+            "object.albedo: invalid length 2",
+        ),
+        (
+            "albedo = [0.8, 0.7, 0.6]",
+            "albedo = [0.8, 0.7, 0.6]\nfps = -24",
+            "object.fps must be a finite number > 0",
+        ),
+        (
+            "albedo = [0.8, 0.7, 0.6]",
+            "albedo = [0.8, 0.7, 0.6]\nfps = nan",
+            "object.fps must be a finite number > 0",
+        ),
+        (
+            "kind = \"point\"",
+            "kind = \"point\"\nscale = 2.0",
+            "unknown key 'scale' in [light] (expected one of: position, intensity)",
+        ),
+        (
+            "kind = \"point\"",
+            "kind = \"area\"",
+            "unknown value 'area' for light.kind (expected one of: point, envmap)",
+        ),
+        ("intensity = [10.0", "intensity = [-10.0", "light.intensity"),
+        (
+            "[camera]",
+            "[camera]\nup = [0, 1, 0]",
+            "unknown key 'up' in [camera]",
+        ),
+        (
+            "[camera]",
+            "[camra]",
+            "unknown key 'camra' at the top level",
+        ),
+        (
+            "albedo = [0.8, 0.7, 0.6]\n",
+            "albedo = [0.8, 0.7, 0.6]\n[object.medium]\n\
+             sigma_a = [0, 0, 0]\nsigma_s = [1, 1, 1]\nior = 0.5\n",
+            "object.medium.ior must be in [1, 3]",
+        ),
+        (
+            "albedo = [0.8, 0.7, 0.6]\n",
+            "albedo = [0.8, 0.7, 0.6]\n[object.medium]\n\
+             sigma_a = [0, -1, 0]\nsigma_s = [1, 1, 1]\nior = 1.3\n",
+            "object.medium.sigma_a must be 3 finite numbers >= 0",
+        ),
+        (
+            "[ground]\nsize = 4.0\nalbedo = [0.5, 0.5, 0.5]\n",
+            "",
+            "missing table [ground]",
+        ),
+    ];
+    for (from, to, expected) in cases {
+        let e = toml_error(&good.replace(from, to));
+        assert!(e.contains(expected), "{from:?} -> {to:?}: {e}");
+    }
 }
 
 #[test]
@@ -920,15 +947,7 @@ fn write_obj_round_trip() {
     let entries: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
     assert_eq!(entries.len(), 1);
 
-    let (models, _) = tobj::load_obj(
-        &p,
-        &tobj::LoadOptions {
-            single_index: true,
-            triangulate: true,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let models = common::load_obj(&p);
     assert_eq!(models.len(), 2);
     for (model, (name, mesh)) in models
         .iter()

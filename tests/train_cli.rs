@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::cli::{assert_clean_failure, assert_ok, deeplight, interrupt, stderr};
+use common::cli::{argv, assert_clean_failure, assert_ok, deeplight, interrupt, stderr};
 use common::TempDir;
 use deeplight::cli::train::reached_plateau;
 use std::path::Path;
@@ -14,25 +14,11 @@ use std::time::{Duration, Instant};
 /// Four small procedural objects on a 2x2 ground (valid, not accurate).
 fn bake(dir: &Path) -> String {
     let data = dir.join("data");
-    assert_ok(&deeplight(&[
-        "bake",
-        "--effect",
-        "ao",
-        "--procedural",
-        "4",
-        "--points",
-        "2500",
-        "--spp",
-        "4",
-        "--ground-size",
-        "2",
-        "--ground-patch",
-        "2",
-        "--split",
-        "0.5,0.25,0.25",
-        "--out",
-        data.to_str().unwrap(),
-    ]));
+    assert_ok(&deeplight(&argv(
+        "bake --effect ao --procedural 4 --points 2500 --spp 4 --ground-size 2 --ground-patch 2 \
+         --split 0.5,0.25,0.25 --out {}",
+        &[&data],
+    )));
     data.to_str().unwrap().to_string()
 }
 

@@ -37,3 +37,18 @@ pub fn effect_of(m: &Manifest, data: &Path) -> anyhow::Result<Effect> {
         ),
     })
 }
+
+/// The manifest of the dataset at `data`, which must be of `effect` (the
+/// training commands' `--data` and `--effect`).
+pub fn read_manifest_of(data: &Path, effect: Effect) -> anyhow::Result<Manifest> {
+    let m = Manifest::read(data)?;
+    if effect_of(&m, data)? != effect {
+        bail!(
+            "{}: a {} dataset, but --effect {} was given",
+            data.display(),
+            m.effect,
+            effect.name()
+        );
+    }
+    Ok(m)
+}

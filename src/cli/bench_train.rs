@@ -3,8 +3,7 @@
 //! (geometry, forward, backward, update). Same options as `train`, so
 //! two binaries can be compared side by side on the same data.
 
-use crate::bake::baker::Manifest;
-use crate::bake::dataset::{effect_of, load_split};
+use crate::bake::dataset::{load_split, read_manifest_of};
 use crate::net::{Effect, NetConfig, StepTimes, TrainOptions, Trainer, Variant};
 use anyhow::bail;
 use candle_core::DType;
@@ -47,15 +46,7 @@ pub fn run_bench_train(a: BenchTrainArgs) -> anyhow::Result<()> {
     if !(a.r0_min > 0.0 && a.r0_max >= a.r0_min) {
         bail!("--r0-min/--r0-max: need 0 < min <= max");
     }
-    let m = Manifest::read(&a.data)?;
-    if effect_of(&m, &a.data)? != a.effect {
-        bail!(
-            "{}: a {} dataset, but --effect {} was given",
-            a.data.display(),
-            m.effect,
-            a.effect.name()
-        );
-    }
+    let m = read_manifest_of(&a.data, a.effect)?;
     let train = load_split(&a.data, &m, "train")?;
     if train.is_empty() {
         bail!("{}: the dataset has no training objects", a.data.display());

@@ -1,8 +1,7 @@
 //! `deeplight train`: a network on a baked dataset, with checkpoints,
 //! resume, the plateau stop and the loss curve.
 
-use crate::bake::baker::Manifest;
-use crate::bake::dataset::{effect_of, load_split};
+use crate::bake::dataset::{load_split, read_manifest_of};
 use crate::core::is_valid_r0;
 use crate::net::weights::{export, load_checkpoint, save_checkpoint};
 use crate::net::{Effect, NetConfig, ObjectRecord, TrainOptions, Trainer, Variant};
@@ -120,15 +119,7 @@ pub fn reached_plateau(scores: &[f32], threshold: f32, min_epochs: usize) -> boo
 }
 
 pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
-    let m = Manifest::read(&a.data)?;
-    if effect_of(&m, &a.data)? != a.effect {
-        bail!(
-            "{}: a {} dataset, but --effect {} was given",
-            a.data.display(),
-            m.effect,
-            a.effect.name()
-        );
-    }
+    let m = read_manifest_of(&a.data, a.effect)?;
     if !(is_valid_r0(a.r0_min) && is_valid_r0(a.r0_max) && a.r0_min <= a.r0_max) {
         bail!(
             "--r0-min {} / --r0-max {}: need 0 < min <= max <= 1",

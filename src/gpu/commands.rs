@@ -175,3 +175,22 @@ pub fn cmd_copy_image_to_buffer(
     };
     unsafe { device.cmd_copy_image_to_buffer(cmd, image, layout, buffer, &[region]) };
 }
+
+/// A depth attachment of dynamic rendering cleared to the far plane (1.0);
+/// `store` says whether a later pass reads it.
+pub fn cleared_depth_attachment(
+    view: vk::ImageView,
+    store: vk::AttachmentStoreOp,
+) -> vk::RenderingAttachmentInfo<'static> {
+    vk::RenderingAttachmentInfo::default()
+        .image_view(view)
+        .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
+        .load_op(vk::AttachmentLoadOp::CLEAR)
+        .store_op(store)
+        .clear_value(vk::ClearValue {
+            depth_stencil: vk::ClearDepthStencilValue {
+                depth: 1.0,
+                stencil: 0,
+            },
+        })
+}

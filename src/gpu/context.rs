@@ -376,19 +376,9 @@ impl Context {
         &self,
         info: &vk::ComputePipelineCreateInfo<'_>,
     ) -> Result<vk::Pipeline, vk::Result> {
-        self.pipelines_created.fetch_add(1, Ordering::SeqCst);
-        if self.skip_compile.load(Ordering::SeqCst) {
-            return Ok(vk::Pipeline::null());
-        }
-        unsafe {
-            self.device.create_compute_pipelines(
-                self.pipeline_cache,
-                std::slice::from_ref(info),
-                None,
-            )
-        }
-        .map(|p| p[0])
-        .map_err(|(_, e)| e)
+        self.counted_pipeline(|d, cache| unsafe {
+            d.create_compute_pipelines(cache, std::slice::from_ref(info), None)
+        })
     }
 
     /// [`Context::create_compute_pipeline`] for a graphics pipeline.
@@ -396,19 +386,27 @@ impl Context {
         &self,
         info: &vk::GraphicsPipelineCreateInfo<'_>,
     ) -> Result<vk::Pipeline, vk::Result> {
+        self.counted_pipeline(|d, cache| unsafe {
+            d.create_graphics_pipelines(cache, std::slice::from_ref(info), None)
+        })
+    }
+
+    /// Counts a pipeline and creates it with `create` through the cache,
+    /// unless `skip_compile` is on (a null handle then).
+    fn counted_pipeline(
+        &self,
+        create: impl FnOnce(
+            &ash::Device,
+            vk::PipelineCache,
+        ) -> Result<Vec<vk::Pipeline>, (Vec<vk::Pipeline>, vk::Result)>,
+    ) -> Result<vk::Pipeline, vk::Result> {
         self.pipelines_created.fetch_add(1, Ordering::SeqCst);
         if self.skip_compile.load(Ordering::SeqCst) {
             return Ok(vk::Pipeline::null());
         }
-        unsafe {
-            self.device.create_graphics_pipelines(
-                self.pipeline_cache,
-                std::slice::from_ref(info),
-                None,
-            )
-        }
-        .map(|p| p[0])
-        .map_err(|(_, e)| e)
+        create(&self.device, self.pipeline_cache)
+            .map(|p| p[0])
+            .map_err(|(_, e)| e)
     }
 
     /// Pipelines created (or counted) through this context so far.

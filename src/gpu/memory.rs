@@ -86,13 +86,8 @@ impl Buffer {
         let device = &ctx.device;
         let buffer = unsafe { device.create_buffer(&info, None) }.vk("vkCreateBuffer")?;
         let requirements = unsafe { device.get_buffer_memory_requirements(buffer) };
-        let allocation = match allocate(ctx, name, requirements, location, true) {
-            Ok(a) => a,
-            Err(e) => {
-                unsafe { device.destroy_buffer(buffer, None) };
-                return Err(e);
-            }
-        };
+        let allocation = allocate(ctx, name, requirements, location, true)
+            .inspect_err(|_| unsafe { device.destroy_buffer(buffer, None) })?;
         unsafe { device.bind_buffer_memory(buffer, allocation.memory(), allocation.offset()) }
             .vk("vkBindBufferMemory")?;
         ctx.set_name(buffer, name);
@@ -226,14 +221,8 @@ impl Image {
             .initial_layout(vk::ImageLayout::UNDEFINED);
         let image = unsafe { device.create_image(&info, None) }.vk("vkCreateImage")?;
         let requirements = unsafe { device.get_image_memory_requirements(image) };
-        let allocation =
-            match allocate(ctx, desc.name, requirements, MemoryLocation::GpuOnly, false) {
-                Ok(a) => a,
-                Err(e) => {
-                    unsafe { device.destroy_image(image, None) };
-                    return Err(e);
-                }
-            };
+        let allocation = allocate(ctx, desc.name, requirements, MemoryLocation::GpuOnly, false)
+            .inspect_err(|_| unsafe { device.destroy_image(image, None) })?;
         unsafe { device.bind_image_memory(image, allocation.memory(), allocation.offset()) }
             .vk("vkBindImageMemory")?;
         ctx.set_name(image, desc.name);

@@ -172,25 +172,21 @@ impl DescriptorWriter {
     }
 
     pub fn write(self, ctx: &Context, set: vk::DescriptorSet) {
-        let mut writes = Vec::new();
-        for (binding, ty, info) in &self.buffers {
-            writes.push(
-                vk::WriteDescriptorSet::default()
-                    .dst_set(set)
-                    .dst_binding(*binding)
-                    .descriptor_type(*ty)
-                    .buffer_info(std::slice::from_ref(info)),
-            );
-        }
-        for (binding, ty, info) in &self.images {
-            writes.push(
-                vk::WriteDescriptorSet::default()
-                    .dst_set(set)
-                    .dst_binding(*binding)
-                    .descriptor_type(*ty)
-                    .image_info(std::slice::from_ref(info)),
-            );
-        }
+        let write = |binding: u32, ty: vk::DescriptorType| {
+            vk::WriteDescriptorSet::default()
+                .dst_set(set)
+                .dst_binding(binding)
+                .descriptor_type(ty)
+        };
+        let buffers = self
+            .buffers
+            .iter()
+            .map(|(b, ty, info)| write(*b, *ty).buffer_info(std::slice::from_ref(info)));
+        let images = self
+            .images
+            .iter()
+            .map(|(b, ty, info)| write(*b, *ty).image_info(std::slice::from_ref(info)));
+        let writes: Vec<vk::WriteDescriptorSet> = buffers.chain(images).collect();
         unsafe { ctx.device.update_descriptor_sets(&writes, &[]) };
     }
 }

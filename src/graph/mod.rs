@@ -184,6 +184,16 @@ impl PassIo {
         self
     }
 
+    /// An image read in `layout` (its contents are kept, as a read needs).
+    pub fn image_read(
+        &mut self,
+        image: &Image,
+        access: Access,
+        layout: vk::ImageLayout,
+    ) -> &mut Self {
+        self.image(image, access, layout, Contents::Keep)
+    }
+
     /// An image used in `layout` (compute and transfer uses: GENERAL).
     pub fn image(
         &mut self,

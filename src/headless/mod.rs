@@ -7,7 +7,7 @@ pub mod bench;
 pub mod timings;
 
 use crate::gpu::{one_shot, Buffer, Context, GpuResult, Image, PassTime};
-use crate::graph::{Access, Contents, Pass, PassIo, Scopes};
+use crate::graph::{Access, Pass, PassIo, Scopes};
 use crate::render::{FrameImages, RenderSettings, Renderer};
 use crate::scene::{Camera, Scene};
 use anyhow::Context as _;
@@ -209,13 +209,8 @@ impl Pass<FrameImages<'_>> for FrameReadback<'_> {
 
     fn io(&self, f: &FrameImages<'_>, io: &mut PassIo) {
         for (image, buffer) in self.copies(f) {
-            io.image(
-                image,
-                Access::TransferRead,
-                vk::ImageLayout::GENERAL,
-                Contents::Keep,
-            )
-            .buffer(buffer, Access::TransferWrite);
+            io.image_read(image, Access::TransferRead, vk::ImageLayout::GENERAL)
+                .buffer(buffer, Access::TransferWrite);
         }
     }
 

@@ -48,22 +48,14 @@ impl ObjectRecord {
         let flat3 = |v: &[Vec3]| v.iter().flat_map(|p| p.to_array()).collect::<Vec<f32>>();
         let ch = self.effect.channels();
         let mut t = TensorMap::new();
-        t.insert(
-            "position".into(),
-            NamedTensor::new(vec![n, 3], flat3(&self.positions)),
-        );
-        t.insert(
-            "normal".into(),
-            NamedTensor::new(vec![n, 3], flat3(&self.normals)),
-        );
-        t.insert(
-            "albedo".into(),
-            NamedTensor::new(vec![n, 3], flat3(&self.albedo)),
-        );
-        t.insert(
-            "direct".into(),
-            NamedTensor::new(vec![n, 3], flat3(&self.direct)),
-        );
+        for (name, v) in [
+            ("position", &self.positions),
+            ("normal", &self.normals),
+            ("albedo", &self.albedo),
+            ("direct", &self.direct),
+        ] {
+            t.insert(name.into(), NamedTensor::new(vec![n, 3], flat3(v)));
+        }
         t.insert(
             "medium".into(),
             NamedTensor::new(vec![n, 7], self.medium.iter().flatten().copied().collect()),

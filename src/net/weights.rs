@@ -38,19 +38,20 @@ fn folded_away(net: &Network) -> HashSet<String> {
 /// Folds the batch norms into the weights in place (the network is then in
 /// inference form).
 pub fn fold(net: &Network, params: &Params) -> anyhow::Result<()> {
+    let set = |name: String, value: &Tensor| -> anyhow::Result<()> {
+        params
+            .get(&name)
+            .with_context(|| format!("no parameter {name} to fold into"))?
+            .set(value)?;
+        Ok(())
+    };
     for d in net.denses() {
         if d.folded.get() {
             continue;
         }
         let (w, b) = d.folded()?;
-        params
-            .get(&format!("{}.w", d.name))
-            .context("dense weight")?
-            .set(&w)?;
-        params
-            .get(&format!("{}.b", d.name))
-            .context("dense bias")?
-            .set(&b)?;
+        set(format!("{}.w", d.name), &w)?;
+        set(format!("{}.b", d.name), &b)?;
         d.folded.set(true);
     }
     for bn in net.standalone_batch_norms() {
@@ -58,14 +59,8 @@ pub fn fold(net: &Network, params: &Params) -> anyhow::Result<()> {
             continue;
         }
         let (scale, shift) = bn.inference_affine()?;
-        params
-            .get(&format!("{}.gamma", bn.name))
-            .context("bn gamma")?
-            .set(&scale)?;
-        params
-            .get(&format!("{}.beta", bn.name))
-            .context("bn beta")?
-            .set(&shift)?;
+        set(format!("{}.gamma", bn.name), &scale)?;
+        set(format!("{}.beta", bn.name), &shift)?;
         bn.folded.set(true);
     }
     Ok(())

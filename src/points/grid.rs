@@ -5,6 +5,7 @@
 use glam::{IVec3, Vec3};
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
+use std::ops::ControlFlow;
 
 /// A multiply-rotate hasher for cell keys (FxHash's mix): the std SipHash
 /// was a tenth of a training step, and cell keys need no DoS resistance.
@@ -95,26 +96,14 @@ impl HashGrid {
         radius: f32,
         mut pred: impl FnMut(u32) -> bool,
     ) -> bool {
-        if !query.is_finite() || radius <= 0.0 {
-            return false;
-        }
-        let r2 = radius * radius;
-        let lo = ((query - radius) / self.cell_size).floor().as_ivec3();
-        let hi = ((query + radius) / self.cell_size).floor().as_ivec3();
-        for z in lo.z..=hi.z {
-            for y in lo.y..=hi.y {
-                for x in lo.x..=hi.x {
-                    if let Some(&(s, e)) = self.cells.get(&IVec3::new(x, y, z)) {
-                        for &i in &self.order[s as usize..e as usize] {
-                            if positions[i as usize].distance_squared(query) < r2 && pred(i) {
-                                return true;
-                            }
-                        }
-                    }
-                }
+        self.try_each_within(positions, query, radius, |i, _| {
+            if pred(i) {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
             }
-        }
-        false
+        })
+        .is_break()
     }
 
     /// Calls `visit(index, distance²)` for every point with |p - query| < radius.
@@ -125,8 +114,23 @@ impl HashGrid {
         radius: f32,
         mut visit: impl FnMut(u32, f32),
     ) {
+        let _ = self.try_each_within(positions, query, radius, |i, d2| {
+            visit(i, d2);
+            ControlFlow::<()>::Continue(())
+        });
+    }
+
+    /// Visits the points with |p - query| < radius cell by cell until
+    /// `visit` breaks.
+    fn try_each_within<B>(
+        &self,
+        positions: &[Vec3],
+        query: Vec3,
+        radius: f32,
+        mut visit: impl FnMut(u32, f32) -> ControlFlow<B>,
+    ) -> ControlFlow<B> {
         if !query.is_finite() || radius <= 0.0 {
-            return;
+            return ControlFlow::Continue(());
         }
         let r2 = radius * radius;
         let lo = ((query - radius) / self.cell_size).floor().as_ivec3();
@@ -138,13 +142,14 @@ impl HashGrid {
                         for &i in &self.order[s as usize..e as usize] {
                             let d2 = positions[i as usize].distance_squared(query);
                             if d2 < r2 {
-                                visit(i, d2);
+                                visit(i, d2)?;
                             }
                         }
                     }
                 }
             }
         }
+        ControlFlow::Continue(())
     }
 
     /// The indices within `radius` of `query`, ascending.

@@ -212,12 +212,7 @@ impl Accel {
         if self.tris.is_empty() {
             return None;
         }
-        let ray = Ray::new(
-            (origin * self.scale).into(),
-            dir.into(),
-            0.0,
-            tmax * self.scale,
-        );
+        let ray = self.ray(origin, dir, tmax);
         let mut hit = RayHit::none();
         let (mut bu, mut bv) = (0.0f32, 0.0f32);
         let object_tris = self.object_tris;
@@ -244,18 +239,25 @@ impl Accel {
         })
     }
 
+    /// The BVH's ray for `origin + t dir`, `t in [0, tmax]` (in its scaled
+    /// units).
+    #[inline]
+    fn ray(&self, origin: Vec3, dir: Vec3, tmax: f32) -> Ray {
+        Ray::new(
+            (origin * self.scale).into(),
+            dir.into(),
+            0.0,
+            tmax * self.scale,
+        )
+    }
+
     /// Whether anything lies on `origin + t dir`, `t in [0, tmax]`.
     #[inline]
     pub fn occluded(&self, origin: Vec3, dir: Vec3, tmax: f32) -> bool {
         if self.tris.is_empty() || tmax <= 0.0 {
             return false;
         }
-        let ray = Ray::new(
-            (origin * self.scale).into(),
-            dir.into(),
-            0.0,
-            tmax * self.scale,
-        );
+        let ray = self.ray(origin, dir, tmax);
         !self.bvh.ray_traverse_miss(ray, |r, id| {
             intersect(&self.tris[id], r.origin, r.direction, r.tmin, r.tmax).0
         })

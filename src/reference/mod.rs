@@ -350,9 +350,8 @@ impl TraceScene {
         if !(radius.is_finite() && radius > 0.0) {
             return Err(ReferenceError::BadRadius(radius));
         }
-        let surfs = self.point_surfaces(points)?;
-        self.par_map(surfs.len(), params, |i, c| {
-            self.ao_at(&surfs[i], radius, params, i as u64, c)
+        self.per_point(points, params, |s, i, c| {
+            self.ao_at(s, radius, params, i, c)
         })
     }
 
@@ -362,10 +361,7 @@ impl TraceScene {
         points: &[SurfacePoint],
         params: &TraceParams,
     ) -> Result<Vec<Vec3>, ReferenceError> {
-        let surfs = self.point_surfaces(points)?;
-        self.par_map(surfs.len(), params, |i, c| {
-            self.direct_at(&surfs[i], params, i as u64, c)
-        })
+        self.per_point(points, params, |s, i, c| self.direct_at(s, params, i, c))
     }
 
     /// Indirect irradiance E_indirect (W/m^2, RGB) at each point: the GI label.
@@ -375,10 +371,7 @@ impl TraceScene {
         params: &TraceParams,
     ) -> Result<Vec<Vec3>, ReferenceError> {
         self.check_effect(Effect::Gi)?;
-        let surfs = self.point_surfaces(points)?;
-        self.par_map(surfs.len(), params, |i, c| {
-            self.indirect_at(&surfs[i], params, i as u64, c)
-        })
+        self.per_point(points, params, |s, i, c| self.indirect_at(s, params, i, c))
     }
 
     /// SSS radiance L_sss (W/(m^2 sr), RGB) leaving each point: the SSS
@@ -389,14 +382,24 @@ impl TraceScene {
         params: &TraceParams,
     ) -> Result<Vec<Vec3>, ReferenceError> {
         self.check_effect(Effect::Sss)?;
-        let surfs = self.point_surfaces(points)?;
-        self.par_map(surfs.len(), params, |i, c| {
-            if surfs[i].part == Part::Object {
-                self.sss_at(&surfs[i], params, i as u64, c)
+        self.per_point(points, params, |s, i, c| {
+            if s.part == Part::Object {
+                self.sss_at(s, params, i, c)
             } else {
                 Vec3::ZERO
             }
         })
+    }
+
+    /// `f(surface, index, stats)` at each point, in parallel.
+    fn per_point<T: Send + Copy + Default>(
+        &self,
+        points: &[SurfacePoint],
+        params: &TraceParams,
+        f: impl Fn(&integrator::Surf, u64, &mut TraceStats) -> T + Sync,
+    ) -> Result<Vec<T>, ReferenceError> {
+        let surfs = self.point_surfaces(points)?;
+        self.par_map(surfs.len(), params, |i, c| f(&surfs[i], i as u64, c))
     }
 
     fn point_surfaces(

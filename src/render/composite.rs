@@ -190,9 +190,9 @@ impl Pass<CompositeArgs<'_>> for CompositePass {
         let general = vk::ImageLayout::GENERAL;
         args.gbuffer.declare_read(io);
         declare_sampled(io, args.shadow);
-        io.image(&self.effect, Access::ComputeRead, general, Contents::Keep);
+        io.image_read(&self.effect, Access::ComputeRead, general);
         if let Some(c) = args.compare {
-            io.image(c, Access::ComputeRead, general, Contents::Keep);
+            io.image_read(c, Access::ComputeRead, general);
         }
         for out in [&self.hdr, &self.ldr] {
             io.image(out, Access::ComputeWrite, general, Contents::Discard);

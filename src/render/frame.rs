@@ -565,16 +565,7 @@ impl Renderer {
         u.inv_view_proj = view_proj.inverse();
         u.camera_position = camera.position.extend(1.0);
         for (i, light) in self.lights.iter().enumerate() {
-            let (pos, intensity) = match *light {
-                RasterLight::Point {
-                    position,
-                    intensity,
-                } => (position.extend(1.0), intensity),
-                RasterLight::Directional {
-                    direction,
-                    irradiance,
-                } => (direction.extend(0.0), irradiance),
-            };
+            let (pos, intensity) = light.uniform();
             u.light_position[i] = pos;
             u.light_intensity[i] = (intensity * self.settings.light_gain).extend(0.0);
             u.light_shadow[i] = UVec4::new(ranges[i].0, ranges[i].1, 0, 0);
@@ -846,7 +837,7 @@ fn f3d_inputs(u: &FrameUniforms, scene: &Scene, t: f32, ambient: f32) -> Vec<u32
 }
 
 /// Near/far planes that enclose the scene bounds as seen from the camera.
-fn clip_range(camera: &Camera, bounds: (glam::Vec3, glam::Vec3)) -> (f32, f32) {
+pub fn clip_range(camera: &Camera, bounds: (glam::Vec3, glam::Vec3)) -> (f32, f32) {
     let center = (bounds.0 + bounds.1) * 0.5;
     let radius = (bounds.1 - bounds.0).length() * 0.5;
     let dist = camera.position.distance(center);

@@ -144,17 +144,10 @@ impl GBufferPass {
                     .clear_value(clear)
             })
             .collect();
-        let depth = vk::RenderingAttachmentInfo::default()
-            .image_view(self.targets.depth.view)
-            .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
-            .load_op(vk::AttachmentLoadOp::CLEAR)
-            .store_op(vk::AttachmentStoreOp::DONT_CARE)
-            .clear_value(vk::ClearValue {
-                depth_stencil: vk::ClearDepthStencilValue {
-                    depth: 1.0,
-                    stencil: 0,
-                },
-            });
+        let depth = crate::gpu::cleared_depth_attachment(
+            self.targets.depth.view,
+            vk::AttachmentStoreOp::DONT_CARE,
+        );
         let extent = self.targets.position.extent;
         let info = vk::RenderingInfo::default()
             .render_area(vk::Rect2D {
@@ -210,12 +203,7 @@ impl GBuffer {
     /// images, GENERAL).
     pub fn declare_read(&self, io: &mut PassIo) {
         for image in self.color_images() {
-            io.image(
-                image,
-                Access::ComputeRead,
-                vk::ImageLayout::GENERAL,
-                Contents::Keep,
-            );
+            io.image_read(image, Access::ComputeRead, vk::ImageLayout::GENERAL);
         }
     }
 }

@@ -4,7 +4,7 @@
 //! shadow map). docs/rendering.md describes the choice.
 
 use crate::scene::{Light, Scene};
-use glam::{Mat4, Vec3};
+use glam::{Mat4, Vec3, Vec4};
 
 use super::uniforms::MAX_SHADOW_LAYERS;
 
@@ -17,6 +17,23 @@ pub enum RasterLight {
     Point { position: Vec3, intensity: Vec3 },
     /// `direction` points towards the light; `irradiance` on a surface facing it.
     Directional { direction: Vec3, irradiance: Vec3 },
+}
+
+impl RasterLight {
+    /// The frame uniforms' form: (position with w = 1, or direction with
+    /// w = 0; intensity or irradiance).
+    pub fn uniform(&self) -> (Vec4, Vec3) {
+        match *self {
+            RasterLight::Point {
+                position,
+                intensity,
+            } => (position.extend(1.0), intensity),
+            RasterLight::Directional {
+                direction,
+                irradiance,
+            } => (direction.extend(0.0), irradiance),
+        }
+    }
 }
 
 pub fn raster_lights(scene: &Scene) -> Vec<RasterLight> {

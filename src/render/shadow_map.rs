@@ -86,17 +86,10 @@ impl ShadowMapPass {
         let d = &self.ctx.device;
         let extent = self.depth.extent;
         for layer in 0..self.depth.layers as usize {
-            let depth_attachment = vk::RenderingAttachmentInfo::default()
-                .image_view(self.depth.layer_views[layer])
-                .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
-                .load_op(vk::AttachmentLoadOp::CLEAR)
-                .store_op(vk::AttachmentStoreOp::STORE)
-                .clear_value(vk::ClearValue {
-                    depth_stencil: vk::ClearDepthStencilValue {
-                        depth: 1.0,
-                        stencil: 0,
-                    },
-                });
+            let depth_attachment = crate::gpu::cleared_depth_attachment(
+                self.depth.layer_views[layer],
+                vk::AttachmentStoreOp::STORE,
+            );
             let info = vk::RenderingInfo::default()
                 .render_area(vk::Rect2D {
                     offset: vk::Offset2D::default(),
@@ -134,11 +127,10 @@ impl ShadowMapPass {
 /// Declares a read of the shadow maps by a compute pass that samples them
 /// (in the layout their descriptors name).
 pub fn declare_sampled(io: &mut PassIo, depth: &Image) {
-    io.image(
+    io.image_read(
         depth,
         Access::ComputeSampled,
         vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
-        Contents::Keep,
     );
 }
 

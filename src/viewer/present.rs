@@ -39,7 +39,7 @@ impl Pass<Frame<'_>> for ErrorReadback<'_> {
     fn io(&self, f: &Frame<'_>, io: &mut PassIo) {
         let general = vk::ImageLayout::GENERAL;
         for image in [f.effect, f.position] {
-            io.image(image, Access::TransferRead, general, Contents::Keep);
+            io.image_read(image, Access::TransferRead, general);
         }
         io.buffer(self.effect, Access::TransferWrite)
             .buffer(self.position_id, Access::TransferWrite);
@@ -70,12 +70,7 @@ impl Pass<Frame<'_>> for Blit<'_> {
     }
 
     fn io(&self, f: &Frame<'_>, io: &mut PassIo) {
-        io.image(
-            f.ldr,
-            Access::TransferRead,
-            vk::ImageLayout::GENERAL,
-            Contents::Keep,
-        );
+        io.image_read(f.ldr, Access::TransferRead, vk::ImageLayout::GENERAL);
         swap_image(
             io,
             self.image,

@@ -2,6 +2,7 @@
 //! helpers of the CLI-level tests (tests/cli.rs, bad_input.rs, eval.rs,
 //! reference_cli.rs, train_cli.rs).
 
+use std::ffi::{OsStr, OsString};
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -13,8 +14,28 @@ pub fn deeplight_command() -> Command {
     c
 }
 
+/// Arguments written as the command line reads: the words of `line`, each
+/// `{}` standing for the next of `values` (taken whole: a path with spaces
+/// stays one argument).
+pub fn argv(line: &str, values: &[&dyn AsRef<OsStr>]) -> Vec<OsString> {
+    let mut values = values.iter();
+    let args = line
+        .split_whitespace()
+        .map(|word| match word {
+            "{}" => values
+                .next()
+                .unwrap_or_else(|| panic!("too few values for {line:?}"))
+                .as_ref()
+                .to_owned(),
+            _ => word.into(),
+        })
+        .collect();
+    assert!(values.next().is_none(), "too many values for {line:?}");
+    args
+}
+
 /// Runs `deeplight ARGS` with the validation layers on.
-pub fn deeplight(args: &[&str]) -> Output {
+pub fn deeplight(args: &[impl AsRef<OsStr>]) -> Output {
     deeplight_command()
         .args(args)
         .output()
@@ -23,7 +44,7 @@ pub fn deeplight(args: &[&str]) -> Output {
 
 /// Runs `deeplight ARGS` in the inherited environment: validation layers
 /// not asked for (the CPU-only commands of tests/reference_cli.rs).
-pub fn deeplight_unvalidated(args: &[&str]) -> Output {
+pub fn deeplight_unvalidated(args: &[impl AsRef<OsStr>]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_deeplight"))
         .args(args)
         .output()
@@ -102,7 +123,7 @@ pub fn xvfb_run(screen: &str) -> Command {
 
 /// Runs the viewer `deeplight ARGS` in an Xvfb screen of `screen`
 /// ("WxHxD"), validation layers on (see [`xvfb_run`]).
-pub fn deeplight_under_xvfb(screen: &str, args: &[&str]) -> Output {
+pub fn deeplight_under_xvfb(screen: &str, args: &[impl AsRef<OsStr>]) -> Output {
     xvfb_run(screen)
         .arg(env!("CARGO_BIN_EXE_deeplight"))
         .args(args)

@@ -6,9 +6,20 @@ pub mod cli;
 pub mod gpu;
 
 use deeplight::gpu::{validation_error_count, validation_messages, Context};
-use deeplight::scene::Scene;
+use deeplight::net::Effect;
+use deeplight::render::point_layouts::SurfaceSample;
+use deeplight::scene::{Scene, TriMesh};
+use glam::Vec3;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+
+/// Each effect with the shipped scene the tests show it on (SSS needs the
+/// medium of sss.toml).
+pub const EFFECT_SCENES: [(&str, Effect); 3] = [
+    ("default.toml", Effect::Ao),
+    ("default.toml", Effect::Gi),
+    ("sss.toml", Effect::Sss),
+];
 
 pub fn assets() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("assets")
@@ -34,6 +45,37 @@ pub fn assert_no_validation_errors() {
         "Vulkan validation errors:\n{}",
         validation_messages().join("\n")
     );
+}
+
+/// Position and normal of the object sample `s` (a GPU sample record),
+/// evaluated on `object` on the CPU.
+pub fn evaluate_on_object(s: &SurfaceSample, object: &TriMesh) -> (Vec3, Vec3) {
+    deeplight::points::SurfaceSample {
+        triangle: s.triangle,
+        u: s.u,
+        v: s.v,
+    }
+    .evaluate(object)
+}
+
+/// The models of the OBJ file at `path`, triangulated with one index per
+/// vertex (as the scene export writes them).
+pub fn load_obj(path: &Path) -> Vec<tobj::Model> {
+    let options = tobj::LoadOptions {
+        single_index: true,
+        triangulate: true,
+        ..Default::default()
+    };
+    tobj::load_obj(path, &options).unwrap().0
+}
+
+/// Runs `test` with a validated context, then checks (once the context is
+/// gone) that the validation layers reported nothing.
+pub fn with_context(test: impl FnOnce(&Arc<Context>)) {
+    let ctx = context();
+    test(&ctx);
+    drop(ctx);
+    assert_no_validation_errors();
 }
 
 /// A scratch folder removed on drop.

@@ -109,7 +109,7 @@ impl Pass<F2d<'_>> for NetworkPass {
             io.buffer(b, Access::ComputeRead);
         }
         for q in [f.query_position, f.query_normal] {
-            io.image(q, Access::ComputeRead, general, Contents::Keep);
+            io.image_read(q, Access::ComputeRead, general);
         }
         io.image(f.output, Access::ComputeWrite, general, Contents::Keep);
         io.check_image("effect image", f.output);

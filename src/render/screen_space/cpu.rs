@@ -140,6 +140,18 @@ fn per_pixel(width: u32, height: u32, f: impl Fn(IVec2) -> Vec4 + Sync) -> Vec<V
         .collect()
 }
 
+/// [`per_pixel`] over the g-buffer's surface pixels: `f(pixel, position,
+/// unit normal)`; pixels without a surface get 0.
+fn per_surface_pixel(g: &GBufferData, f: impl Fn(IVec2, Vec3, Vec3) -> Vec4 + Sync) -> Vec<Vec4> {
+    per_pixel(g.width, g.height, |pixel| {
+        let pos = g.position[g.index(pixel)];
+        if id_of(pos) == ID_NONE {
+            return Vec4::ZERO;
+        }
+        f(pixel, pos.truncate(), g.normal[g.index(pixel)].normalize())
+    })
+}
+
 /// ss_ao.comp's slice integral (GTAO).
 fn arc(h: f32, gamma: f32) -> f32 {
     0.25 * (-(2.0 * h - gamma).cos() + gamma.cos() + 2.0 * h * gamma.sin())
@@ -156,13 +168,7 @@ pub fn ssao(g: &GBufferData, u: &FrameUniforms, radius: f32, quality: SsQuality)
     let screen_x = Vec3::new(m.x_axis.x, m.y_axis.x, m.z_axis.x).normalize();
     let screen_y = Vec3::new(m.x_axis.y, m.y_axis.y, m.z_axis.y).normalize();
     let size = view_info.size.as_vec2();
-    per_pixel(g.width, g.height, |pixel| {
-        let pos = g.position[g.index(pixel)];
-        if id_of(pos) == ID_NONE {
-            return Vec4::ZERO;
-        }
-        let p = pos.truncate();
-        let n = g.normal[g.index(pixel)].normalize();
+    per_surface_pixel(g, |pixel, p, n| {
         let view = (view_info.camera - p).normalize();
         let r = radius;
         let r2 = r * r;
@@ -261,13 +267,7 @@ pub fn ssgi(g: &GBufferData, u: &FrameUniforms, direct: &[Vec4], quality: SsQual
         }
         true
     };
-    per_pixel(g.width, g.height, |pixel| {
-        let pos = g.position[g.index(pixel)];
-        if id_of(pos) == ID_NONE {
-            return Vec4::ZERO;
-        }
-        let p = pos.truncate();
-        let n = g.normal[g.index(pixel)].normalize();
+    per_surface_pixel(g, |pixel, p, n| {
         let footprint = stride * stride;
         let mut e = Vec3::ZERO;
         for ky in 0..grid {
