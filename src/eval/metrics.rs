@@ -30,6 +30,29 @@ pub fn mse(reference: &ImageRgb, test: &ImageRgb, mask: &Mask) -> Result<f64> {
     Ok(sum / (3 * mask.count()) as f64)
 }
 
+/// Relative bias of `test`'s mean luminance over the mask against the
+/// reference's: `mean(test) / mean(reference) - 1` (0.05 = 5% too bright).
+/// `None` where the reference is black over the mask (no scale to compare).
+pub fn relative_bias(reference: &ImageRgb, test: &ImageRgb, mask: &Mask) -> Result<Option<f64>> {
+    check_inputs(reference, test, mask)?;
+    let mean = |img: &ImageRgb| -> f64 {
+        let sum: f64 = mask
+            .bits
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| **m)
+            .map(|(i, _)| {
+                (0..3)
+                    .map(|c| super::REC709[c] * img.data[i * 3 + c] as f64)
+                    .sum::<f64>()
+            })
+            .sum();
+        sum / mask.count() as f64
+    };
+    let r = mean(reference);
+    Ok((r > 1e-12).then(|| mean(test) / r - 1.0))
+}
+
 /// MSE after the paper's tone mapping (fixed by `reference`, see
 /// [`ToneMap::from_reference`]) of both linear images.
 pub fn mse_tonemapped(reference: &ImageRgb, test: &ImageRgb, mask: &Mask) -> Result<f64> {
@@ -241,6 +264,25 @@ pub fn flicker(frames: &[ImageRgb], masks: &[Mask]) -> Result<f64> {
 mod tests {
     use super::*;
     use crate::eval::test_util::{add_noise, noise, textured};
+
+    #[test]
+    fn relative_bias_is_the_ratio_of_mean_luminances() {
+        let a = textured(32, 24);
+        let mask = Mask::full(32, 24).unwrap();
+        let brighter = ImageRgb {
+            data: a.data.iter().map(|v| v * 1.1).collect(),
+            ..a.clone()
+        };
+        let b = relative_bias(&a, &brighter, &mask).unwrap().unwrap();
+        assert!((b - 0.1).abs() < 1e-6, "{b}");
+        assert!(relative_bias(&a, &a, &mask).unwrap().unwrap().abs() < 1e-12);
+        // Zero-mean noise moves the mean little; a black reference has no scale.
+        let n = noise(32, 24, 5);
+        let noisy = add_noise(&a, &n, 0.01);
+        assert!(relative_bias(&a, &noisy, &mask).unwrap().unwrap().abs() < 0.02);
+        let black = ImageRgb::filled(32, 24, [0.0; 3]).unwrap();
+        assert_eq!(relative_bias(&black, &a, &mask).unwrap(), None);
+    }
 
     fn offset(img: &ImageRgb, c: f32) -> ImageRgb {
         ImageRgb {

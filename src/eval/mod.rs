@@ -23,7 +23,7 @@ pub use grid::{
     comparison_rows, compose_grid, false_colour, magma, write_comparison_grid, write_grid_png, Tile,
 };
 pub use metrics::{
-    dssim, flicker, mse, mse_points, mse_tonemapped, ssim, ssim_map, temporal_error,
+    dssim, flicker, mse, mse_points, mse_tonemapped, relative_bias, ssim, ssim_map, temporal_error,
     temporal_metrics, TemporalMetrics, SSIM_K1, SSIM_K2, SSIM_L, SSIM_SIGMA, SSIM_WINDOW,
 };
 pub use report::{
@@ -36,6 +36,28 @@ use anyhow::{bail, ensure, Result};
 
 /// Rec. 709 / sRGB luminance weights (linear RGB -> Y).
 pub const REC709: [f64; 3] = [0.2126, 0.7152, 0.0722];
+
+/// `what` of `width`x`height` pixels must be at least 1x1 and hold
+/// `per_pixel` values (`unit`) a pixel: `len` in all.
+fn check_size(
+    what: &str,
+    width: u32,
+    height: u32,
+    per_pixel: usize,
+    unit: &str,
+    len: usize,
+) -> Result<()> {
+    ensure!(
+        width > 0 && height > 0,
+        "{what} of {width}x{height} pixels: width and height must be at least 1"
+    );
+    let n = width as usize * height as usize * per_pixel;
+    ensure!(
+        len == n,
+        "{what} of {width}x{height} pixels needs {n} {unit}, got {len}"
+    );
+    Ok(())
+}
 
 /// An RGB float image: `width * height` pixels, row-major (row 0 at the
 /// top), channels interleaved R, G, B.
@@ -50,16 +72,7 @@ pub struct ImageRgb {
 impl ImageRgb {
     /// Checks that `data` holds `width * height * 3` values.
     pub fn new(width: u32, height: u32, data: Vec<f32>) -> Result<ImageRgb> {
-        ensure!(
-            width > 0 && height > 0,
-            "image of {width}x{height} pixels: width and height must be at least 1"
-        );
-        let n = width as usize * height as usize * 3;
-        ensure!(
-            data.len() == n,
-            "image of {width}x{height} pixels needs {n} RGB values, got {}",
-            data.len()
-        );
+        check_size("image", width, height, 3, "RGB values", data.len())?;
         Ok(ImageRgb {
             width,
             height,
@@ -148,16 +161,7 @@ pub struct Mask {
 
 impl Mask {
     pub fn new(width: u32, height: u32, bits: Vec<bool>) -> Result<Mask> {
-        ensure!(
-            width > 0 && height > 0,
-            "mask of {width}x{height} pixels: width and height must be at least 1"
-        );
-        let n = width as usize * height as usize;
-        ensure!(
-            bits.len() == n,
-            "mask of {width}x{height} pixels needs {n} entries, got {}",
-            bits.len()
-        );
+        check_size("mask", width, height, 1, "entries", bits.len())?;
         Ok(Mask {
             width,
             height,

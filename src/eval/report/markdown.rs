@@ -113,7 +113,11 @@ impl Report {
             accuracy_table(&mut s, &means, false);
         }
         if !per_scene.is_empty() {
-            s.push_str("### Per scene\n\n");
+            s.push_str(
+                "### Per scene\n\n\
+                 Bias: the method's mean luminance over the mask against the reference's \
+                 (+10% = 10% too bright); bold within ±5%.\n\n",
+            );
             accuracy_table(&mut s, &per_scene, true);
         }
         if !self.reference_floor.is_empty() {
@@ -121,9 +125,11 @@ impl Report {
                 "### Reference noise floor\n\n\
                  A second reference of each scene (another seed) scored against the first: the \
                  part of every method's error that is the reference's own noise. Where ours' \
-                 value is not well above it (ours / floor), the reference needs more samples.\n\n\
-                 | Effect | Scene | 2D MSE | DSSIM | FLIP | ours / floor (2D MSE) | ours / floor (DSSIM) |\n\
-                 |---|---|--:|--:|--:|--:|--:|\n",
+                 value is not well above it (ours / floor), the reference needs more samples: \
+                 the last column says whether the floor is at most a third of ours' 2D MSE and \
+                 DSSIM, or else about how many samples per pixel would make it so.\n\n\
+                 | Effect | Scene | 2D MSE | DSSIM | FLIP | ours / floor (2D MSE) | ours / floor (DSSIM) | samples enough? |\n\
+                 |---|---|--:|--:|--:|--:|--:|---|\n",
             );
             for f in &self.reference_floor {
                 let ours = per_scene.iter().find(|r| {
@@ -133,9 +139,16 @@ impl Report {
                     Some(a) if b > 0.0 => format!("{:.1}", a / b),
                     _ => "–".into(),
                 };
+                let enough = match (ours, f.spp) {
+                    (Some(o), Some(spp)) => match f.spp_needed(o.mse_2d, o.dssim) {
+                        None => format!("yes ({spp} spp)"),
+                        Some(n) => format!("**no** ({spp} spp; about {n} needed)"),
+                    },
+                    _ => "–".into(),
+                };
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {} | {} | {} | {} | {} |",
+                    "| {} | {} | {} | {} | {} | {} | {} | {enough} |",
                     md(&f.effect),
                     md(&f.scene),
                     sci(f.mse_2d),
@@ -256,6 +269,33 @@ impl Report {
              the paper: 46 of 48).\n",
             c.len()
         );
+        let ours_bias: Vec<f64> = self
+            .accuracy
+            .iter()
+            .filter(|r| r.method == OURS && r.scene.is_some())
+            .filter_map(|r| r.bias)
+            .collect();
+        if !ours_bias.is_empty() {
+            let within = ours_bias.iter().filter(|b| b.abs() <= BIAS_TARGET).count();
+            let worst =
+                ours_bias.iter().copied().fold(
+                    0.0f64,
+                    |w, b| {
+                        if b.abs() > w.abs() {
+                            b
+                        } else {
+                            w
+                        }
+                    },
+                );
+            let _ = writeln!(
+                s,
+                "Ours' mean is within 5% of the reference's on **{within} of {}** scenes \
+                 (largest bias {:+.1}%).\n",
+                ours_bias.len(),
+                worst * 100.0
+            );
+        }
         let losses: Vec<&Comparison> = c.iter().filter(|c| !c.ours_wins).collect();
         if losses.is_empty() {
             s.push_str("No losses.\n\n");
@@ -302,8 +342,8 @@ Table 3 (3D MSE / 2D MSE / DSSIM; ours and 3D-only share the 3D MSE by construct
 fn accuracy_table(s: &mut String, rows: &[&AccuracyRow], with_scene: bool) {
     if with_scene {
         s.push_str(
-            "| Effect | Scene | Method | 3D MSE | 2D MSE | 2D MSE (tone-mapped) | DSSIM | FLIP |\n\
-             |---|---|---|--:|--:|--:|--:|--:|\n",
+            "| Effect | Scene | Method | 3D MSE | 2D MSE | 2D MSE (tone-mapped) | DSSIM | FLIP | Bias |\n\
+             |---|---|---|--:|--:|--:|--:|--:|--:|\n",
         );
     } else {
         s.push_str(
@@ -333,10 +373,25 @@ fn accuracy_table(s: &mut String, rows: &[&AccuracyRow], with_scene: bool) {
             );
             let _ = write!(s, " {} |", cell(col(r), best, fmt));
         }
+        if with_scene {
+            let _ = write!(s, " {} |", bias_cell(r.bias));
+        }
         s.push('\n');
     }
     s.push('\n');
 }
+
+/// A relative bias as a signed percentage, bold within the 5% target.
+fn bias_cell(bias: Option<f64>) -> String {
+    match bias {
+        Some(b) if b.abs() <= BIAS_TARGET => format!("**{:+.1}%**", b * 100.0),
+        Some(b) => format!("{:+.1}%", b * 100.0),
+        None => "–".into(),
+    }
+}
+
+/// The bias the issue allows: the mean within 5% of the reference's.
+const BIAS_TARGET: f64 = 0.05;
 
 /// The smallest finite value of `col` among the rows of a group.
 fn best_in_group<R>(

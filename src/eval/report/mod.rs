@@ -123,6 +123,11 @@ pub struct AccuracyRow {
     pub mse_2d_tonemapped: Option<f64>,
     pub dssim: f64,
     pub flip: f64,
+    /// Per-scene rows: the method's mean luminance over the mask relative
+    /// to the reference's, minus 1 (`metrics::relative_bias`); `None` on
+    /// the means and in reports written before it was measured.
+    #[serde(default)]
+    pub bias: Option<f64>,
 }
 
 /// Temporal stability per effect and method.
@@ -198,4 +203,29 @@ pub struct FloorRow {
     pub mse_2d: f64,
     pub dssim: f64,
     pub flip: f64,
+    /// Samples per pixel of each of the two references (None in reports
+    /// written before it was recorded).
+    #[serde(default)]
+    pub spp: Option<u32>,
+}
+
+/// How far below ours' error the reference's own floor must be (the
+/// issue: at most a third).
+pub const FLOOR_FACTOR: f64 = 3.0;
+
+impl FloorRow {
+    /// The samples per pixel for which the floor would be at most
+    /// 1/[`FLOOR_FACTOR`] of `ours` (2D MSE, DSSIM), if this reference has
+    /// fewer: both metrics fall about as 1/spp for small noise (the 2D MSE
+    /// exactly, in expectation), rounded up to a power of two.
+    pub fn spp_needed(&self, ours_mse_2d: f64, ours_dssim: f64) -> Option<u32> {
+        let spp = self.spp? as f64;
+        let worst = [(self.mse_2d, ours_mse_2d), (self.dssim, ours_dssim)]
+            .iter()
+            .filter(|(_, ours)| *ours > 0.0)
+            .map(|(floor, ours)| FLOOR_FACTOR * floor / ours)
+            .fold(0.0f64, f64::max);
+        // Exactly a third is enough (up to rounding).
+        (worst > 1.0 + 1e-9).then(|| ((spp * worst).ceil() as u32).next_power_of_two())
+    }
 }

@@ -47,6 +47,7 @@ fn sample() -> Report {
             mse_2d_tonemapped: Some(m2 * 2.0),
             dssim: d,
             flip: f,
+            bias: None,
         });
     }
     r.accuracy.push(AccuracyRow {
@@ -58,6 +59,7 @@ fn sample() -> Report {
         mse_2d_tonemapped: None,
         dssim: 0.5,
         flip: 0.5,
+        bias: None,
     });
     r.temporal.push(TemporalRow {
         effect: "ao".into(),
@@ -256,4 +258,24 @@ fn markdown_escapes_cells_and_csv_quotes() {
     assert_eq!(md("a|b*c"), "a\\|b\\*c");
     assert_eq!(csv_field("a,b"), "\"a,b\"");
     assert_eq!(csv_field("plain"), "plain");
+}
+
+#[test]
+fn floor_rows_say_how_many_samples_would_be_enough() {
+    let f = FloorRow {
+        effect: "gi".into(),
+        scene: "fox".into(),
+        mse_2d: 1e-4,
+        dssim: 0.02,
+        flip: 0.1,
+        spp: Some(512),
+    };
+    // Both at most a third of ours: enough.
+    assert_eq!(f.spp_needed(3e-4, 0.06), None);
+    // DSSIM floor at half of ours: 512 * 3 / 2 = 768 -> 1024.
+    assert_eq!(f.spp_needed(3e-4, 0.04), Some(1024));
+    // The worse of the two decides: 2D MSE floor equal to ours -> 1536 -> 2048.
+    assert_eq!(f.spp_needed(1e-4, 0.06), Some(2048));
+    let unknown = FloorRow { spp: None, ..f };
+    assert_eq!(unknown.spp_needed(1e-4, 0.04), None);
 }

@@ -33,7 +33,8 @@ pub(super) fn eval_effect(
         let mut renders = Vec::new();
         for &m in &a.methods {
             progress.step(format!("{ename} {}: {}", sc.name, m.name()));
-            let f = render_once(ctx, &sc.scene, effect, m, a.r0, a.size, a.frame)?;
+            let job = Job::new(a, &sc.scene, effect, m);
+            let f = job.render_once(ctx, a.frame)?;
             progress.done();
             renders.push((m, f));
         }
@@ -64,6 +65,7 @@ pub(super) fn eval_effect(
                 mse_2d_tonemapped: Some(row[1]),
                 dssim: row[2],
                 flip: row[3],
+                bias: relative_bias(&reference, &f.effect, &mask)?,
             });
             tiles.push(Tile {
                 label: m.name().into(),
@@ -82,6 +84,7 @@ pub(super) fn eval_effect(
                 &mask,
                 crate::eval::FLIP_DEFAULT_PPD,
             )?,
+            spp: Some(a.spp),
         });
         tiles.push(Tile {
             label: format!("reference ({} spp)", a.spp),
@@ -146,6 +149,7 @@ pub(super) fn eval_effect(
             mse_2d_tonemapped: Some(sums[mi][1] / n),
             dssim: sums[mi][2] / n,
             flip: sums[mi][3] / n,
+            bias: None,
         });
     }
     Ok(())

@@ -23,7 +23,9 @@ use crate::eval::report::{
 };
 use crate::eval::split_mse::{dataset_effect, split_mse};
 use crate::eval::tonemap::ToneMap;
-use crate::eval::{dssim, flip, mse, mse_tonemapped, temporal_metrics, ImageRgb, Mask};
+use crate::eval::{
+    dssim, flip, mse, mse_tonemapped, relative_bias, temporal_metrics, ImageRgb, Mask,
+};
 use crate::gpu::{live_gpu_bytes, Context, PassTime};
 use crate::headless::{new_renderer, render_with, HeadlessFrame, HeadlessOptions};
 use crate::reference::{self, SamplerKind, TraceScene};
@@ -42,15 +44,16 @@ use std::sync::Arc;
 const DIRECT_LIGHT_PASSES: [&str; 1] = [crate::render::point_light::PointLightPass::NAME];
 
 /// The shipped test scenes of `effect` (none of their animals was in the
-/// training data, see docs/results.md).
+/// training data, and the T-rex is in the datasets' held-out test split;
+/// see docs/results.md).
 fn default_scenes(effect: Effect) -> Vec<PathBuf> {
     let dir = Scene::default_path()
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_default();
     let names: &[&str] = match effect {
-        Effect::Ao | Effect::Gi => &["default.toml", "deer.toml", "static.toml"],
-        Effect::Sss => &["sss.toml", "deer-sss.toml", "envmap.toml"],
+        Effect::Ao | Effect::Gi => &["default.toml", "deer.toml", "static.toml", "fox.toml"],
+        Effect::Sss => &["sss.toml", "deer-sss.toml", "envmap.toml", "trex-sss.toml"],
     };
     names.iter().map(|n| dir.join(n)).collect()
 }
@@ -640,36 +643,45 @@ fn tone(reference: &ImageRgb, img: &ImageRgb, mask: &Mask) -> Result<ImageRgb> {
     Ok(ToneMap::from_reference(reference, mask)?.apply(img))
 }
 
-fn options(
-    scene: &Scene,
-    effect: Effect,
-    method: Method,
-    r0: f32,
-    size: (u32, u32),
-    frame: usize,
-) -> HeadlessOptions {
-    HeadlessOptions {
-        width: size.0,
-        height: size.1,
-        time: scene.time_of_frame(frame),
-        settings: settings_for(effect, method, r0),
-        camera: None,
-        weights: None,
-    }
+/// What one renderer of the evaluation draws: a method of an effect on a
+/// scene at an r0 and a size (the frame varies per call).
+#[derive(Clone, Copy)]
+pub(super) struct Job<'a> {
+    pub scene: &'a Scene,
+    pub effect: Effect,
+    pub method: Method,
+    pub r0: f32,
+    pub size: (u32, u32),
 }
 
-fn render_once(
-    ctx: &Arc<Context>,
-    scene: &Scene,
-    effect: Effect,
-    method: Method,
-    r0: f32,
-    size: (u32, u32),
-    frame: usize,
-) -> Result<MethodFrame> {
-    let o = options(scene, effect, method, r0, size, frame);
-    let mut r = new_renderer(ctx, scene, &o)?;
-    render_method(ctx, &mut r, scene, &o, method)
+impl<'a> Job<'a> {
+    /// `method` of `effect` on `scene` at the options' r0 and size.
+    fn new(a: &EvalOptions, scene: &'a Scene, effect: Effect, method: Method) -> Job<'a> {
+        Job {
+            scene,
+            effect,
+            method,
+            r0: a.r0,
+            size: a.size,
+        }
+    }
+
+    fn options(&self, frame: usize) -> HeadlessOptions {
+        HeadlessOptions {
+            width: self.size.0,
+            height: self.size.1,
+            time: self.scene.time_of_frame(frame),
+            settings: settings_for(self.effect, self.method, self.r0),
+            camera: None,
+            weights: None,
+        }
+    }
+
+    fn render_once(&self, ctx: &Arc<Context>, frame: usize) -> Result<MethodFrame> {
+        let o = self.options(frame);
+        let mut r = new_renderer(ctx, self.scene, &o)?;
+        render_method(ctx, &mut r, self.scene, &o, self.method)
+    }
 }
 
 /// An f32 as the f64 of its shortest decimal form (0.03, not

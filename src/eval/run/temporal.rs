@@ -37,14 +37,18 @@ pub(super) fn temporal_rows(
     let mut floor = None;
     for &m in &a.methods {
         progress.step(format!("{ename} {}: temporal clip, {}", sc.name, m.name()));
-        let frames = time_frames(ctx, &sc.scene, effect, m, a.r0, size, a.frame, 0, a.frames)?;
+        let job = Job {
+            size,
+            ..Job::new(a, &sc.scene, effect, m)
+        };
+        let frames = time_frames(ctx, job, a.frame, 0, a.frames)?;
         let images: Vec<ImageRgb> = frames.iter().map(|f| f.effect.clone()).collect();
         let masks: Vec<Mask> = frames.iter().map(|f| f.mask.clone()).collect();
         let t = temporal_metrics(&images, &refs, &masks)?;
         // The masks are the G-buffer's, the same for every method.
         let floor = *floor.get_or_insert(temporal_metrics(&refs_b, &refs, &masks)?.temporal_error);
         // Static camera and light: the animation advanced by eps keyframes.
-        let o = options(&sc.scene, effect, m, a.r0, size, a.frame);
+        let o = job.options(a.frame);
         let mut r = new_renderer(ctx, &sc.scene, &o)?;
         r.set_latent_reuse(false);
         let base = render_method(ctx, &mut r, &sc.scene, &o, m)?;

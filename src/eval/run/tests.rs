@@ -67,3 +67,36 @@ fn markdown_links_point_into_the_report_folder() {
     );
     assert_eq!(link_prefix(Path::new("r/report2.md"), Path::new("r")), "");
 }
+
+/// Issue 14's evaluation: at least 4 scenes per effect, 4x4 grounds, an
+/// environment map among the lights, a medium for SSS, and no animal of
+/// the clips the training bakes use (alpaca, cow, stag).
+#[test]
+fn default_eval_scenes_cover_what_the_evaluation_needs() {
+    for effect in [Effect::Ao, Effect::Gi, Effect::Sss] {
+        let scenes: Vec<Scene> = default_scenes(effect)
+            .iter()
+            .map(|p| Scene::load(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())))
+            .collect();
+        assert!(scenes.len() >= 4, "{effect:?}: {} scenes", scenes.len());
+        assert!(
+            scenes
+                .iter()
+                .any(|s| matches!(s.light, crate::scene::Light::EnvMap { .. })),
+            "{effect:?}: no environment-map scene"
+        );
+        for s in &scenes {
+            assert_eq!(s.ground.size, 4.0, "{effect:?} {}", s.object_name);
+            for trained in ["alpaca", "cow", "stag"] {
+                assert!(
+                    !s.object_name.starts_with(trained),
+                    "{effect:?}: {} is a training animal",
+                    s.object_name
+                );
+            }
+            if effect == Effect::Sss {
+                assert!(s.material.medium.is_some(), "{}", s.object_name);
+            }
+        }
+    }
+}

@@ -5,19 +5,15 @@ use super::*;
 
 /// GPU times of `warmup + n` frames of the animation from `frame` with
 /// one renderer, warm-up dropped.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn time_frames(
     ctx: &Arc<Context>,
-    scene: &Scene,
-    effect: Effect,
-    method: Method,
-    r0: f32,
-    size: (u32, u32),
+    job: Job,
     first: usize,
     warmup: usize,
     n: usize,
 ) -> Result<Vec<MethodFrame>> {
-    let o = options(scene, effect, method, r0, size, first);
+    let scene = job.scene;
+    let o = job.options(first);
     let mut r = new_renderer(ctx, scene, &o)?;
     // Time every pass, also where a static scene would re-use its latents.
     r.set_latent_reuse(false);
@@ -27,7 +23,7 @@ pub(super) fn time_frames(
             time: scene.time_of_frame(first + i),
             ..o.clone()
         };
-        let f = render_method(ctx, &mut r, scene, &oi, method)?;
+        let f = render_method(ctx, &mut r, scene, &oi, job.method)?;
         if i >= warmup {
             out.push(f);
         }
@@ -49,25 +45,18 @@ pub(super) fn median(v: &[f64]) -> f64 {
 }
 
 /// GPU bytes a renderer with `method` holds beyond one with the effect off.
-pub(super) fn method_memory(
-    ctx: &Arc<Context>,
-    scene: &Scene,
-    effect: Effect,
-    method: Method,
-    r0: f32,
-    size: (u32, u32),
-) -> Result<f64> {
+pub(super) fn method_memory(ctx: &Arc<Context>, job: Job) -> Result<f64> {
     let before = live_gpu_bytes();
     let off = HeadlessOptions {
         settings: RenderSettings::default(),
-        ..options(scene, effect, method, r0, size, 0)
+        ..job.options(0)
     };
     let base = {
-        let _r = new_renderer(ctx, scene, &off)?;
+        let _r = new_renderer(ctx, job.scene, &off)?;
         live_gpu_bytes() - before
     };
     let with = {
-        let _r = new_renderer(ctx, scene, &options(scene, effect, method, r0, size, 0))?;
+        let _r = new_renderer(ctx, job.scene, &job.options(0))?;
         live_gpu_bytes() - before
     };
     Ok(with.saturating_sub(base) as f64 / 1e6)
@@ -91,20 +80,11 @@ pub(super) fn timings_and_sweeps(
     let ename = effect.name();
     for &m in &a.methods {
         progress.step(format!("{ename} {}: timing {}", sc.name, m.name()));
-        let frames = time_frames(
-            ctx,
-            &sc.scene,
-            effect,
-            m,
-            a.r0,
-            a.size,
-            a.frame,
-            a.warmup,
-            a.timing_frames,
-        )?;
+        let job = Job::new(a, &sc.scene, effect, m);
+        let frames = time_frames(ctx, job, a.frame, a.warmup, a.timing_frames)?;
         let ms: Vec<f64> = frames.iter().map(|f| f.method_ms).collect();
         let frame_ms: Vec<f64> = frames.iter().map(|f| f.frame_ms).collect();
-        let memory = method_memory(ctx, &sc.scene, effect, m, a.r0, a.size)?;
+        let memory = method_memory(ctx, job)?;
         let mut row = TimingRow::from_samples(ename, m.name(), &ms, Some(memory))?;
         row.frame_ms_median = Some(median(&frame_ms));
         report.timings.push(row);
@@ -120,7 +100,11 @@ pub(super) fn timings_and_sweeps(
     for &m in &learned {
         for &r0 in &a.r0_sweep {
             progress.step(format!("{ename} {}: {} at r0 {r0}", sc.name, m.name()));
-            let (f, timed) = sweep_point(a, ctx, &sc.scene, effect, m, r0, a.size)?;
+            let job = Job {
+                r0,
+                ..Job::new(a, &sc.scene, effect, m)
+            };
+            let (f, timed) = sweep_point(a, ctx, job)?;
             f.effect
                 .check_finite(&format!("{ename} {} at r0 {r0}", m.name()))?;
             let error = mse(reference, &f.effect, mask)?;
@@ -150,7 +134,8 @@ pub(super) fn timings_and_sweeps(
     if a.methods.contains(&Method::Ss) {
         progress.step(format!("{ename} {}: screen-space presets", sc.name));
         for q in [SsQuality::Paper, SsQuality::Fast] {
-            let mut o = options(&sc.scene, effect, Method::Ss, a.r0, a.size, a.frame);
+            let job = Job::new(a, &sc.scene, effect, Method::Ss);
+            let mut o = job.options(a.frame);
             o.settings.screen_space = Some((effect, q));
             let mut r = new_renderer(ctx, &sc.scene, &o)?;
             let mut ms = Vec::new();
@@ -190,7 +175,11 @@ pub(super) fn timings_and_sweeps(
                 },
                 progress,
             )?;
-            let (f, timed) = sweep_point(a, ctx, &sc.scene, effect, Method::Ours, a.r0, size)?;
+            let job = Job {
+                size,
+                ..Job::new(a, &sc.scene, effect, Method::Ours)
+            };
+            let (f, timed) = sweep_point(a, ctx, job)?;
             report.curve.push(CurvePoint {
                 effect: ename.into(),
                 method: "ours (size sweep)".into(),
@@ -209,23 +198,9 @@ pub(super) fn timings_and_sweeps(
 pub(super) fn sweep_point(
     a: &EvalOptions,
     ctx: &Arc<Context>,
-    scene: &Scene,
-    effect: Effect,
-    method: Method,
-    r0: f32,
-    size: (u32, u32),
+    job: Job,
 ) -> Result<(MethodFrame, Vec<MethodFrame>)> {
-    let mut frames = time_frames(
-        ctx,
-        scene,
-        effect,
-        method,
-        r0,
-        size,
-        a.frame,
-        0,
-        1 + a.timing_frames.min(3),
-    )?;
+    let mut frames = time_frames(ctx, job, a.frame, 0, 1 + a.timing_frames.min(3))?;
     let first = frames.remove(0);
     Ok((first, frames))
 }
