@@ -7,6 +7,7 @@
 
 #include "points.glsl"
 #include "hash_grid.glsl"
+#include "hash.glsl"
 
 // Mirrored by src/render/point_hierarchy.rs (tests/gpu_hierarchy.rs checks).
 #define MAX_POISSON_ROUNDS 32u
@@ -78,13 +79,7 @@ uint stat_slot(uint level, uint round_index) {
 
 // src/points/mod.rs rank(): lowbias32.
 uint point_rank(uint id) {
-    uint x = id;
-    x ^= x >> 16;
-    x *= 0x7feb352du;
-    x ^= x >> 15;
-    x *= 0x846ca68bu;
-    x ^= x >> 16;
-    return x;
+    return lowbias32(id);
 }
 
 // (rank, index) order of src/points/poisson.rs key().

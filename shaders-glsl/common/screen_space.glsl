@@ -5,6 +5,8 @@
 #ifndef DEEPLIGHT_SCREEN_SPACE_GLSL
 #define DEEPLIGHT_SCREEN_SPACE_GLSL
 
+#include "hash.glsl"
+
 const float SS_PI = 3.14159265358979;
 
 ivec2 ss_size() {
@@ -56,14 +58,9 @@ float ss_pixels_per_unit() {
     return 0.5 * float(frame.counts.w) * length(row1);
 }
 
-// A 32-bit integer hash (lowbias32, Chris Wellons).
+// cpu.rs hash().
 uint ss_hash(uint x) {
-    x ^= x >> 16;
-    x *= 0x7feb352du;
-    x ^= x >> 15;
-    x *= 0x846ca68bu;
-    x ^= x >> 16;
-    return x;
+    return lowbias32(x);
 }
 
 // A fixed per-pixel number in [0, 1) (24 bits, exact in float).

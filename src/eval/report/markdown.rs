@@ -49,10 +49,11 @@ impl Report {
         s.push_str(&self.summary_markdown());
 
         // Table 1.
-        s.push_str("## Table 1: GPU time and memory\n\n");
-        if self.timings.is_empty() {
-            s.push_str("(no data)\n\n");
-        } else {
+        if section(
+            &mut s,
+            "## Table 1: GPU time and memory",
+            !self.timings.is_empty(),
+        ) {
             s.push_str(
                 "| Effect | Method | Frames | GPU median (ms) | GPU min (ms) | GPU max (ms) | GPU memory (MB) | Frame median (ms) |\n\
                  |---|---|--:|--:|--:|--:|--:|--:|\n",
@@ -75,10 +76,11 @@ impl Report {
         }
 
         // Table 2.
-        s.push_str("## Table 2: Point hierarchy and network passes per r0\n\n");
-        if self.levels.is_empty() {
-            s.push_str("(no data)\n\n");
-        } else {
+        if section(
+            &mut s,
+            "## Table 2: Point hierarchy and network passes per r0",
+            !self.levels.is_empty(),
+        ) {
             s.push_str(
                 "| Effect | r0 (world units) | L0 points | f3D (ms) | f2D (ms) |\n|---|--:|--:|--:|--:|\n",
             );
@@ -162,10 +164,7 @@ impl Report {
         }
 
         // Temporal.
-        s.push_str("## Temporal stability\n\n");
-        if self.temporal.is_empty() {
-            s.push_str("(no data)\n\n");
-        } else {
+        if section(&mut s, "## Temporal stability", !self.temporal.is_empty()) {
             s.push_str(
                 "Mean over frames t >= 1, masked pixels and channels, on linear values: temporal \
                  error `|(I_t - I_{t-1}) - (R_t - R_{t-1})|` (lower is better, best per effect and \
@@ -211,10 +210,7 @@ impl Report {
         }
 
         // Curve.
-        s.push_str("## Speed/accuracy curve\n\n");
-        if self.curve.is_empty() {
-            s.push_str("(no data)\n\n");
-        } else {
+        if section(&mut s, "## Speed/accuracy curve", !self.curve.is_empty()) {
             let metric = if m.curve_metric.is_empty() {
                 "error"
             } else {
@@ -239,10 +235,7 @@ impl Report {
         }
 
         // Grids.
-        s.push_str("## Images\n\n");
-        if self.grids.is_empty() {
-            s.push_str("(no data)\n\n");
-        }
+        section(&mut s, "## Images", !self.grids.is_empty());
         for g in &self.grids {
             let _ = writeln!(s, "### {}\n", md_or_dash(&g.caption));
             let _ = writeln!(s, "![{}]({prefix}{})\n", md(&g.caption), g.file);
@@ -379,6 +372,17 @@ fn accuracy_table(s: &mut String, rows: &[&AccuracyRow], with_scene: bool) {
         s.push('\n');
     }
     s.push('\n');
+}
+
+/// Writes the heading `title`, and "(no data)" under it unless `has_data`;
+/// returns `has_data` (whether the section's body follows).
+fn section(s: &mut String, title: &str, has_data: bool) -> bool {
+    s.push_str(title);
+    s.push_str("\n\n");
+    if !has_data {
+        s.push_str("(no data)\n\n");
+    }
+    has_data
 }
 
 /// A relative bias as a signed percentage, bold within the 5% target.

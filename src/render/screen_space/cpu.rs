@@ -111,14 +111,10 @@ fn id_of(p: Vec4) -> u32 {
     (p.w + 0.5) as u32
 }
 
-/// screen_space.glsl `ss_hash` (lowbias32).
-pub fn hash(mut x: u32) -> u32 {
-    x ^= x >> 16;
-    x = x.wrapping_mul(0x7feb_352d);
-    x ^= x >> 15;
-    x = x.wrapping_mul(0x846c_a68b);
-    x ^= x >> 16;
-    x
+/// screen_space.glsl `ss_hash`: lowbias32, the hash that also ranks the
+/// points (hash.glsl, [`crate::points::rank`]).
+pub fn hash(x: u32) -> u32 {
+    crate::points::rank(x)
 }
 
 /// screen_space.glsl `ss_hash01`.
