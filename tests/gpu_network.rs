@@ -5,7 +5,7 @@
 //! queries outside every receptive field, and zero inputs.
 //!
 //! Each case: a procedural shape on a ground patch, L0 and the hierarchy
-//! built on the CPU exactly as `NetGeometry::build` does, uploaded as
+//! built on the CPU exactly as `NetGeometry::levels` selects them, uploaded as
 //! `PointLevels`; a 64x64 query image holding sample points that are not in
 //! L0, points far from everything and id-0 texels; the GPU output image is
 //! compared with `Network::forward` on the same inputs (query normals
@@ -527,7 +527,7 @@ fn setup(
     let n0 = l0.len();
     let l0_pos: Vec<Vec3> = l0.iter().map(|&i| cloud.positions[i as usize]).collect();
     let l0_nrm: Vec<Vec3> = l0.iter().map(|&i| cloud.normals[i as usize]).collect();
-    // The hierarchy of NetGeometry::build (over L0, with L0's ids).
+    // The hierarchy of NetGeometry::levels (over L0, with L0's ids).
     let radii = [
         r0,
         config.level_radii[0],
@@ -551,11 +551,12 @@ fn setup(
     let live: Vec<&Texel> = texels.iter().filter(|t| t.id != 0).collect();
     let q_pos: Vec<Vec3> = live.iter().map(|t| t.position).collect();
     let q_nrm: Vec<Vec3> = live.iter().map(|t| round_f16(t.normal)).collect();
-    let geometry = NetGeometry::build(
+    let levels = NetGeometry::levels(config, &l0_pos, &l0, r0);
+    let geometry = NetGeometry::from_hierarchy(
         config,
+        &levels,
         &l0_pos,
         &l0_nrm,
-        &l0,
         r0,
         &q_pos,
         &q_nrm,

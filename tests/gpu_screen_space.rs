@@ -26,7 +26,7 @@ use deeplight::render::scene_geometry::SceneGeometry;
 use deeplight::render::screen_space::{cpu, ScreenSpacePass, SsArgs, SsQuality};
 use deeplight::render::shadow_map::{ShadowArgs, ShadowMapPass};
 use deeplight::render::uniforms::{FrameUniforms, ID_GROUND, ID_NONE, ID_OBJECT};
-use deeplight::scene::{Camera, Light, Scene};
+use deeplight::scene::{Camera, Light, Medium, Scene};
 use glam::{UVec4, Vec3, Vec4};
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
@@ -48,6 +48,23 @@ struct Frame {
 impl Frame {
     fn id(&self, i: usize) -> u32 {
         (self.gbuffer.position[i].w + 0.5) as u32
+    }
+}
+
+/// The screen-space pass's arguments from the passes before it (a function,
+/// not a closure: a closure's borrows would outlive the shadow pass's
+/// mutable use in the same frame).
+fn ss_args<'a>(
+    gbuffer: &'a GBufferPass,
+    shadow: &'a ShadowMapPass,
+    composite: &'a CompositePass,
+    medium: Option<&'a Medium>,
+) -> SsArgs<'a> {
+    SsArgs {
+        gbuffer: &gbuffer.targets,
+        shadow: &shadow.depth,
+        effect: &composite.effect,
+        medium,
     }
 }
 
@@ -185,12 +202,7 @@ fn render_resized(
             ground_albedo: scene.ground.albedo,
         };
         graph.run(cmd, &mut gbuffer, &gbuffer_args);
-        let ss_args = SsArgs {
-            gbuffer: &gbuffer.targets,
-            shadow: &shadow.depth,
-            effect: &composite.effect,
-            medium: medium.as_ref(),
-        };
+        let ss_args = ss_args(&gbuffer, &shadow, &composite, medium.as_ref());
         graph.run(cmd, &mut pass, &ss_args);
         graph.finish(cmd);
         let images: [(&Image, &Buffer); 4] = [
@@ -212,12 +224,7 @@ fn render_resized(
     for _ in 0..timed_repeats {
         one_shot(ctx, |cmd| {
             let mut graph = FrameGraph::begin(ctx, cmd, Some(&mut timer));
-            let ss_args = SsArgs {
-                gbuffer: &gbuffer.targets,
-                shadow: &shadow.depth,
-                effect: &composite.effect,
-                medium: medium.as_ref(),
-            };
+            let ss_args = ss_args(&gbuffer, &shadow, &composite, medium.as_ref());
             graph.run(cmd, &mut pass, &ss_args);
             graph.finish(cmd);
             Ok(())

@@ -57,7 +57,9 @@ fn random_network_forward(
     let config = NetConfig::new(effect, variant);
     let mut p = Params::new(DType::F32, seed);
     let net = Network::new(config.clone(), &mut p).unwrap();
-    let g = NetGeometry::build(&config, pos, nrm, &ids, r0, queries, qn, DType::F32).unwrap();
+    let levels = NetGeometry::levels(&config, pos, &ids, r0);
+    let g = NetGeometry::from_hierarchy(&config, &levels, pos, nrm, r0, queries, qn, DType::F32)
+        .unwrap();
     let ch = effect.channels();
     let x0 = random_tensor(ch * g.level_sizes[0], effect.point_inputs(), 1, DType::F32);
     let q = random_tensor(ch * queries.len(), effect.query_inputs(), 2, DType::F32);
@@ -497,7 +499,18 @@ fn max_slope(variant: Variant, window: bool, step: f32) -> f32 {
             .unwrap();
         var.set(&t).unwrap();
     }
-    let g = NetGeometry::build(&config, &pos, &nrm, &ids, 0.03, &queries, &qn, DType::F64).unwrap();
+    let levels = NetGeometry::levels(&config, &pos, &ids, 0.03);
+    let g = NetGeometry::from_hierarchy(
+        &config,
+        &levels,
+        &pos,
+        &nrm,
+        0.03,
+        &queries,
+        &qn,
+        DType::F64,
+    )
+    .unwrap();
     let x0 = random_tensor(g.level_sizes[0], 3, 1, DType::F64);
     let q = Tensor::from_vec(
         qn.iter()
@@ -556,7 +569,18 @@ fn shipped_gi_slope(step: f32) -> f32 {
     );
     let (pos, nrm, ids, queries, qn) = patch_and_line(step);
     let n = queries.len();
-    let g = NetGeometry::build(&config, &pos, &nrm, &ids, 0.03, &queries, &qn, DType::F32).unwrap();
+    let levels = NetGeometry::levels(&config, &pos, &ids, 0.03);
+    let g = NetGeometry::from_hierarchy(
+        &config,
+        &levels,
+        &pos,
+        &nrm,
+        0.03,
+        &queries,
+        &qn,
+        DType::F32,
+    )
+    .unwrap();
     let channels = Effect::Gi.channels();
     let n0 = g.level_sizes[0];
     // Channel-major rows: normal, direct / light scale, albedo.

@@ -3,22 +3,18 @@
 //! (geometry, forward, backward, update). Same options as `train`, so
 //! two binaries can be compared side by side on the same data.
 
+use super::train::ModelDataArgs;
 use crate::bake::dataset::{load_split, read_manifest_of};
-use crate::net::{Effect, NetConfig, StepTimes, TrainOptions, Trainer, Variant};
+use crate::net::{NetConfig, StepTimes, TrainOptions, Trainer};
 use anyhow::bail;
 use candle_core::DType;
 use clap::Args;
-use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(Args, Debug)]
 pub struct BenchTrainArgs {
-    #[arg(long, value_enum)]
-    pub effect: Effect,
-    #[arg(long, value_enum, default_value_t = Variant::Ours)]
-    pub variant: Variant,
-    #[arg(long)]
-    pub data: PathBuf,
+    #[command(flatten)]
+    pub model: ModelDataArgs,
     /// Training objects measured (cycled through the training split).
     #[arg(long, default_value_t = 16)]
     pub steps: usize,
@@ -46,10 +42,13 @@ pub fn run_bench_train(a: BenchTrainArgs) -> anyhow::Result<()> {
     if !(a.r0_min > 0.0 && a.r0_max >= a.r0_min) {
         bail!("--r0-min/--r0-max: need 0 < min <= max");
     }
-    let m = read_manifest_of(&a.data, a.effect)?;
-    let train = load_split(&a.data, &m, "train")?;
+    let m = read_manifest_of(&a.model.data, a.model.effect)?;
+    let train = load_split(&a.model.data, &m, "train")?;
     if train.is_empty() {
-        bail!("{}: the dataset has no training objects", a.data.display());
+        bail!(
+            "{}: the dataset has no training objects",
+            a.model.data.display()
+        );
     }
     let options = TrainOptions {
         r0_range: (a.r0_min, a.r0_max),
@@ -59,7 +58,11 @@ pub fn run_bench_train(a: BenchTrainArgs) -> anyhow::Result<()> {
         geometry_cache_bytes: 8 << 30,
         ..TrainOptions::default()
     };
-    let mut t = Trainer::new(NetConfig::new(a.effect, a.variant), options, DType::F32)?;
+    let mut t = Trainer::new(
+        NetConfig::new(a.model.effect, a.model.variant),
+        options,
+        DType::F32,
+    )?;
     if a.geometry_reuse == 0 {
         bail!("--geometry-reuse must be at least 1");
     }
@@ -96,9 +99,9 @@ pub fn run_bench_train(a: BenchTrainArgs) -> anyhow::Result<()> {
     let n = steps.len() as f64;
     println!(
         "bench train: {} {} on {} ({} steps after {} warm-up, geometry reuse {}, r0 {}..{}, {} threads)",
-        a.effect.name(),
-        a.variant.name(),
-        a.data.display(),
+        a.model.effect.name(),
+        a.model.variant.name(),
+        a.model.data.display(),
         steps.len(),
         a.warmup,
         a.geometry_reuse,

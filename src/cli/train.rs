@@ -16,14 +16,22 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::time::Instant;
 
+/// The model and the dataset of the training commands (`train`, `bench
+/// train`).
 #[derive(Args, Debug)]
-pub struct TrainArgs {
+pub struct ModelDataArgs {
     #[arg(long, value_enum)]
     pub effect: Effect,
     #[arg(long, value_enum, default_value_t = Variant::Ours)]
     pub variant: Variant,
     #[arg(long)]
     pub data: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    pub model: ModelDataArgs,
     /// Output weights (.safetensors); the loss curve goes next to it (.csv, .png).
     #[arg(long)]
     pub out: PathBuf,
@@ -119,7 +127,7 @@ pub fn reached_plateau(scores: &[f32], threshold: f32, min_epochs: usize) -> boo
 }
 
 pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
-    let m = read_manifest_of(&a.data, a.effect)?;
+    let m = read_manifest_of(&a.model.data, a.model.effect)?;
     if !(is_valid_r0(a.r0_min) && is_valid_r0(a.r0_max) && a.r0_min <= a.r0_max) {
         bail!(
             "--r0-min {} / --r0-max {}: need 0 < min <= max <= 1",
@@ -156,17 +164,20 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
             a.out.display()
         );
     }
-    let train = load_split(&a.data, &m, "train")?;
-    let val = load_split(&a.data, &m, "val")?;
+    let train = load_split(&a.model.data, &m, "train")?;
+    let val = load_split(&a.model.data, &m, "val")?;
     if train.is_empty() {
-        bail!("{}: the dataset has no training objects", a.data.display());
+        bail!(
+            "{}: the dataset has no training objects",
+            a.model.data.display()
+        );
     }
     let supported = dataset_min_r0(&train);
     if a.r0_min < supported {
         bail!(
             "--r0-min {}: the objects of {} are sampled too sparsely for it (they support r0 >= {supported:.4}); raise --r0-min or bake with more --points",
             a.r0_min,
-            a.data.display()
+            a.model.data.display()
         );
     }
     let options = TrainOptions {
@@ -180,7 +191,7 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
         geometry_reuse: a.geometry_reuse,
         geometry_cache_bytes: (a.geometry_cache_gib * (1u64 << 30) as f64) as usize,
     };
-    let mut config = NetConfig::new(a.effect, a.variant);
+    let mut config = NetConfig::new(a.model.effect, a.model.variant);
     config.latent = a.latent;
     config.ground_patch = m.ground_patch.unwrap_or(crate::points::LEGACY_GROUND_PATCH);
     let mut t = Trainer::new(config, options, DType::F32)?;
@@ -344,7 +355,11 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
     let epochs = |k: fn(&Row) -> f32| -> Vec<(f64, f64)> {
         curve.iter().map(|c| (c.0 as f64, k(c) as f64)).collect()
     };
-    let title = format!("training loss: {} {}", a.effect.name(), a.variant.name());
+    let title = format!(
+        "training loss: {} {}",
+        a.model.effect.name(),
+        a.model.variant.name()
+    );
     write_line_plot(
         &a.out.with_extension("png"),
         &Plot {
@@ -371,7 +386,7 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
         meta.insert("selected_val_loss_mean".into(), score.to_string());
         eprintln!("exporting epoch {epoch} (lowest mean validation loss {score:.5})");
     }
-    meta.insert("training_data".into(), a.data.display().to_string());
+    meta.insert("training_data".into(), a.model.data.display().to_string());
     meta.insert(
         "training_command".into(),
         std::env::args().collect::<Vec<_>>().join(" "),

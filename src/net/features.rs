@@ -149,8 +149,9 @@ pub fn prepare_geometry(
     let q_nrm = sub(&queries, normals);
     // The hierarchy's L0 is the whole prepared L0 (Poisson at r0 of a
     // Poisson set at r0 is itself), in the same order.
+    let levels = NetGeometry::levels_on_l0(config, &l0_pos, &l0, r0);
     let geometry =
-        NetGeometry::build_on_l0(config, &l0_pos, &l0_nrm, &l0, r0, &q_pos, &q_nrm, dtype)?;
+        NetGeometry::from_hierarchy(config, &levels, &l0_pos, &l0_nrm, r0, &q_pos, &q_nrm, dtype)?;
     let channels = rec.effect.channels();
     let mut target = Vec::with_capacity(channels * queries.len());
     for c in 0..channels {

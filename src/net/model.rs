@@ -67,52 +67,28 @@ impl NetGeometry {
         self.convs.iter().map(per).sum::<usize>() + per(&self.gather) + lists
     }
 
-    /// `points`: positions and normals of the samples; `l0` the Poisson radius
-    /// of level 0; `queries`: positions and normals of the query points.
-    #[allow(clippy::too_many_arguments)]
-    pub fn build(
-        config: &NetConfig,
-        positions: &[Vec3],
-        normals: &[Vec3],
-        ids: &[u32],
-        r0: f32,
-        query_positions: &[Vec3],
-        query_normals: &[Vec3],
-        dtype: DType,
-    ) -> Result<NetGeometry> {
+    /// The levels [`NetGeometry::from_hierarchy`] is built on for samples
+    /// at `positions` (with `ids`): level 0 a Poisson-disk set at `r0`, then
+    /// the configuration's L1..L3.
+    pub fn levels(config: &NetConfig, positions: &[Vec3], ids: &[u32], r0: f32) -> PointHierarchy {
         let radii = [
             r0,
             config.level_radii[0],
             config.level_radii[1],
             config.level_radii[2],
         ];
-        let hierarchy = PointHierarchy::build(positions, ids, &radii, 0);
-        Self::from_hierarchy(
-            config,
-            &hierarchy,
-            positions,
-            normals,
-            r0,
-            query_positions,
-            query_normals,
-            dtype,
-        )
+        PointHierarchy::build(positions, ids, &radii, 0)
     }
 
-    /// [`NetGeometry::build`] for `positions` that already are a
+    /// [`NetGeometry::levels`] for `positions` that already are a
     /// Poisson-disk set at `r0` (training's L0): level 0 is all of them (a
     /// Poisson set at r0 of such a set is itself), so only L1..L3 are drawn.
-    #[allow(clippy::too_many_arguments)]
-    pub fn build_on_l0(
+    pub fn levels_on_l0(
         config: &NetConfig,
         positions: &[Vec3],
-        normals: &[Vec3],
         ids: &[u32],
         r0: f32,
-        query_positions: &[Vec3],
-        query_normals: &[Vec3],
-        dtype: DType,
-    ) -> Result<NetGeometry> {
+    ) -> PointHierarchy {
         let above = PointHierarchy::build(positions, ids, &config.level_radii, 0);
         let mut hierarchy = PointHierarchy {
             levels: vec![crate::points::Level {
@@ -121,16 +97,7 @@ impl NetGeometry {
             }],
         };
         hierarchy.levels.extend(above.levels);
-        Self::from_hierarchy(
-            config,
-            &hierarchy,
-            positions,
-            normals,
-            r0,
-            query_positions,
-            query_normals,
-            dtype,
-        )
+        hierarchy
     }
 
     /// The geometry for a given selection of the levels (`hierarchy`:

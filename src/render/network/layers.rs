@@ -111,7 +111,7 @@ fn dense(
 
 /// The encoder-decoder for `fin` point inputs and `latent` output channels,
 /// in the order of `Encoder::forward` (the convs in the order of
-/// `NetGeometry::build`'s specs).
+/// `NetGeometry::from_hierarchy`'s specs).
 pub fn encoder(fin: u32, latent: u32) -> Vec<Step> {
     use Features::{Latent, Level, X0};
     vec![
