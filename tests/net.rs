@@ -499,18 +499,7 @@ fn max_slope(variant: Variant, window: bool, step: f32) -> f32 {
             .unwrap();
         var.set(&t).unwrap();
     }
-    let levels = NetGeometry::levels(&config, &pos, &ids, 0.03);
-    let g = NetGeometry::from_hierarchy(
-        &config,
-        &levels,
-        &pos,
-        &nrm,
-        0.03,
-        &queries,
-        &qn,
-        DType::F64,
-    )
-    .unwrap();
+    let g = geometry_at_r0_003(&config, &pos, &nrm, &ids, &queries, &qn, DType::F64).unwrap();
     let x0 = random_tensor(g.level_sizes[0], 3, 1, DType::F64);
     let q = Tensor::from_vec(
         qn.iter()
@@ -569,18 +558,7 @@ fn shipped_gi_slope(step: f32) -> f32 {
     );
     let (pos, nrm, ids, queries, qn) = patch_and_line(step);
     let n = queries.len();
-    let levels = NetGeometry::levels(&config, &pos, &ids, 0.03);
-    let g = NetGeometry::from_hierarchy(
-        &config,
-        &levels,
-        &pos,
-        &nrm,
-        0.03,
-        &queries,
-        &qn,
-        DType::F32,
-    )
-    .unwrap();
+    let g = geometry_at_r0_003(&config, &pos, &nrm, &ids, &queries, &qn, DType::F32).unwrap();
     let channels = Effect::Gi.channels();
     let n0 = g.level_sizes[0];
     // Channel-major rows: normal, direct / light scale, albedo.
@@ -611,4 +589,18 @@ fn the_shipped_gi_model_is_lipschitz_in_the_query_position() {
         "slope {coarse} at 1e-4, {fine} at 1e-5"
     );
     assert!(fine < 10.0, "slope {fine} above L = 10");
+}
+
+/// The network geometry of the continuity tests: levels selected at r0 0.03.
+fn geometry_at_r0_003(
+    config: &NetConfig,
+    pos: &[Vec3],
+    nrm: &[Vec3],
+    ids: &[u32],
+    queries: &[Vec3],
+    qn: &[Vec3],
+    dtype: DType,
+) -> candle_core::Result<NetGeometry> {
+    let levels = NetGeometry::levels(config, pos, ids, 0.03);
+    NetGeometry::from_hierarchy(config, &levels, pos, nrm, 0.03, queries, qn, dtype)
 }
