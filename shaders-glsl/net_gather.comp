@@ -7,7 +7,8 @@
 // per-channel affine, LeakyReLU, concatenated with the query attributes
 // (normal; SSS: the medium), Dense -> HID (LeakyReLU), Linear -> 1, per
 // colour channel; times the light scale. SSS: 0 where there is no medium
-// (the ground).
+// (the ground). On the ground beyond the object's reach: the far field
+// (src/core/far_field.rs).
 //
 // query_position: xyz world position, w = id (0 nothing, 1 object, 2 ground);
 // query_normal: xyz unit normal. output: rgb = the effect (AO in r, g, b),
@@ -16,6 +17,7 @@
 // kernel MLP's weights loaded into private arrays once; no shared memory.
 #include "points.glsl"
 #include "hash_grid.glsl"
+#include "far_field.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -70,11 +72,13 @@ layout(push_constant) uniform Constants {
     float radius;           // gather radius
     float area;             // pi r²
     uint density_offset;    // L0's density slot for the gather's sigma
-    uint pad0;
+    float far_value;        // the ground-alone effect (far_field.glsl)
     uint pad1;
     uint pad2;
     vec4 medium_a;          // xyz: ln(1 + sigma_a) of the object's medium
     vec4 medium_s;          // xyz: ln(1 + sigma_s), w: ior - 1
+    vec4 far_lo;            // xyz: the object's box min, w: reach
+    vec4 far_hi;            // xyz: box max, w: blend band (0: no far field)
 } pc;
 
 #define NET_B B
@@ -121,6 +125,13 @@ void main() {
         return;
     }
     vec3 x = pos.xyz;
+    // Beyond the object's reach the ground is lit as if alone: that value,
+    // exact (AO) or measured (GI), and no gather to run.
+    float net_weight = object ? 1.0 : far_network_weight(x, pc.far_lo, pc.far_hi);
+    if (net_weight <= 0.0) {
+        imageStore(result, p, vec4(vec3(pc.far_value), 1.0));
+        return;
+    }
     vec3 n = imageLoad(query_normal, p).xyz;
 
     [[unroll]] for (uint a = 0u; a < C * COL; ++a) acc[a] = 0.0;
@@ -170,5 +181,6 @@ void main() {
         rgb[k] = net_output(s + wt[OB]) * light_scale;
     }
     if (COL == 1u) rgb = vec3(rgb.x);
+    rgb = mix(vec3(pc.far_value), rgb, net_weight);
     imageStore(result, p, vec4(rgb, 1.0));
 }

@@ -7,11 +7,13 @@
 // averaged with EMPTY_VALUE (Effect::empty_splat_value: AO 1, else 0) at
 // weight FALLBACK_WEIGHT (SPLAT_FALLBACK_WEIGHT: continuous where the last
 // point leaves the radius), the points' values times the light scale;
-// SSS is 0 on the ground (no medium there), which is not searched.
+// SSS is 0 on the ground (no medium there), which is not searched; on the
+// ground beyond the object's reach, the far field (src/core/far_field.rs).
 // Images as in net_gather.comp. One thread per pixel.
 #include "points.glsl"
 #include "hash_grid.glsl"
 #include "net.glsl"
+#include "far_field.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -35,6 +37,8 @@ layout(push_constant) uniform Constants {
     uvec2 extent;
     float radius;       // splat radius (the gather radius)
     uint pad0;
+    vec4 far_lo;        // the far field (far_field.glsl); its value is EMPTY_VALUE
+    vec4 far_hi;
 } pc;
 
 void main() {
@@ -50,6 +54,11 @@ void main() {
         return;
     }
     vec3 x = pos.xyz;
+    float net_weight = pos.w < 1.5 ? 1.0 : far_network_weight(x, pc.far_lo, pc.far_hi);
+    if (net_weight <= 0.0) {
+        imageStore(result, p, vec4(vec3(EMPTY_VALUE), 1.0));
+        return;
+    }
     vec3 n = imageLoad(query_normal, p).xyz;
     float total = 0.0;
     vec3 sum = vec3(0.0);
@@ -65,5 +74,6 @@ void main() {
     })
     vec3 rgb = (sum * light_scale + FALLBACK_WEIGHT * EMPTY_VALUE) / (total + FALLBACK_WEIGHT);
     if (COL == 1u) rgb = vec3(rgb.x);
+    rgb = mix(vec3(EMPTY_VALUE), rgb, net_weight);
     imageStore(result, p, vec4(rgb, 1.0));
 }

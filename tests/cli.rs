@@ -255,8 +255,8 @@ fn viewer_under_xvfb_renders_scene_and_panel() {
 }
 
 /// `--compare ss`: the second method right of the divider, the first one
-/// left of it (the same pixels as without the comparison), each side's
-/// passes timed under its own names.
+/// left of it (the same pixels as each method alone), each side's passes
+/// timed under its own names.
 #[test]
 fn viewer_compare_shows_the_second_method_right_of_the_divider() {
     let dir = TempDir::new("cli-view-compare");
@@ -273,17 +273,21 @@ fn viewer_compare_shows_the_second_method_right_of_the_divider() {
     };
     let capture = dir.path("c.csv");
     let alone = run(&dir.path("a.png"), Vec::new());
+    let ss_alone = run(
+        &dir.path("s.png"),
+        argv("--method ss --ss-quality fast", &[]),
+    );
     let split = run(
         &dir.path("b.png"),
         argv("--compare ss --ss-quality fast --capture {}", &[&capture]),
     );
     // Scene region x 300..700 (docked panel), divider at 500; the labels
     // sit in the top rows.
-    let differing = |x0: u32, x1: u32| {
+    let differing = |other: &image::RgbImage, x0: u32, x1: u32| {
         let mut n = 0;
         for y in 60..300 {
             for x in x0..x1 {
-                let (a, b) = (alone.get_pixel(x, y).0, split.get_pixel(x, y).0);
+                let (a, b) = (other.get_pixel(x, y).0, split.get_pixel(x, y).0);
                 if a.iter().zip(b.iter()).any(|(p, q)| p.abs_diff(*q) > 8) {
                     n += 1;
                 }
@@ -291,15 +295,19 @@ fn viewer_compare_shows_the_second_method_right_of_the_divider() {
         }
         n as f64 / ((x1 - x0) * 240) as f64
     };
-    let left = differing(300, 490);
-    let right = differing(510, 700);
+    let left = differing(&alone, 300, 490);
     assert!(
         left < 0.01,
         "left of the divider differs from ours alone: {left}"
     );
+    let (right_ss, right_ours) = (differing(&ss_alone, 510, 700), differing(&alone, 510, 700));
     assert!(
-        right > 0.05,
-        "right of the divider looks like ours: {right}"
+        right_ss < 0.01,
+        "right of the divider differs from SSAO alone: {right_ss}"
+    );
+    assert!(
+        right_ours > 2.0 * right_ss + 0.005,
+        "right of the divider looks like ours (differs from ours by {right_ours}, from SSAO by {right_ss})"
     );
     let csv = std::fs::read_to_string(&capture).unwrap();
     let header = csv.lines().next().unwrap();

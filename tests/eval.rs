@@ -212,6 +212,62 @@ fn miniature_eval_writes_a_complete_report() {
     let text = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(text.contains("Measured in a separate run"), "{text}");
     assert!(text.contains("1.230e-1"), "{text}");
+
+    // --replot --effects-from: the effects an earlier report has and this
+    // one lacks come over with their grid images (here the AO rows
+    // relabelled GI); AO stays this run's.
+    let earlier = tmp.path("earlier");
+    let mut gi = merged.clone();
+    let relabel = |e: &mut String| *e = "gi".into();
+    gi.accuracy.iter_mut().for_each(|r| relabel(&mut r.effect));
+    gi.timings.iter_mut().for_each(|r| relabel(&mut r.effect));
+    gi.levels.iter_mut().for_each(|r| relabel(&mut r.effect));
+    gi.reference_floor
+        .iter_mut()
+        .for_each(|r| relabel(&mut r.effect));
+    gi.temporal.iter_mut().for_each(|r| relabel(&mut r.effect));
+    gi.curve.iter_mut().for_each(|r| relabel(&mut r.effect));
+    for g in &mut gi.grids {
+        g.file = g.file.replace("grid-ao-", "grid-gi-");
+    }
+    gi.write(&earlier).unwrap();
+    for g in &gi.grids {
+        let ao_file = g.file.replace("grid-gi-", "grid-ao-");
+        std::fs::copy(out.join(ao_file), earlier.join(&g.file)).unwrap();
+    }
+    let o = ok_stdout(&deeplight(&argv(
+        "eval --replot --out {} --effects-from {}",
+        &[&out, &earlier],
+    )));
+    assert!(o.contains("took gi"), "{o}");
+    let both = Report::read_json(&out.join("results.json")).unwrap();
+    let of = |r: &Report, e: &str| -> Vec<_> {
+        r.accuracy
+            .iter()
+            .filter(|a| a.effect == e)
+            .cloned()
+            .collect()
+    };
+    assert_eq!(of(&both, "ao"), merged.accuracy);
+    assert_eq!(of(&both, "gi"), gi.accuracy);
+    assert!(!gi.grids.is_empty());
+    for g in &gi.grids {
+        assert!(out.join(&g.file).is_file(), "{} not copied", g.file);
+    }
+    let text = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        text.contains("gi: rows, grids and curve from an earlier run"),
+        "{text}"
+    );
+    // Nothing left to take: a clean error, the report unchanged.
+    assert_clean_failure(
+        &deeplight(&argv(
+            "eval --replot --out {} --effects-from {}",
+            &[&out, &earlier],
+        )),
+        "no effect that this one lacks",
+    );
+    assert_eq!(Report::read_json(&out.join("results.json")).unwrap(), both);
 }
 
 #[test]

@@ -9,6 +9,7 @@ use deeplight::util::f16_to_f32;
 
 use common::gpu::{read_buffer, readback};
 use common::*;
+use deeplight::core::FarField;
 use deeplight::gpu::{one_shot, Context};
 use deeplight::headless::{new_renderer, render_with, HeadlessOptions};
 use deeplight::net::{weights, Effect, NetConfig, NetGeometry, Network, Params, Variant};
@@ -476,11 +477,21 @@ fn assert_matches_cpu_network(
     let scale_bytes = read_buffer(ctx, &learned.light().light_scale);
     let scale = f32::from_le_bytes(scale_bytes[..4].try_into().unwrap());
     let n = q_pos.len();
+    // The ground's far field around the object's box at the frame's time
+    // (src/core/far_field.rs), as the renderer computes it.
+    let far = FarField::new(
+        effect,
+        scene.ao_radius,
+        scene.object_bounds_at(scene.time_of_frame(3)),
+    );
     let mut max_err = 0f32;
     let (mut lo, mut hi) = (f32::MAX, f32::MIN);
     for (j, &px) in q_pixel.iter().enumerate() {
         for k in 0..3 {
-            let cpu = out[(k % colours) * n + j] * scale;
+            let mut cpu = out[(k % colours) * n + j] * scale;
+            if let (Some(far), true) = (far, q_ground[j]) {
+                cpu = far.apply(q_pos[j], cpu);
+            }
             let gpu = f.effect[px * 4 + k];
             assert!(gpu.is_finite());
             max_err = max_err.max((gpu - cpu).abs());

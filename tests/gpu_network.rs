@@ -19,6 +19,7 @@ use ash::vk;
 use candle_core::{DType, Device, Tensor};
 use common::gpu::{cmd_copy_buffer, cmd_host_read_barrier, readback, storage_buffer};
 use common::*;
+use deeplight::core::FarField;
 use deeplight::gpu::{
     one_shot, transition, Buffer, Context, GpuTimer, Image, ImageDesc, Transition,
 };
@@ -685,7 +686,13 @@ struct GpuRun {
     times: Vec<(&'static str, f64)>,
 }
 
-fn run_gpu(ctx: &Arc<Context>, pass: &mut NetworkPass, s: &Setup, r0: f32) -> GpuRun {
+fn run_gpu(
+    ctx: &Arc<Context>,
+    pass: &mut NetworkPass,
+    s: &Setup,
+    r0: f32,
+    far_field: Option<FarField>,
+) -> GpuRun {
     let px = (s.size * s.size) as u64;
     let out_rb = readback(ctx, "test output readback", px * 16);
     let latent = pass.latent();
@@ -697,6 +704,7 @@ fn run_gpu(ctx: &Arc<Context>, pass: &mut NetworkPass, s: &Setup, r0: f32) -> Gp
             levels: &s.levels,
             r0,
             medium: MEDIUM,
+            far_field,
             x0: &s.x0,
             light_scale: &s.light_scale,
             query_position: &s.query_position,
@@ -788,18 +796,48 @@ fn compare(
     zero_x0: bool,
     check_latent: bool,
 ) -> Outcome {
+    compare_far(
+        ctx,
+        w,
+        cloud,
+        rec,
+        r0,
+        (queries, None),
+        zero_x0,
+        check_latent,
+    )
+}
+
+/// [`compare`] with the ground's far field on (the CPU side:
+/// `FarField::apply` on the network's output at each ground texel).
+#[allow(clippy::too_many_arguments)]
+fn compare_far(
+    ctx: &Arc<Context>,
+    w: &LoadedWeights,
+    cloud: &Cloud,
+    rec: &ObjectRecord,
+    r0: f32,
+    (queries, far_field): (Queries, Option<FarField>),
+    zero_x0: bool,
+    check_latent: bool,
+) -> Outcome {
     let config = &w.net.config;
     let tag = format!(
-        "{} {} r0 = {r0} {queries:?}{}",
+        "{} {} r0 = {r0} {queries:?}{}{}",
         config.effect.name(),
         config.variant.name(),
-        if zero_x0 { " x0 = 0" } else { "" }
+        if zero_x0 { " x0 = 0" } else { "" },
+        if far_field.is_some() {
+            " far field"
+        } else {
+            ""
+        }
     );
     let s = setup(
         ctx, config, cloud, rec, r0, queries, QUERY_SIZE, zero_x0, None,
     );
     let mut pass = create_pass(ctx, w, &s);
-    let gpu = run_gpu(ctx, &mut pass, &s, r0);
+    let gpu = run_gpu(ctx, &mut pass, &s, r0, far_field);
     let colours = config.effect.channels();
 
     // CPU reference: [colours * Nq, 1], channel-major; times the light scale.
@@ -827,7 +865,11 @@ fn compare(
         for (c, v) in rgba[..3].iter().enumerate() {
             let k = if colours == 1 { 0 } else { c };
             got.push(*v);
-            want.push(cpu[k * nq + q] * s.scale);
+            let net = cpu[k * nq + q] * s.scale;
+            want.push(match far_field {
+                Some(f) if texel.id == 2 => f.apply(texel.position, net),
+                _ => net,
+            });
         }
         q += 1;
     }
@@ -956,6 +998,81 @@ fn extreme_radii_and_empty_receptive_fields() {
         let sss = record(Effect::Sss, c, false);
         let w = random_network(Effect::Sss, Variant::Ours, 4, &sss);
         compare(ctx, &w, c, &sss, 0.5, Queries::AllFar, false, true);
+    });
+}
+
+/// The ground's far field (src/core/far_field.rs) around the shape's box:
+/// ground texels within the reach keep the network's value, those in the
+/// band blend, those beyond are the ground-alone value; each regime holds
+/// texels, and the GPU matches `FarField::apply` on the CPU network.
+#[test]
+fn the_far_field_matches_the_cpu_oracle() {
+    with_context(|ctx| {
+        let c = cloud();
+        let object: Vec<Vec3> = (0..c.positions.len())
+            .filter(|&i| c.on_object[i])
+            .map(|i| c.positions[i])
+            .collect();
+        let bounds = deeplight::scene::animation::aabb(&object);
+        let ao = record(Effect::Ao, c, false);
+        let gi = record(Effect::Gi, c, false);
+        for (effect, rec, w) in [
+            (Effect::Ao, &ao, shipped("ao.safetensors", Variant::Ours)),
+            (
+                Effect::Ao,
+                &ao,
+                shipped("ao-3d-only.safetensors", Variant::ThreeDOnly),
+            ),
+            (
+                Effect::Gi,
+                &gi,
+                random_network(Effect::Gi, Variant::Ours, 7, &gi),
+            ),
+            (
+                Effect::Gi,
+                &gi,
+                random_network(Effect::Gi, Variant::ThreeDOnly, 8, &gi),
+            ),
+        ] {
+            // A reach and band short enough that the 2 x 2 patch has ground
+            // in all three regimes; GI (which ships without a far field)
+            // checks the three-channel path with its ground-alone value 0.
+            let (lo, hi) = bounds.unwrap();
+            let far = FarField {
+                lo,
+                hi,
+                reach: 0.1,
+                band: 0.15,
+                value: effect.empty_splat_value(),
+            };
+            let mut regimes = [0usize; 3];
+            for (p, &on_object) in c.positions.iter().zip(&c.on_object) {
+                if !on_object {
+                    let wgt = far.network_weight(*p);
+                    regimes[if wgt == 1.0 {
+                        0
+                    } else if wgt > 0.0 {
+                        1
+                    } else {
+                        2
+                    }] += 1;
+                }
+            }
+            assert!(
+                regimes.iter().all(|&n| n > 100),
+                "ground samples per regime: {regimes:?}"
+            );
+            compare_far(
+                ctx,
+                &w,
+                c,
+                rec,
+                0.03,
+                (Queries::Mixed, Some(far)),
+                false,
+                false,
+            );
+        }
     });
 }
 
@@ -1098,7 +1215,7 @@ fn network_timings() {
                     .and_then(|s| s.parse().ok())
                     .unwrap_or(6);
                 for rep in 0..reps {
-                    let run = run_gpu(&ctx, &mut pass, &s, r0);
+                    let run = run_gpu(&ctx, &mut pass, &s, r0, None);
                     if rep == 0 {
                         continue; // warm-up
                     }

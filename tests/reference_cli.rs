@@ -6,7 +6,7 @@ mod common;
 
 // Without the validation layers, as these tests have always run.
 use common::cli::{
-    argv, assert_clean_failure, deeplight_unvalidated as deeplight, interrupt, stderr,
+    argv, assert_clean_failure, assert_ok, deeplight_unvalidated as deeplight, interrupt, stderr,
 };
 use common::{assets, TempDir};
 use std::io::{BufRead, BufReader};
@@ -291,4 +291,36 @@ fn screen_space_exr_is_the_effect_in_reference_units() {
             );
         }
     }
+}
+
+/// `bench ground-falloff`: one row per distance band (the last open-ended),
+/// the share of the ground's GI beyond each band's end falling to 0; edges
+/// that do not ascend and zero samples are clean errors.
+#[test]
+fn ground_falloff_prints_one_row_per_band_and_rejects_bad_edges() {
+    let o = deeplight(&argv(
+        "bench ground-falloff --points 300 --spp 16 --edges 0,0.5,1",
+        &[],
+    ));
+    assert_ok(&o);
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    let rows: Vec<&str> = text.lines().filter(|l| l.contains('|')).skip(1).collect();
+    assert_eq!(rows.len(), 3, "{text}");
+    let shares: Vec<f64> = rows
+        .iter()
+        .map(|r| {
+            let last = r.rsplit('|').next().unwrap().trim().trim_end_matches('%');
+            last.parse().unwrap()
+        })
+        .collect();
+    assert!(shares.windows(2).all(|w| w[0] >= w[1]), "{text}");
+    assert!(shares[0] > 0.0 && shares[2].abs() < 1e-9, "{text}");
+    assert_clean_failure(
+        &deeplight(&["bench", "ground-falloff", "--edges", "1,0.5"]),
+        "--edges",
+    );
+    assert_clean_failure(
+        &deeplight(&["bench", "ground-falloff", "--spp", "0"]),
+        "at least 1",
+    );
 }

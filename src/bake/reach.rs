@@ -8,6 +8,7 @@ use crate::reference::light::TraceLight;
 use crate::reference::{SurfacePoint, TraceParams, TraceScene};
 use crate::scene::{FrameGeometry, Ground, Scene};
 use crate::util::rng::Pcg32;
+use anyhow::Context as _;
 use glam::Vec3;
 
 #[derive(Debug, Clone, Copy)]
@@ -88,4 +89,100 @@ pub fn ground_reach(
         });
     }
     Ok(rows)
+}
+
+/// Distance from `p` to the box `(lo, hi)` (0 inside).
+pub fn box_distance(p: Vec3, lo: Vec3, hi: Vec3) -> f32 {
+    (p.clamp(lo, hi) - p).length()
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct FalloffRow {
+    /// Distance band `[from, to)` of ground points from the object's box.
+    pub from: f32,
+    pub to: f32,
+    /// Ground points in the band.
+    pub points: usize,
+    /// Mean E_indirect luminance (W/m²) over them.
+    pub mean: f64,
+    /// Share of the whole ground's indirect light (points are uniform over
+    /// the ground, so a sum over points is an integral over area) that lies
+    /// at or beyond `to`: the light a far field of 0 from `to` on drops.
+    pub share_beyond: f64,
+}
+
+/// How GI on the scene's own ground falls off with the distance from the
+/// object's box at t = 0: `points` uniform ground points, binned by
+/// `edges` (ascending; a last band reaches to the ground's edge). This is
+/// what sets `Effect::ground_reach` for GI (docs/learned-shading.md).
+pub fn ground_falloff(
+    scene: &Scene,
+    edges: &[f32],
+    points: usize,
+    spp: u32,
+    seed: u64,
+) -> anyhow::Result<Vec<FalloffRow>> {
+    let valid = edges.first().is_some_and(|&e| e >= 0.0)
+        && edges.iter().all(|e| e.is_finite())
+        && edges.windows(2).all(|w| w[0] < w[1]);
+    if !valid {
+        anyhow::bail!("--edges: give ascending distances from 0 up, e.g. 0,0.1,0.2");
+    }
+    let geometry = scene.geometry_at(0.0);
+    let (lo, hi) = scene
+        .object_bounds_at(0.0)
+        .context("the scene's object has no vertices")?;
+    let half = 0.5 * scene.ground.size;
+    let mut r = Pcg32::new(seed, 0xfa11);
+    let mut queries = Vec::with_capacity(points);
+    while queries.len() < points {
+        let p = Vec3::new(
+            (2.0 * r.next_f32() - 1.0) * half,
+            0.0,
+            (2.0 * r.next_f32() - 1.0) * half,
+        );
+        // Under the object the ground is not what a viewer sees beside it.
+        if box_distance(p, lo, hi) > 0.0 {
+            queries.push(SurfacePoint {
+                position: p,
+                normal: Vec3::Y,
+                on_object: false,
+            });
+        }
+    }
+    let trace = TraceScene::new(
+        &geometry,
+        &scene.material,
+        &scene.ground,
+        TraceLight::from_light(&scene.light),
+    )?;
+    let e = trace.indirect(&queries, &TraceParams::new(spp, seed))?;
+    let lum = |v: &Vec3| (0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z) as f64;
+    let d: Vec<f32> = queries
+        .iter()
+        .map(|q| box_distance(q.position, lo, hi))
+        .collect();
+    let total: f64 = e.iter().map(lum).sum::<f64>().max(1e-30);
+    let mut bands: Vec<(f32, f32)> = edges.windows(2).map(|w| (w[0], w[1])).collect();
+    bands.push((*edges.last().unwrap(), f32::INFINITY));
+    Ok(bands
+        .into_iter()
+        .map(|(from, to)| {
+            let inside: Vec<f64> = (0..queries.len())
+                .filter(|&i| d[i] >= from && d[i] < to)
+                .map(|i| lum(&e[i]))
+                .collect();
+            let beyond: f64 = (0..queries.len())
+                .filter(|&i| d[i] >= to)
+                .map(|i| lum(&e[i]))
+                .sum();
+            FalloffRow {
+                from,
+                to,
+                points: inside.len(),
+                mean: inside.iter().sum::<f64>() / inside.len().max(1) as f64,
+                share_beyond: beyond / total,
+            }
+        })
+        .collect())
 }

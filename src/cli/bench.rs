@@ -1,4 +1,4 @@
-//! `deeplight bench frame|trace|train|ground-reach`: the measurements.
+//! `deeplight bench frame|trace|train|ground-reach|ground-falloff`: the measurements.
 
 use super::args::{EffectArg, FrameArg, LookArgs, SceneArg};
 use crate::gpu::Context;
@@ -19,6 +19,28 @@ pub enum BenchCommand {
     Train(super::bench_train::BenchTrainArgs),
     /// GI on the object and next to it against the ground's size (path tracer).
     GroundReach(BenchReachArgs),
+    /// GI on the scene's ground against the distance from the object (path
+    /// tracer): how far the learned GI's ground reaches before its far field.
+    GroundFalloff(BenchFalloffArgs),
+}
+
+#[derive(Args)]
+pub struct BenchFalloffArgs {
+    #[command(flatten)]
+    pub scene: SceneArg,
+    /// Edges of the distance bands from the object's box (ascending).
+    #[arg(
+        long,
+        default_value = "0,0.1,0.2,0.3,0.5,0.75,1,1.5",
+        value_delimiter = ','
+    )]
+    pub edges: Vec<f32>,
+    /// Ground points, uniform over the scene's ground beside the object.
+    #[arg(long, default_value_t = 4000)]
+    pub points: usize,
+    /// GI paths per point.
+    #[arg(long, default_value_t = 256)]
+    pub spp: u32,
 }
 
 #[derive(Args)]
@@ -98,11 +120,16 @@ pub fn bench_frame(args: BenchFrameArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn bench_ground_reach(a: BenchReachArgs) -> anyhow::Result<()> {
-    if a.points == 0 || a.spp == 0 {
+/// The scene of a ground measurement, after checking its sample counts.
+fn traced_scene(scene: &SceneArg, points: usize, spp: u32) -> anyhow::Result<crate::scene::Scene> {
+    if points == 0 || spp == 0 {
         bail!("--points and --spp must be at least 1");
     }
-    let scene = a.scene.load()?;
+    scene.load()
+}
+
+pub fn bench_ground_reach(a: BenchReachArgs) -> anyhow::Result<()> {
+    let scene = traced_scene(&a.scene, a.points, a.spp)?;
     let rows = crate::bake::reach::ground_reach(&scene, &a.sizes, a.points, a.spp, 1)?;
     let last = rows
         .last()
@@ -117,6 +144,25 @@ pub fn bench_ground_reach(a: BenchReachArgs) -> anyhow::Result<()> {
             100.0 * r.object / last.object.max(1e-12),
             r.ground_near,
             100.0 * r.ground_near / last.ground_near.max(1e-12)
+        );
+    }
+    Ok(())
+}
+
+pub fn bench_ground_falloff(a: BenchFalloffArgs) -> anyhow::Result<()> {
+    let scene = traced_scene(&a.scene, a.points, a.spp)?;
+    let rows = crate::bake::reach::ground_falloff(&scene, &a.edges, a.points, a.spp, 1)?;
+    let first = rows.first().map_or(0.0, |r| r.mean).max(1e-12);
+    println!("distance from the object's box | points | E_indirect on the ground | vs the first band | share of the ground's GI beyond");
+    for r in &rows {
+        println!(
+            "{:>12} - {:<15} | {:>6} | {:>24.5} | {:>16.1}% | {:>13.1}%",
+            r.from,
+            r.to,
+            r.points,
+            r.mean,
+            100.0 * r.mean / first,
+            100.0 * r.share_beyond
         );
     }
     Ok(())

@@ -25,6 +25,11 @@ pub struct EvalArgs {
     /// results.json.
     #[arg(long, requires = "replot", value_name = "REPORT_DIR")]
     pub temporal_from: Option<PathBuf>,
+    /// With --replot: take the effects this report lacks (their rows,
+    /// grids and curve) from the report in this folder, e.g. after
+    /// evaluating one effect again; a note names the folder.
+    #[arg(long, requires = "replot", value_name = "REPORT_DIR")]
+    pub effects_from: Option<PathBuf>,
     /// Scene files (default: the shipped test scenes of each effect; a
     /// scene without a medium is skipped for SSS).
     #[arg(long, num_args = 1..)]
@@ -95,6 +100,7 @@ impl From<EvalArgs> for EvalOptions {
             effect: a.effect,
             replot: a.replot,
             temporal_from: a.temporal_from,
+            effects_from: a.effects_from,
             scenes: a.scenes,
             data: a.data,
             split: a.split,

@@ -4,10 +4,12 @@
 //! trainer and the evaluation all depend on this and not on each other.
 
 pub mod effect;
+pub mod far_field;
 pub mod net_config;
 pub mod weights_file;
 
 pub use effect::{Effect, Method, Variant};
+pub use far_field::FarField;
 pub use net_config::{
     gather_window, is_valid_r0, kernel_width, NetConfig, OutputActivation, GROUND_PATCH,
     LEGACY_GROUND_PATCH, SPLAT_FALLBACK_WEIGHT,

@@ -553,6 +553,7 @@ impl Renderer {
     ) -> GpuResult<()> {
         let geometry = scene.geometry_at(t);
         self.geometry.update(&geometry)?;
+        let object_bounds = crate::scene::animation::aabb(&geometry.object.positions);
         let bounds = scene.bounds_at(t);
         let (views, ranges) = shadow_views(&self.lights, bounds);
         let extent = self.extent();
@@ -632,9 +633,9 @@ impl Renderer {
             cmd,
             scene,
             (shadow, gbuffer, &self.composite.effect),
-            self.learned.as_mut(),
-            self.screen_space.as_mut(),
+            (self.learned.as_mut(), self.screen_space.as_mut()),
             inputs.clone(),
+            object_bounds,
         );
         if let Some(c) = &mut self.compare {
             if let (true, Some(upload)) = (c.pending, &c.upload) {
@@ -656,9 +657,9 @@ impl Renderer {
                 cmd,
                 scene,
                 (shadow, gbuffer, &c.effect),
-                c.learned.as_mut(),
-                c.screen_space.as_mut(),
+                (c.learned.as_mut(), c.screen_space.as_mut()),
                 inputs,
+                object_bounds,
             );
             graph.set_second_side(None);
         }
@@ -725,12 +726,21 @@ fn record_method(
     cmd: vk::CommandBuffer,
     scene: &Scene,
     (shadow, gbuffer, effect): (&Image, &GBuffer, &Image),
-    learned: Option<&mut LearnedShading>,
-    screen_space: Option<&mut ScreenSpacePass>,
+    (learned, screen_space): (Option<&mut LearnedShading>, Option<&mut ScreenSpacePass>),
     inputs: Option<Vec<u32>>,
+    object_bounds: Option<(glam::Vec3, glam::Vec3)>,
 ) {
     if let Some(l) = learned {
-        l.record(graph, cmd, scene, shadow, gbuffer, effect, inputs);
+        l.record(
+            graph,
+            cmd,
+            scene,
+            shadow,
+            gbuffer,
+            effect,
+            inputs,
+            object_bounds,
+        );
     }
     if let Some(ss) = screen_space {
         let args = SsArgs {

@@ -13,7 +13,7 @@ use super::point_levels::{SetCounts, POINT_SETS};
 use super::point_light::{LightArgs, PointLightPass};
 use super::scene_geometry::SceneGeometry;
 use super::shadow_map::ShadowMapPass;
-use crate::core::{weights_file, Effect, NetConfig, Variant};
+use crate::core::{weights_file, Effect, FarField, NetConfig, Variant};
 use crate::gpu::{Buffer, Context, GpuError, GpuResult, Image};
 use crate::graph::{Access, FrameGraph, Pass, PassIo, Scopes};
 use crate::scene::Scene;
@@ -193,6 +193,7 @@ impl LearnedShading {
         gbuffer: &GBuffer,
         effect: &Image,
         inputs: Option<Vec<u32>>,
+        object_bounds: Option<(glam::Vec3, glam::Vec3)>,
     ) {
         let r0 = self.effective_r0();
         let medium = scene
@@ -251,6 +252,7 @@ impl LearnedShading {
             levels: self.hierarchy.levels(),
             r0,
             medium,
+            far_field: FarField::new(self.settings.effect, scene.ao_radius, object_bounds),
             x0: &self.light.x0,
             light_scale: &self.light.light_scale,
             query_position: &gbuffer.position,

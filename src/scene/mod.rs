@@ -311,11 +311,17 @@ impl Scene {
         }
     }
 
+    /// World-space AABB `(min, max)` of the object alone at `t` (None: no
+    /// vertices).
+    pub fn object_bounds_at(&self, t: f32) -> Option<(Vec3, Vec3)> {
+        animation::aabb(&self.positions_at(t))
+    }
+
     /// World-space AABB `(min, max)` of the object at `t` and the ground.
     pub fn bounds_at(&self, t: f32) -> (Vec3, Vec3) {
         let h = self.ground.size * 0.5;
         let (mut lo, mut hi) = (Vec3::new(-h, 0.0, -h), Vec3::new(h, 0.0, h));
-        if let Some((a, b)) = animation::aabb(&self.positions_at(t)) {
+        if let Some((a, b)) = self.object_bounds_at(t) {
             lo = lo.min(a);
             hi = hi.max(b);
         }

@@ -98,6 +98,80 @@ impl Report {
         Ok(serde_json::to_string_pretty(self)?)
     }
 
+    /// The effects this report holds rows for, in order of appearance.
+    pub fn effects(&self) -> Vec<String> {
+        let mut out: Vec<String> = Vec::new();
+        let all = self.accuracy.iter().map(|r| &r.effect);
+        let all = all.chain(self.timings.iter().map(|r| &r.effect));
+        for e in all.chain(self.temporal.iter().map(|r| &r.effect)) {
+            if !out.contains(e) {
+                out.push(e.clone());
+            }
+        }
+        out
+    }
+
+    /// Takes every row of the effects `other` has and this report has not
+    /// (tables, floor, temporal, curve, grids), so one effect can be
+    /// evaluated again without re-running the others; returns those effects
+    /// (none: an error, nothing to merge). A note names where they come from.
+    /// The grid files are `other`'s: the caller copies them.
+    pub fn merge_effects_from(&mut self, other: &Report, origin: &str) -> Result<Vec<String>> {
+        let mine = self.effects();
+        let taken: Vec<String> = other
+            .effects()
+            .into_iter()
+            .filter(|e| !mine.contains(e))
+            .collect();
+        ensure!(
+            !taken.is_empty(),
+            "{origin}: its report has no effect that this one lacks (it has {:?}, this one {:?})",
+            other.effects(),
+            mine
+        );
+        let keep = |e: &String| taken.contains(e);
+        self.timings
+            .extend(other.timings.iter().filter(|r| keep(&r.effect)).cloned());
+        self.levels
+            .extend(other.levels.iter().filter(|r| keep(&r.effect)).cloned());
+        self.accuracy
+            .extend(other.accuracy.iter().filter(|r| keep(&r.effect)).cloned());
+        self.reference_floor.extend(
+            other
+                .reference_floor
+                .iter()
+                .filter(|r| keep(&r.effect))
+                .cloned(),
+        );
+        self.temporal
+            .extend(other.temporal.iter().filter(|r| keep(&r.effect)).cloned());
+        self.curve
+            .extend(other.curve.iter().filter(|r| keep(&r.effect)).cloned());
+        let grid_of = |g: &GridEntry| {
+            taken
+                .iter()
+                .any(|e| g.file.starts_with(&format!("grid-{e}-")))
+        };
+        self.grids
+            .extend(other.grids.iter().filter(|g| grid_of(g)).cloned());
+        let mut scenes: Vec<String> = self.meta.scene.split(", ").map(String::from).collect();
+        let other_scenes = other.accuracy.iter().filter(|r| keep(&r.effect));
+        for s in other_scenes.filter_map(|r| r.scene.clone()) {
+            if !scenes.contains(&s) {
+                scenes.push(s);
+            }
+        }
+        scenes.retain(|s| !s.is_empty());
+        scenes.sort();
+        self.meta.scene = scenes.join(", ");
+        self.meta.notes.push(format!(
+            "{}: rows, grids and curve from an earlier run (its report: {origin}; device {}); the rest from this run.",
+            taken.join(", "),
+            other.meta.device
+        ));
+        Ok(taken)
+    }
+
     pub fn from_json(s: &str) -> Result<Report> {
         Ok(serde_json::from_str(s)?)
     }

@@ -279,3 +279,57 @@ fn floor_rows_say_how_many_samples_would_be_enough() {
     let unknown = FloorRow { spp: None, ..f };
     assert_eq!(unknown.spp_needed(1e-4, 0.04), None);
 }
+
+#[test]
+fn effects_from_another_report_fill_in_what_this_one_lacks() {
+    // This run: AO only; the earlier one: AO (stale) and GI with a grid.
+    let mut fresh = sample();
+    fresh.accuracy.retain(|r| r.effect == "ao");
+    fresh.meta.scene = "default".into();
+    let mut earlier = sample();
+    for r in &mut earlier.accuracy {
+        r.scene = Some(if r.effect == "gi" { "fox" } else { "static" }.into());
+    }
+    earlier
+        .timings
+        .push(TimingRow::from_samples("gi", "ours", &[7.0], None).unwrap());
+    earlier.grids.push(GridEntry {
+        file: "grid-gi-fox.png".into(),
+        caption: "GI on fox".into(),
+        rows: vec![],
+    });
+    earlier.grids.push(GridEntry {
+        file: "grid-ao-static.png".into(),
+        caption: "AO on static".into(),
+        rows: vec![],
+    });
+    let ao_rows = fresh.accuracy.clone();
+    let taken = fresh.merge_effects_from(&earlier, "old/").unwrap();
+    assert_eq!(taken, ["gi"]);
+    // AO stays this run's; GI's rows, timing and grid come over.
+    let ao_now: Vec<_> = fresh
+        .accuracy
+        .iter()
+        .filter(|r| r.effect == "ao")
+        .cloned()
+        .collect();
+    assert_eq!(ao_now, ao_rows);
+    assert_eq!(
+        fresh.accuracy.iter().filter(|r| r.effect == "gi").count(),
+        1
+    );
+    assert!(fresh.timings.iter().any(|t| t.effect == "gi"));
+    assert_eq!(fresh.grids.len(), 1);
+    assert_eq!(fresh.grids[0].file, "grid-gi-fox.png");
+    assert_eq!(fresh.meta.scene, "default, fox");
+    assert!(fresh
+        .meta
+        .notes
+        .last()
+        .unwrap()
+        .starts_with("gi: rows, grids and curve from an earlier run (its report: old/"));
+    // Nothing left to take: an error, nothing changed.
+    let before = fresh.clone();
+    assert!(fresh.merge_effects_from(&earlier, "old/").is_err());
+    assert_eq!(fresh, before);
+}

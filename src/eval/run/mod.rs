@@ -71,6 +71,9 @@ pub struct EvalOptions {
     /// report in this folder (a `--temporal-only` run), writing the merged
     /// results.json.
     pub temporal_from: Option<PathBuf>,
+    /// With --replot: the effects this report lacks taken from the report in
+    /// this folder (rows, grids, curve), e.g. after evaluating one effect again.
+    pub effects_from: Option<PathBuf>,
     /// Scene files (default: the shipped test scenes of each effect; a
     /// scene without a medium is skipped for SSS).
     pub scenes: Vec<PathBuf>,
@@ -529,6 +532,25 @@ fn replot(a: &EvalOptions) -> Result<()> {
         a.out.display()
     );
     let mut report = Report::read_json(&json)?;
+    // Before the temporal table: --temporal-from replaces all of it.
+    if let Some(dir) = &a.effects_from {
+        let from = dir.join(crate::eval::report::RESULTS_JSON);
+        let other = Report::read_json(&from)
+            .with_context(|| format!("--effects-from {}", dir.display()))?;
+        let origin = dir.display().to_string();
+        let taken = report.merge_effects_from(&other, &origin)?;
+        for g in other.grids.iter().filter(|g| report.grids.contains(g)) {
+            let (src, dst) = (dir.join(&g.file), a.out.join(&g.file));
+            if src != dst {
+                crate::util::atomic_write(&dst, |tmp| {
+                    std::fs::copy(&src, tmp)
+                        .with_context(|| format!("--effects-from: copying {}", src.display()))?;
+                    Ok(())
+                })?;
+            }
+        }
+        println!("took {} from {}", taken.join(", "), from.display());
+    }
     if let Some(dir) = &a.temporal_from {
         let from = dir.join(crate::eval::report::RESULTS_JSON);
         let other = Report::read_json(&from)

@@ -111,9 +111,12 @@ crate::gpu_struct! {
         radius: f32,
         area: f32,
         density_offset: u32,
-        pad: [u32; 3],
+        far_value: f32,
+        pad: [u32; 2],
         medium_a: [f32; 4],
         medium_s: [f32; 4],
+        far_lo: [f32; 4],
+        far_hi: [f32; 4],
     }
 }
 
@@ -123,6 +126,8 @@ crate::gpu_struct! {
         extent: [u32; 2],
         radius: f32,
         pad: u32,
+        far_lo: [f32; 4],
+        far_hi: [f32; 4],
     }
 }
 

@@ -4,6 +4,7 @@
 //! own; those before and after it come from the frame graph.
 
 use super::*;
+use crate::core::FarField;
 use crate::gpu::Image;
 use crate::graph::{Access, Contents, FrameGraph, Items, Pass, PassIo, Scopes};
 
@@ -14,6 +15,8 @@ pub struct NetworkFrame<'a> {
     pub levels: &'a PointLevels,
     pub r0: f32,
     pub medium: QueryMedium,
+    /// The ground's far field this frame (None: the network everywhere).
+    pub far_field: Option<FarField>,
     pub x0: &'a Buffer,
     pub light_scale: &'a Buffer,
     pub query_position: &'a Image,
@@ -118,7 +121,7 @@ impl Pass<F2d<'_>> for NetworkPass {
     fn record(&mut self, cmd: vk::CommandBuffer, F2d(f): &F2d<'_>, _: &mut Scopes<'_>) {
         let grids: [GridParams; POINT_SETS] = std::array::from_fn(|s| f.levels.sets[s].grid);
         let (_, uses) = self.density_plan(f.r0);
-        self.cmd_f2d(cmd, &grids, &uses, f.medium);
+        self.cmd_f2d(cmd, &grids, &uses, f.medium, f.far_field.as_ref());
     }
 }
 
@@ -257,7 +260,9 @@ impl NetworkPass {
         grids: &[GridParams; POINT_SETS],
         uses: &[usize],
         medium: QueryMedium,
+        far_field: Option<&FarField>,
     ) {
+        let (far_lo, far_hi, far_value) = FarField::push(far_field);
         let capacity = self.capacity;
         let groups = [
             self.extent.width.div_ceil(8),
@@ -272,6 +277,8 @@ impl NetworkPass {
                 extent,
                 radius,
                 pad: 0,
+                far_lo,
+                far_hi,
             };
             self.pixel_pipeline
                 .dispatch(cmd, self.pixel_set, &constants, groups);
@@ -283,9 +290,12 @@ impl NetworkPass {
                 radius,
                 area: disc_area(radius),
                 density_offset: *uses.last().unwrap() as u32 * capacity,
-                pad: [0; 3],
+                far_value,
+                pad: [0; 2],
                 medium_a,
                 medium_s,
+                far_lo,
+                far_hi,
             };
             self.pixel_pipeline
                 .dispatch(cmd, self.pixel_set, &constants, groups);
