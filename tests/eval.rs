@@ -230,11 +230,23 @@ fn miniature_eval_writes_a_complete_report() {
     for g in &mut gi.grids {
         g.file = g.file.replace("grid-ao-", "grid-gi-");
     }
+    let gi_grids = gi.grids.clone();
+    // The earlier report also has (stale) AO grids under the same names as
+    // this run's: they must not come over.
+    gi.grids.extend(merged.grids.iter().cloned());
     gi.write(&earlier).unwrap();
-    for g in &gi.grids {
+    for g in &gi_grids {
         let ao_file = g.file.replace("grid-gi-", "grid-ao-");
         std::fs::copy(out.join(ao_file), earlier.join(&g.file)).unwrap();
     }
+    let ao_grid_bytes: Vec<Vec<u8>> = merged
+        .grids
+        .iter()
+        .map(|g| {
+            std::fs::write(earlier.join(&g.file), b"stale").unwrap();
+            std::fs::read(out.join(&g.file)).unwrap()
+        })
+        .collect();
     let o = ok_stdout(&deeplight(&argv(
         "eval --replot --out {} --effects-from {}",
         &[&out, &earlier],
@@ -250,10 +262,19 @@ fn miniature_eval_writes_a_complete_report() {
     };
     assert_eq!(of(&both, "ao"), merged.accuracy);
     assert_eq!(of(&both, "gi"), gi.accuracy);
-    assert!(!gi.grids.is_empty());
-    for g in &gi.grids {
+    assert!(!gi_grids.is_empty());
+    for g in &gi_grids {
         assert!(out.join(&g.file).is_file(), "{} not copied", g.file);
     }
+    for (g, bytes) in merged.grids.iter().zip(&ao_grid_bytes) {
+        assert_eq!(
+            &std::fs::read(out.join(&g.file)).unwrap(),
+            bytes,
+            "{} overwritten",
+            g.file
+        );
+    }
+    assert_eq!(both.grids.len(), merged.grids.len() + gi_grids.len());
     let text = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
         text.contains("gi: rows, grids and curve from an earlier run"),

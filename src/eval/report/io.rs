@@ -7,6 +7,13 @@ use crate::util::plot::{write_line_plot, Plot};
 use anyhow::{bail, ensure, Context as _, Result};
 use std::path::Path;
 
+impl GridEntry {
+    /// Whether this grid shows `effect` (its file is `grid-<effect>-...`).
+    pub fn is_of(&self, effect: &str) -> bool {
+        self.file.starts_with(&format!("grid-{effect}-"))
+    }
+}
+
 impl Report {
     /// Errors on the first non-finite number (JSON cannot hold NaN/inf).
     pub fn validate(&self) -> Result<()> {
@@ -147,11 +154,7 @@ impl Report {
             .extend(other.temporal.iter().filter(|r| keep(&r.effect)).cloned());
         self.curve
             .extend(other.curve.iter().filter(|r| keep(&r.effect)).cloned());
-        let grid_of = |g: &GridEntry| {
-            taken
-                .iter()
-                .any(|e| g.file.starts_with(&format!("grid-{e}-")))
-        };
+        let grid_of = |g: &GridEntry| taken.iter().any(|e| g.is_of(e));
         self.grids
             .extend(other.grids.iter().filter(|g| grid_of(g)).cloned());
         let mut scenes: Vec<String> = self.meta.scene.split(", ").map(String::from).collect();

@@ -539,7 +539,12 @@ fn replot(a: &EvalOptions) -> Result<()> {
             .with_context(|| format!("--effects-from {}", dir.display()))?;
         let origin = dir.display().to_string();
         let taken = report.merge_effects_from(&other, &origin)?;
-        for g in other.grids.iter().filter(|g| report.grids.contains(g)) {
+        // Only the taken effects' images: the others are this run's own.
+        let taken_grids = other
+            .grids
+            .iter()
+            .filter(|g| taken.iter().any(|e| g.is_of(e)));
+        for g in taken_grids {
             let (src, dst) = (dir.join(&g.file), a.out.join(&g.file));
             if src != dst {
                 crate::util::atomic_write(&dst, |tmp| {
