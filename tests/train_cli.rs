@@ -175,3 +175,41 @@ fn bad_training_options_are_refused() {
     assert_clean_failure(&bad_bake(&["--ground-size", "8,1"]), "need 0 < min <= max");
     assert_clean_failure(&bad_bake(&["--ground-patch=-1"]), "--ground-patch -1");
 }
+
+/// `bench bn-r0` on a trained checkpoint: one row per r0 with three finite
+/// validation losses (running statistics, re-estimated at that r0, each
+/// object's own); a checkpoint of another variant and zero objects are
+/// clean errors.
+#[test]
+fn bench_bn_r0_scores_a_checkpoint_per_r0() {
+    let dir = TempDir::new("bench-bn");
+    let data = bake(&dir.0);
+    let out = dir.path("ao.safetensors");
+    assert_ok(&deeplight(&train_args(&data, out.to_str().unwrap(), "2")));
+    let ckpt = out.with_extension("best.ckpt");
+    assert!(ckpt.is_file());
+    let bench = |variant: &str, objects: &str| {
+        deeplight(&argv(
+            &format!(
+                "bench bn-r0 --effect ao --variant {variant} --data {{}} --checkpoint {{}} \
+                 --r0 0.06,0.08 --objects {objects} --max-queries 200"
+            ),
+            &[&data, &ckpt],
+        ))
+    };
+    let o = bench("ours", "2");
+    assert_ok(&o);
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .filter(|l| l.starts_with("0.0"))
+        .map(|l| l.split('|').map(|c| c.trim().parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    for r in &rows {
+        assert_eq!(r.len(), 4, "{text}");
+        assert!(r[1..].iter().all(|v| v.is_finite() && *v > 0.0), "{text}");
+    }
+    assert_clean_failure(&bench("2d-only", "2"), "variant");
+    assert_clean_failure(&bench("ours", "0"), "--objects");
+}

@@ -17,6 +17,10 @@ pub enum BenchCommand {
     Trace(BenchTraceArgs),
     /// Training steps per second on a baked dataset, and where a step's time goes.
     Train(super::bench_train::BenchTrainArgs),
+    /// A checkpoint's validation loss per r0 with its running batch-norm
+    /// statistics, with statistics re-estimated at that r0, and with each
+    /// object's own.
+    BnR0(super::bench_train::BenchBnArgs),
     /// GI on the object and next to it against the ground's size (path tracer).
     GroundReach(BenchReachArgs),
     /// GI on the scene's ground against the distance from the object (path

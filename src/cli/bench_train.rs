@@ -1,14 +1,17 @@
 //! `deeplight bench train`: the throughput of training steps on a baked
 //! dataset — objects/s and queries/s, and where a step's time goes
 //! (geometry, forward, backward, update). Same options as `train`, so
-//! two binaries can be compared side by side on the same data.
+//! two binaries can be compared side by side on the same data. And
+//! `deeplight bench bn-r0`: a checkpoint's batch norm against r0.
 
 use super::train::ModelDataArgs;
 use crate::bake::dataset::{load_split, read_manifest_of};
+use crate::net::weights::load_checkpoint;
 use crate::net::{NetConfig, StepTimes, TrainOptions, Trainer};
-use anyhow::bail;
+use anyhow::{bail, Context as _};
 use candle_core::DType;
 use clap::Args;
+use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(Args, Debug)]
@@ -126,6 +129,92 @@ pub fn run_bench_train(a: BenchTrainArgs) -> anyhow::Result<()> {
             1e3 * s / n,
             100.0 * s / wall
         );
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct BenchBnArgs {
+    #[command(flatten)]
+    pub model: ModelDataArgs,
+    /// A training checkpoint (`train`'s `<out>.ckpt` or `.best.ckpt`).
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Poisson radii compared (comma-separated).
+    #[arg(long, value_delimiter = ',', default_values_t = [0.0225f32, 0.03375, 0.045])]
+    pub r0: Vec<f32>,
+    /// Training objects the statistics are re-estimated on, per r0.
+    #[arg(long, default_value_t = 48)]
+    pub objects: usize,
+    /// Validation objects scored (the first N of the split; 0: all).
+    #[arg(long, default_value_t = 0)]
+    pub val_objects: usize,
+    #[arg(long, default_value_t = 2000)]
+    pub max_queries: usize,
+}
+
+/// `deeplight bench bn-r0`: the validation loss of a checkpoint per r0 with
+/// its running batch-norm statistics, with statistics re-estimated at that
+/// r0 on training objects, and with each object's own batch statistics —
+/// whether a model's error at the ends of the r0 range is its statistics'
+/// (docs/training.md).
+pub fn run_bench_bn(a: BenchBnArgs) -> anyhow::Result<()> {
+    if a.objects == 0 {
+        bail!("--objects must be at least 1");
+    }
+    if let Some(r) = a.r0.iter().find(|r| !crate::core::is_valid_r0(**r)) {
+        bail!("--r0 {r}: must be a positive, finite radius");
+    }
+    let m = read_manifest_of(&a.model.data, a.model.effect)?;
+    let train = load_split(&a.model.data, &m, "train")?;
+    let mut val = load_split(&a.model.data, &m, "val")?;
+    if train.is_empty() || val.is_empty() {
+        bail!(
+            "{}: the dataset needs training and validation objects",
+            a.model.data.display()
+        );
+    }
+    if a.val_objects > 0 {
+        val.truncate(a.val_objects);
+    }
+    let options = TrainOptions {
+        max_queries: a.max_queries,
+        ..TrainOptions::default()
+    };
+    let mut config = NetConfig::new(a.model.effect, a.model.variant);
+    config.ground_patch = m.ground_patch.unwrap_or(crate::points::LEGACY_GROUND_PATCH);
+    let t = Trainer::new(config, options, DType::F32)?;
+    let load = || {
+        load_checkpoint(&t.net, &t.params, &a.checkpoint)
+            .with_context(|| format!("--checkpoint {}", a.checkpoint.display()))
+    };
+    let objects = &train[..a.objects.min(train.len())];
+    println!(
+        "bench bn-r0: {} {} from {}, {} validation objects, statistics re-estimated on {} training objects",
+        a.model.effect.name(),
+        a.model.variant.name(),
+        a.checkpoint.display(),
+        val.len(),
+        objects.len()
+    );
+    println!("r0 | running statistics | re-estimated at this r0 | each object's own");
+    let bar = indicatif::ProgressBar::new(3 * a.r0.len() as u64);
+    let mut rows = Vec::new();
+    for &r0 in &a.r0 {
+        load()?;
+        let running = t.evaluate(&val, r0)?;
+        bar.inc(1);
+        t.estimate_bn_at(objects, r0)?;
+        let at_r0 = t.evaluate(&val, r0)?;
+        bar.inc(1);
+        load()?;
+        let own = t.evaluate_with(&val, r0, true)?;
+        bar.inc(1);
+        rows.push((r0, running, at_r0, own));
+    }
+    bar.finish_and_clear();
+    for (r0, running, at_r0, own) in rows {
+        println!("{r0} | {running:.5} | {at_r0:.5} | {own:.5}");
     }
     Ok(())
 }

@@ -198,6 +198,19 @@ impl Trainer {
 
     /// Mean normalised MSE over `records` at a fixed r0 (inference mode).
     pub fn evaluate(&self, records: &[ObjectRecord], r0: f32) -> Result<f32> {
+        self.evaluate_with(records, r0, false)
+    }
+
+    /// [`Trainer::evaluate`] with each object normalised by its own batch
+    /// statistics (`batch_stats`: the forward in training mode, which also
+    /// moves the running statistics; no weight changes): whether the error
+    /// at an r0 is the running statistics' or the weights'.
+    pub fn evaluate_with(
+        &self,
+        records: &[ObjectRecord],
+        r0: f32,
+        batch_stats: bool,
+    ) -> Result<f32> {
         let mut total = 0.0;
         for rec in records {
             let p = prepare(
@@ -208,11 +221,29 @@ impl Trainer {
                 0.0,
                 self.params.dtype,
             )?;
-            let pred = self.net.forward(&p.x0, &p.q, &p.geometry, false)?;
+            let pred = self.net.forward(&p.x0, &p.q, &p.geometry, batch_stats)?;
             total += mse(&pred, &p.target)?
                 .to_dtype(DType::F32)?
                 .to_scalar::<f32>()?;
         }
         Ok(total / records.len().max(1) as f32)
+    }
+
+    /// Moves the batch-norm running statistics to `records` at `r0`:
+    /// training-mode forwards (momentum `BN_MOMENTUM` each), no weight
+    /// update. After a few dozen objects the statistics are those of r0.
+    pub fn estimate_bn_at(&self, records: &[ObjectRecord], r0: f32) -> Result<()> {
+        for rec in records {
+            let p = prepare(
+                &self.net.config,
+                rec,
+                r0,
+                self.options.max_queries,
+                0.0,
+                self.params.dtype,
+            )?;
+            self.net.forward(&p.x0, &p.q, &p.geometry, true)?;
+        }
+        Ok(())
     }
 }
