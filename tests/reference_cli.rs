@@ -315,12 +315,8 @@ fn ground_falloff_prints_one_row_per_band_and_rejects_bad_edges() {
         .collect();
     assert!(shares.windows(2).all(|w| w[0] >= w[1]), "{text}");
     assert!(shares[0] > 0.0 && shares[2].abs() < 1e-9, "{text}");
-    assert_clean_failure(
-        &deeplight(&["bench", "ground-falloff", "--edges", "1,0.5"]),
-        "--edges",
-    );
-    assert_clean_failure(
-        &deeplight(&["bench", "ground-falloff", "--spp", "0"]),
-        "at least 1",
-    );
+    for (args, needle) in [("--edges 1,0.5", "--edges"), ("--spp 0", "at least 1")] {
+        let line = format!("bench ground-falloff {args}");
+        assert_clean_failure(&deeplight(&argv(&line, &[])), needle);
+    }
 }

@@ -3,7 +3,7 @@
 //! them; Adam; random rotation about +Y (positions and normals together).
 
 use super::dataset::ObjectRecord;
-use super::features::{prepare, prepare_geometry, PreparedGeometry};
+use super::features::{prepare, prepare_geometry, Prepared, PreparedGeometry};
 use super::model::{NetConfig, Network};
 use super::params::Params;
 use crate::util::rng::Pcg32;
@@ -213,14 +213,7 @@ impl Trainer {
     ) -> Result<f32> {
         let mut total = 0.0;
         for rec in records {
-            let p = prepare(
-                &self.net.config,
-                rec,
-                r0,
-                self.options.max_queries,
-                0.0,
-                self.params.dtype,
-            )?;
+            let p = self.unrotated(rec, r0)?;
             let pred = self.net.forward(&p.x0, &p.q, &p.geometry, batch_stats)?;
             total += mse(&pred, &p.target)?
                 .to_dtype(DType::F32)?
@@ -229,19 +222,25 @@ impl Trainer {
         Ok(total / records.len().max(1) as f32)
     }
 
+    /// `rec`'s network inputs at `r0`, unrotated, at most `max_queries`.
+    fn unrotated(&self, rec: &ObjectRecord, r0: f32) -> Result<Prepared> {
+        let o = &self.options;
+        prepare(
+            &self.net.config,
+            rec,
+            r0,
+            o.max_queries,
+            0.0,
+            self.params.dtype,
+        )
+    }
+
     /// Moves the batch-norm running statistics to `records` at `r0`:
     /// training-mode forwards (momentum `BN_MOMENTUM` each), no weight
     /// update. After a few dozen objects the statistics are those of r0.
     pub fn estimate_bn_at(&self, records: &[ObjectRecord], r0: f32) -> Result<()> {
         for rec in records {
-            let p = prepare(
-                &self.net.config,
-                rec,
-                r0,
-                self.options.max_queries,
-                0.0,
-                self.params.dtype,
-            )?;
+            let p = self.unrotated(rec, r0)?;
             self.net.forward(&p.x0, &p.q, &p.geometry, true)?;
         }
         Ok(())
