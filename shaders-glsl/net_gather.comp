@@ -125,8 +125,8 @@ void main() {
         return;
     }
     vec3 x = pos.xyz;
-    // Beyond the object's reach the ground is lit as if alone: that value,
-    // exact (AO) or measured (GI), and no gather to run.
+    // Beyond the object's reach the ground is lit as if alone (AO: exactly
+    // 1; off for GI and SSS): that value, and no gather to run.
     float net_weight = object ? 1.0 : far_network_weight(x, pc.far_lo, pc.far_hi);
     if (net_weight <= 0.0) {
         imageStore(result, p, vec4(vec3(pc.far_value), 1.0));

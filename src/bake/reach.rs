@@ -129,8 +129,7 @@ pub fn ground_falloff(
         anyhow::bail!("--edges: give ascending distances from 0 up, e.g. 0,0.1,0.2");
     }
     let geometry = scene.geometry_at(0.0);
-    let (lo, hi) = scene
-        .object_bounds_at(0.0)
+    let (lo, hi) = crate::scene::animation::aabb(&geometry.object.positions)
         .context("the scene's object has no vertices")?;
     let half = 0.5 * scene.ground.size;
     let mut r = Pcg32::new(seed, 0xfa11);

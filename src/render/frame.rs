@@ -554,7 +554,7 @@ impl Renderer {
         let geometry = scene.geometry_at(t);
         self.geometry.update(&geometry)?;
         let object_bounds = crate::scene::animation::aabb(&geometry.object.positions);
-        let bounds = scene.bounds_at(t);
+        let bounds = scene.bounds_around(object_bounds);
         let (views, ranges) = shadow_views(&self.lights, bounds);
         let extent = self.extent();
         let aspect = extent.width as f32 / extent.height as f32;

@@ -319,9 +319,15 @@ impl Scene {
 
     /// World-space AABB `(min, max)` of the object at `t` and the ground.
     pub fn bounds_at(&self, t: f32) -> (Vec3, Vec3) {
+        self.bounds_around(self.object_bounds_at(t))
+    }
+
+    /// The AABB of the ground and an object box already known (e.g. from
+    /// this frame's vertices: the animation is not evaluated again).
+    pub fn bounds_around(&self, object: Option<(Vec3, Vec3)>) -> (Vec3, Vec3) {
         let h = self.ground.size * 0.5;
         let (mut lo, mut hi) = (Vec3::new(-h, 0.0, -h), Vec3::new(h, 0.0, h));
-        if let Some((a, b)) = self.object_bounds_at(t) {
+        if let Some((a, b)) = object {
             lo = lo.min(a);
             hi = hi.max(b);
         }
