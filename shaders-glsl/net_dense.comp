@@ -3,6 +3,7 @@
 #extension GL_EXT_control_flow_attributes : require
 // A 1x1 Dense layer of f3D (src/net/layers.rs, batch norm folded into W, b):
 //   out = lrelu(W^T x + b),  x = columns IN_COL..IN_COL + D_IN of the row
+// (RAW: out = W^T x + b, which net_instance_norm.comp then normalises)
 // (a concatenation [a, b] is two adjacent column ranges), W [D_IN, D_OUT].
 // One thread per point of the level (indirect dispatch), all colour
 // channels; the outputs in chunks of 8 (8 * COL accumulators in registers).
@@ -19,6 +20,7 @@ layout(constant_id = 5) const uint OUT_STRIDE = 8;
 layout(constant_id = 6) const uint OUT_COL = 0;
 layout(constant_id = 7) const uint DW = 0;
 layout(constant_id = 8) const uint DB = 0;
+layout(constant_id = 9) const bool RAW = false;
 
 layout(set = 0, binding = 0, std430) readonly buffer Counts { SetCounts counts; };
 layout(set = 0, binding = 1, std430) readonly buffer Weights { float wt[]; };
@@ -58,7 +60,8 @@ void main() {
             if (d0 + o < D_OUT) {
                 float b = wt[DB + d0 + o];
                 [[unroll]] for (uint k = 0u; k < COL; ++k)
-                    out_feat[(row + k) * OUT_STRIDE + OUT_COL + d0 + o] = net_lrelu(d[o * COL + k] + b);
+                    out_feat[(row + k) * OUT_STRIDE + OUT_COL + d0 + o] =
+                        RAW ? d[o * COL + k] + b : net_lrelu(d[o * COL + k] + b);
             }
         }
     }

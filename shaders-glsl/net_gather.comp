@@ -10,6 +10,13 @@
 // (the ground). On the ground beyond the object's reach: the far field
 // (src/core/far_field.rs).
 //
+// With instance norm (NetConfig::instance_norm) the batch norm and the
+// head's are normalised by this frame's statistics: a STATS pipeline first
+// runs the same gather at the statistics queries (every k-th surface
+// sample, src/core/net_config.rs stat_query_ids) and writes their rows,
+// net_head_stats.comp turns them into the two affine maps, and the pixel
+// pipeline (INSTANCE) reads those.
+//
 // query_position: xyz world position, w = id (0 nothing, 1 object, 2 ground);
 // query_normal: xyz unit normal. output: rgb = the effect (AO in r, g, b),
 // a = 1; rgba = 0 where id = 0. One thread per pixel (8x8 tiles: the lanes
@@ -46,6 +53,12 @@ layout(constant_id = 18) const uint OB = 0;
 layout(constant_id = 19) const bool WINDOW = false;
 // NetConfig::output_activation: 0 linear, 1 sigmoid (AO), 2 softplus (GI, SSS).
 layout(constant_id = 20) const uint OUTPUT = 0;
+// This pipeline writes the statistics queries' rows instead of pixels.
+layout(constant_id = 21) const bool STATS = false;
+// The pixel pipeline takes both batch norms' affine maps from `affine`.
+layout(constant_id = 22) const bool INSTANCE = false;
+// core::STAT_QUERIES.
+layout(constant_id = 23) const uint STAT_MAX = 2000;
 
 float net_output(float y) {
     if (OUTPUT == 1u) return 1.0 / (1.0 + exp(-y));
@@ -65,6 +78,15 @@ layout(set = 0, binding = 6, std430) readonly buffer LightScale { float light_sc
 layout(set = 0, binding = 7, rgba32f) uniform readonly image2D query_position;
 layout(set = 0, binding = 8, rgba16f) uniform readonly image2D query_normal;
 layout(set = 0, binding = 9, rgba32f) uniform writeonly image2D result;
+// Instance norm only: the surface samples (set 0), their count, the
+// statistics queries' rows (row i * COL + k: C gathered values + bias, the
+// FQ query attributes, then 1, or 0 where the sample is in L0 and no
+// query) and the affine maps [scale C, shift C, head scale HID, head
+// shift HID].
+layout(set = 0, binding = 10, std430) readonly buffer Samples { CloudPoint samples[]; };
+layout(set = 0, binding = 11, std430) readonly buffer Counts { SetCounts counts; };
+layout(set = 0, binding = 12, std430) writeonly buffer StatRows { float stat_rows[]; };
+layout(set = 0, binding = 13, std430) readonly buffer Affine { float affine[]; };
 
 layout(push_constant) uniform Constants {
     GridParams grid;        // of L0
@@ -86,8 +108,12 @@ layout(push_constant) uniform Constants {
 #include "net.glsl"
 
 float acc[C * COL];
+// The gather met an L0 point at exactly the query's position: the query is
+// that L0 point's own sample (training never queries L0 members).
+bool at_l0_point;
 
 void add_pair(uint j, vec3 x) {
+    if (all(equal(l0_points[j].position.xyz, x))) at_l0_point = true;
     vec3 off = (l0_points[j].position.xyz - x) / pc.radius;
     float w = 1.0 / max(density[pc.density_offset + j] * pc.area, 1e-12);
     if (WINDOW) {
@@ -109,7 +135,61 @@ void add_pair(uint j, vec3 x) {
     }
 }
 
+// acc = the gather at x (no bias).
+void gather_at(vec3 x) {
+    at_l0_point = false;
+    [[unroll]] for (uint a = 0u; a < C * COL; ++a) acc[a] = 0.0;
+    [[unroll]] for (uint b = 0u; b < NB; ++b)
+        net_load_kernel(b, b, N_MLP, W1, B1, W2, B2, W3, B3);
+    if (net_searchable(x, pc.grid))
+    NET_GRID_FOR_EACH(pc.grid, l0_starts, l0_entries, l0_points, x, pc.radius, j, d2, {
+        add_pair(j, x);
+    })
+}
+
+// Query attributes per colour: the normal; SSS: ln(1 + sigma_a_k),
+// ln(1 + sigma_s_k), ior - 1 of the medium (a zero medium on the ground,
+// as in the dataset: 0, 0, -1).
+// (A global, like acc: arrays sized by specialisation constants cannot be
+// passed to functions.)
+float q[FQ * COL];
+
+void query_attributes(vec3 n, bool object) {
+    [[unroll]] for (uint k = 0u; k < COL; ++k) {
+        q[k * FQ + 0u] = n.x;
+        q[k * FQ + 1u] = n.y;
+        q[k * FQ + 2u] = n.z;
+        if (FQ > 3u) {
+            q[k * FQ + 3u] = object ? pc.medium_a[k] : 0.0;
+            q[k * FQ + 4u] = object ? pc.medium_s[k] : 0.0;
+            q[k * FQ + 5u] = object ? pc.medium_s.w : -1.0;
+        }
+    }
+}
+
+// STATS: one thread per statistics query; every query is gathered (no
+// far field, no medium mask: training's batch statistics include them).
+void stats_main() {
+    uint i = gl_WorkGroupID.x * 64u + gl_LocalInvocationIndex;
+    uint n = counts.count[0].x;
+    uint stride = max((n + STAT_MAX - 1u) / STAT_MAX, 1u);
+    if (i * stride >= n) return;
+    CloudPoint s = samples[i * stride];
+    gather_at(s.position.xyz);
+    query_attributes(s.normal.xyz, s.position.w < 0.5);
+    [[unroll]] for (uint k = 0u; k < COL; ++k) {
+        uint row = (i * COL + k) * (C + FQ + 1u);
+        [[unroll]] for (uint c = 0u; c < C; ++c) stat_rows[row + c] = acc[c * COL + k] + wt[BIAS + c];
+        [[unroll]] for (uint f = 0u; f < FQ; ++f) stat_rows[row + C + f] = q[k * FQ + f];
+        stat_rows[row + C + FQ] = at_l0_point ? 0.0 : 1.0;
+    }
+}
+
 void main() {
+    if (STATS) {
+        stats_main();
+        return;
+    }
     ivec2 p = ivec2(gl_GlobalInvocationID.xy);
     if (any(greaterThanEqual(uvec2(p), pc.extent))) return;
     vec4 pos = imageLoad(query_position, p);
@@ -133,36 +213,15 @@ void main() {
         return;
     }
     vec3 n = imageLoad(query_normal, p).xyz;
-
-    [[unroll]] for (uint a = 0u; a < C * COL; ++a) acc[a] = 0.0;
-    [[unroll]] for (uint b = 0u; b < NB; ++b)
-        net_load_kernel(b, b, N_MLP, W1, B1, W2, B2, W3, B3);
-    if (net_searchable(x, pc.grid))
-    NET_GRID_FOR_EACH(pc.grid, l0_starts, l0_entries, l0_points, x, pc.radius, j, d2, {
-        add_pair(j, x);
-    })
-
-    // Query attributes per colour: the normal; SSS: ln(1 + sigma_a_k),
-    // ln(1 + sigma_s_k), ior - 1 of the medium (a zero medium on the ground,
-    // as in the dataset: 0, 0, -1).
-    float q[FQ * COL];
-    [[unroll]] for (uint k = 0u; k < COL; ++k) {
-        q[k * FQ + 0u] = n.x;
-        q[k * FQ + 1u] = n.y;
-        q[k * FQ + 2u] = n.z;
-        if (FQ > 3u) {
-            q[k * FQ + 3u] = object ? pc.medium_a[k] : 0.0;
-            q[k * FQ + 4u] = object ? pc.medium_s[k] : 0.0;
-            q[k * FQ + 5u] = object ? pc.medium_s.w : -1.0;
-        }
-    }
+    gather_at(x);
+    query_attributes(n, object);
 
     float h[HID * COL];
     [[unroll]] for (uint a = 0u; a < HID * COL; ++a) h[a] = 0.0;
     [[unroll]] for (uint c = 0u; c < C; ++c) {
         float bias = wt[BIAS + c];
-        float gamma = wt[GAMMA + c];
-        float beta = wt[BETA + c];
+        float gamma = INSTANCE ? affine[c] : wt[GAMMA + c];
+        float beta = INSTANCE ? affine[C + c] : wt[BETA + c];
         [[unroll]] for (uint k = 0u; k < COL; ++k) {
             float gk = net_lrelu((acc[c * COL + k] + bias) * gamma + beta);
             [[unroll]] for (uint o = 0u; o < HID; ++o) h[o * COL + k] += gk * wt[DW + c * HID + o];
@@ -176,8 +235,11 @@ void main() {
     vec3 rgb = vec3(0.0);
     [[unroll]] for (uint k = 0u; k < COL; ++k) {
         float s = 0.0;
-        [[unroll]] for (uint o = 0u; o < HID; ++o)
-            s += net_lrelu(h[o * COL + k] + wt[DB + o]) * wt[OW + o];
+        [[unroll]] for (uint o = 0u; o < HID; ++o) {
+            float ho = h[o * COL + k] + wt[DB + o];
+            if (INSTANCE) ho = ho * affine[2u * C + o] + affine[2u * C + HID + o];
+            s += net_lrelu(ho) * wt[OW + o];
+        }
         rgb[k] = net_output(s + wt[OB]) * light_scale;
     }
     if (COL == 1u) rgb = vec3(rgb.x);

@@ -9,7 +9,7 @@ use deeplight::util::f16_to_f32;
 
 use common::gpu::{read_buffer, readback};
 use common::*;
-use deeplight::core::FarField;
+use deeplight::core::{stat_query_ids, FarField};
 use deeplight::gpu::{one_shot, Context};
 use deeplight::headless::{new_renderer, render_with, HeadlessOptions};
 use deeplight::net::{weights, Effect, NetConfig, NetGeometry, Network, Params, Variant};
@@ -27,9 +27,26 @@ use std::sync::Arc;
 /// A randomly initialised network of `effect` and `variant`, exported like
 /// shipped weights (the parity does not need a trained model).
 fn random_weights(effect: Effect, variant: Variant, dir: &TempDir) -> PathBuf {
+    random_weights_normalised(effect, variant, false, dir)
+}
+
+/// [`random_weights`]; `instance`: with instance norm (NetConfig::instance_norm).
+fn random_weights_normalised(
+    effect: Effect,
+    variant: Variant,
+    instance: bool,
+    dir: &TempDir,
+) -> PathBuf {
     let mut p = Params::new(candle_core::DType::F32, 11);
-    let net = Network::new(NetConfig::new(effect, variant), &mut p).unwrap();
-    let path = dir.path(&format!("{}-{}.safetensors", effect.name(), variant.name()));
+    let mut config = NetConfig::new(effect, variant);
+    config.instance_norm = instance;
+    let net = Network::new(config, &mut p).unwrap();
+    let path = dir.path(&format!(
+        "{}-{}{}.safetensors",
+        effect.name(),
+        variant.name(),
+        if instance { "-instance" } else { "" }
+    ));
     weights::export(&net, &p, &path, &Default::default()).unwrap();
     path
 }
@@ -84,6 +101,15 @@ fn l0_points(ctx: &Arc<Context>, r: &Renderer) -> Vec<CloudPoint> {
     let bytes = read_buffer(ctx, &learned.hierarchy().levels().sets[1].points);
     let pts: &[CloudPoint] = bytemuck::cast_slice(&bytes);
     pts[..counts[1] as usize].to_vec()
+}
+
+/// The frame's surface samples (set 0), moved to this frame's pose.
+fn surface_samples(ctx: &Arc<Context>, r: &Renderer) -> Vec<CloudPoint> {
+    let learned = r.learned().unwrap();
+    let (counts, _) = learned.level_counts();
+    let bytes = read_buffer(ctx, &learned.hierarchy().levels().sets[0].points);
+    let pts: &[CloudPoint] = bytemuck::cast_slice(&bytes);
+    pts[..counts[0] as usize].to_vec()
 }
 
 /// The levels L0..L3 the GPU selected, as indices into L0 (the CPU
@@ -268,6 +294,13 @@ fn effect_buffer_matches_the_cpu_network_on_the_same_inputs() {
             let w = random_weights(effect, variant, &dir);
             assert_matches_cpu_network(&ctx, &scene, effect, variant, 0.03, &w, 24, scene_file);
         }
+        // Instance norm: f3D's norm passes and f2D's statistics queries,
+        // the CPU's statistics from this frame's surface samples.
+        for variant in [Variant::Ours, Variant::TwoDOnly] {
+            let w = random_weights_normalised(effect, variant, true, &dir);
+            let label = format!("{scene_file} instance norm");
+            assert_matches_cpu_network(&ctx, &scene, effect, variant, 0.03, &w, 24, &label);
+        }
     }
     assert_no_validation_errors();
 }
@@ -431,6 +464,31 @@ fn assert_matches_cpu_network(
             x0.extend_from_slice(&x0_gpu[o..o + fin]);
         }
     }
+    // With instance norm the CPU forward leads with the renderer's f2D
+    // statistics queries: every k-th surface sample of this frame (set 0).
+    let n_pixels = q_pos.len();
+    if config.instance_norm && variant != Variant::ThreeDOnly {
+        let samples = surface_samples(ctx, &f.renderer);
+        let l0_ids = ids_of(
+            &read_buffer(
+                ctx,
+                &f.renderer.learned().unwrap().hierarchy().levels().sets[1].ids,
+            ),
+            l0.len(),
+        );
+        let ids = stat_query_ids(samples.len() as u32, &l0_ids);
+        let stat = |i: &u32| samples[*i as usize];
+        q_pos.splice(
+            0..0,
+            ids.iter().map(|i| Vec3::from_slice(&stat(i).position[..3])),
+        );
+        q_nrm.splice(
+            0..0,
+            ids.iter().map(|i| Vec3::from_slice(&stat(i).normal[..3])),
+        );
+        q_ground.splice(0..0, ids.iter().map(|i| stat(i).position[3] > 0.5));
+    }
+    let stat_queries = q_pos.len() - n_pixels;
     let medium = scene.material.medium;
     let mut q = Vec::new();
     for k in 0..colours {
@@ -451,7 +509,7 @@ fn assert_matches_cpu_network(
         .collect();
     // The GPU's selection (made on the rest pose, kept by sample id while
     // the horse deforms): each level as indices into L0.
-    let geometry = NetGeometry::from_hierarchy(
+    let mut geometry = NetGeometry::from_hierarchy(
         &config,
         &gpu_selection(ctx, &f.renderer),
         &pos,
@@ -462,6 +520,7 @@ fn assert_matches_cpu_network(
         candle_core::DType::F32,
     )
     .unwrap();
+    geometry.stat_queries = stat_queries;
     let dev = candle_core::Device::Cpu;
     let x0 = candle_core::Tensor::from_vec(x0, (colours * l0.len(), fin), &dev).unwrap();
     let qt = candle_core::Tensor::from_vec(q, (colours * q_pos.len(), effect.query_inputs()), &dev)
@@ -476,7 +535,8 @@ fn assert_matches_cpu_network(
         .unwrap();
     let scale_bytes = read_buffer(ctx, &learned.light().light_scale);
     let scale = f32::from_le_bytes(scale_bytes[..4].try_into().unwrap());
-    let n = q_pos.len();
+    let n = n_pixels;
+    let (q_pos, q_ground) = (&q_pos[stat_queries..], &q_ground[stat_queries..]);
     // The ground's far field around the object's box at the frame's time
     // (src/core/far_field.rs), as the renderer computes it.
     let far = FarField::new(

@@ -19,7 +19,7 @@ use ash::vk;
 use candle_core::{DType, Device, Tensor};
 use common::gpu::{cmd_copy_buffer, cmd_host_read_barrier, readback, storage_buffer};
 use common::*;
-use deeplight::core::FarField;
+use deeplight::core::{stat_query_ids, FarField};
 use deeplight::gpu::{
     one_shot, transition, Buffer, Context, GpuTimer, Image, ImageDesc, Transition,
 };
@@ -284,14 +284,16 @@ fn shipped(name: &str, variant: Variant) -> LoadedWeights {
 
 /// A randomly initialised network with random biases and batch-norm
 /// parameters, batch-norm statistics from one training-mode forward on
-/// `rec`, exported and loaded back (the path the shipped weights take).
+/// `rec`, exported and loaded back (the path the shipped weights take);
+/// `instance`: with instance norm (NetConfig::instance_norm).
 fn random_network(
     effect: Effect,
-    variant: Variant,
+    (variant, instance): (Variant, bool),
     seed: u64,
     rec: &ObjectRecord,
 ) -> LoadedWeights {
-    let config = NetConfig::new(effect, variant);
+    let mut config = NetConfig::new(effect, variant);
+    config.instance_norm = instance;
     let mut params = Params::new(DType::F32, seed);
     let net = Network::new(config.clone(), &mut params).unwrap();
     let mut r = Pcg32::new(seed, 77);
@@ -354,7 +356,12 @@ fn cpu_latent(w: &LoadedWeights, x0: &Tensor, g: &NetGeometry) -> Tensor {
     let m0 = Dense::new(p, "f3d.m0", 32, c.latent).unwrap();
     copy_params(p, w);
     for d in [&d0, &d1, &d2, &d3, &m2, &m1, &m0] {
-        d.folded.set(true);
+        // Instance norm keeps the batch norms, normalised by own statistics.
+        if c.instance_norm {
+            d.bn.own_stats.set(true);
+        } else {
+            d.folded.set(true);
+        }
     }
     let cv = &g.convs;
     let cat = |a: &Tensor, b: &Tensor| Tensor::cat(&[a, b], 1).unwrap();
@@ -550,10 +557,29 @@ fn setup(
     let texels = texels.unwrap_or_else(|| query_texels(cloud, &l0, queries, size));
     assert_eq!(texels.len(), (size * size) as usize);
     let live: Vec<&Texel> = texels.iter().filter(|t| t.id != 0).collect();
-    let q_pos: Vec<Vec3> = live.iter().map(|t| t.position).collect();
-    let q_nrm: Vec<Vec3> = live.iter().map(|t| round_f16(t.normal)).collect();
+    // With instance norm the CPU forward leads with the renderer's f2D
+    // statistics queries (every k-th surface sample: set 0 is the cloud).
+    let stat_ids = if config.instance_norm && config.variant != Variant::ThreeDOnly {
+        stat_query_ids(cloud.positions.len() as u32, &l0)
+    } else {
+        Vec::new()
+    };
+    // (position, normal, on the object) of every CPU query, statistics first.
+    let queries: Vec<(Vec3, Vec3, bool)> = stat_ids
+        .iter()
+        .map(|&i| {
+            let i = i as usize;
+            (cloud.positions[i], cloud.normals[i], cloud.on_object[i])
+        })
+        .chain(
+            live.iter()
+                .map(|t| (t.position, round_f16(t.normal), t.id == 1)),
+        )
+        .collect();
+    let q_pos: Vec<Vec3> = queries.iter().map(|q| q.0).collect();
+    let q_nrm: Vec<Vec3> = queries.iter().map(|q| q.1).collect();
     let levels = NetGeometry::levels(config, &l0_pos, &l0, r0);
-    let geometry = NetGeometry::from_hierarchy(
+    let mut geometry = NetGeometry::from_hierarchy(
         config,
         &levels,
         &l0_pos,
@@ -564,15 +590,16 @@ fn setup(
         DType::F32,
     )
     .unwrap();
+    geometry.stat_queries = stat_ids.len();
     // Query rows as features::query_row: normal; SSS: the medium (zeros on
     // the ground).
     let (ma, ms) = (MEDIUM.sigma_a, MEDIUM.sigma_s);
     let mut q = Vec::new();
     for k in 0..colours {
-        for (t, n) in live.iter().zip(&q_nrm) {
+        for &(_, n, object) in &queries {
             q.extend_from_slice(&n.to_array());
             if effect == Effect::Sss {
-                let m = if t.id == 1 {
+                let m = if object {
                     [ma[k], ms[k], MEDIUM.ior]
                 } else {
                     [0.0; 3]
@@ -585,7 +612,7 @@ fn setup(
     }
     let q_cpu = Tensor::from_vec(
         q,
-        (colours * live.len(), effect.query_inputs()),
+        (colours * queries.len(), effect.query_inputs()),
         &Device::Cpu,
     )
     .unwrap();
@@ -883,11 +910,15 @@ fn compare_far(
         .pair_lists
         .last()
         .map(|g| {
-            let mut has = vec![false; nq];
+            // The statistics queries lead the CPU's queries.
+            let mut has = vec![false; s.geometry.queries];
             for &c in &g.centre {
                 has[c as usize] = true;
             }
-            has.iter().filter(|h| !**h).count()
+            has[s.geometry.stat_queries..]
+                .iter()
+                .filter(|h| !**h)
+                .count()
         })
         .unwrap_or(0);
 
@@ -955,19 +986,22 @@ fn ao_shipped_weights_match_the_cpu_network() {
 }
 
 /// GI and SSS (three colour channels, medium attributes) with random
-/// networks of every variant.
+/// networks of every variant, with running statistics and instance norm.
 #[test]
 fn gi_and_sss_random_networks_match_the_cpu_network() {
     with_context(|ctx| {
         let c = cloud();
         for effect in [Effect::Gi, Effect::Sss] {
             let rec = record(effect, c, false);
-            for (seed, variant) in [
-                (1, Variant::Ours),
-                (2, Variant::TwoDOnly),
-                (3, Variant::ThreeDOnly),
+            for (seed, variant, instance) in [
+                (1, Variant::Ours, false),
+                (2, Variant::TwoDOnly, false),
+                (3, Variant::ThreeDOnly, false),
+                (4, Variant::Ours, true),
+                (5, Variant::TwoDOnly, true),
+                (6, Variant::ThreeDOnly, true),
             ] {
-                let w = random_network(effect, variant, seed, &rec);
+                let w = random_network(effect, (variant, instance), seed, &rec);
                 let check_latent = variant == Variant::Ours;
                 compare(ctx, &w, c, &rec, 0.03, Queries::Mixed, false, check_latent);
             }
@@ -996,7 +1030,7 @@ fn extreme_radii_and_empty_receptive_fields() {
             "3D-only without neighbours is exactly the empty value (AO: 1)"
         );
         let sss = record(Effect::Sss, c, false);
-        let w = random_network(Effect::Sss, Variant::Ours, 4, &sss);
+        let w = random_network(Effect::Sss, (Variant::Ours, false), 4, &sss);
         compare(ctx, &w, c, &sss, 0.5, Queries::AllFar, false, true);
     });
 }
@@ -1026,12 +1060,12 @@ fn the_far_field_matches_the_cpu_oracle() {
             (
                 Effect::Gi,
                 &gi,
-                random_network(Effect::Gi, Variant::Ours, 7, &gi),
+                random_network(Effect::Gi, (Variant::Ours, false), 7, &gi),
             ),
             (
                 Effect::Gi,
                 &gi,
-                random_network(Effect::Gi, Variant::ThreeDOnly, 8, &gi),
+                random_network(Effect::Gi, (Variant::ThreeDOnly, false), 8, &gi),
             ),
         ] {
             // A reach and band short enough that the 2 x 2 patch has ground
@@ -1085,8 +1119,14 @@ fn zero_inputs_give_finite_outputs() {
         let c = cloud();
         for (effect, seed) in [(Effect::Gi, 5), (Effect::Sss, 6)] {
             let rec = record(effect, c, true);
-            for variant in [Variant::Ours, Variant::ThreeDOnly] {
-                let w = random_network(effect, variant, seed, &record(effect, c, false));
+            // Instance norm: zero inputs give constant columns (zero variance).
+            for (variant, instance) in [
+                (Variant::Ours, false),
+                (Variant::ThreeDOnly, false),
+                (Variant::Ours, true),
+            ] {
+                let w =
+                    random_network(effect, (variant, instance), seed, &record(effect, c, false));
                 let o = compare(ctx, &w, c, &rec, 0.03, Queries::Mixed, true, false);
                 assert!(o.output_error.is_finite());
             }
@@ -1181,7 +1221,7 @@ fn network_timings() {
     };
     let ao = shipped("ao.safetensors", Variant::Ours);
     let gi_rec = record(Effect::Gi, &cloud, false);
-    let gi = random_network(Effect::Gi, Variant::Ours, 9, &gi_rec);
+    let gi = random_network(Effect::Gi, (Variant::Ours, false), 9, &gi_rec);
     let ao_rec = record(Effect::Ao, &cloud, false);
     for (w, rec) in [(&ao, &ao_rec), (&gi, &gi_rec)] {
         let config = &w.net.config;

@@ -604,3 +604,146 @@ fn geometry_at_r0_003(
     let levels = NetGeometry::levels(config, pos, ids, 0.03);
     NetGeometry::from_hierarchy(config, &levels, pos, nrm, 0.03, queries, qn, dtype)
 }
+
+/// A random GI network (three colour channels: the statistics run over
+/// every channel's rows) with instance norm on or off, its geometry over a
+/// ground-and-bump cloud, and random point and query features; `stats`:
+/// the geometry's leading statistics queries (their positions).
+fn instance_case(
+    instance: bool,
+    variant: Variant,
+    stats: &[Vec3],
+) -> (Network, Tensor, Tensor, NetGeometry) {
+    let effect = Effect::Gi;
+    let mut r = Pcg32::new(41, 3);
+    let pos = ground_points(&mut r, 1500, 1.0);
+    let nrm = vec![Vec3::Y; pos.len()];
+    let ids: Vec<u32> = (0..pos.len() as u32).collect();
+    let queries: Vec<Vec3> = stats
+        .iter()
+        .copied()
+        .chain(ground_points(&mut r, 300, 0.9))
+        .collect();
+    let qn = vec![Vec3::Y; queries.len()];
+    let mut config = NetConfig::new(effect, variant);
+    config.instance_norm = instance;
+    let mut p = Params::new(DType::F32, 5);
+    let net = Network::new(config.clone(), &mut p).unwrap();
+    let levels = NetGeometry::levels(&config, &pos, &ids, 0.04);
+    let mut g = NetGeometry::from_hierarchy(
+        &config,
+        &levels,
+        &pos,
+        &nrm,
+        0.04,
+        &queries,
+        &qn,
+        DType::F32,
+    )
+    .unwrap();
+    g.stat_queries = stats.len();
+    let ch = effect.channels();
+    let x0 = random_tensor(ch * g.level_sizes[0], effect.point_inputs(), 1, DType::F32);
+    let q = random_tensor(ch * queries.len(), effect.query_inputs(), 2, DType::F32);
+    (net, x0, q, g)
+}
+
+fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
+    (a - b)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap()
+}
+
+/// Instance norm: inference normalises by each object's own statistics,
+/// which is what a training step (one object per batch) does, so the two
+/// forwards agree; with running statistics (after one step's update) they
+/// do not. (Ours: every batch norm is instance-normalised; the ablations'
+/// per-point heads keep running statistics.)
+#[test]
+fn instance_norm_inference_is_the_training_forward() {
+    let (net, x0, q, g) = instance_case(true, Variant::Ours, &[]);
+    let train = net.forward(&x0, &q, &g, true).unwrap();
+    let inference = net.forward(&x0, &q, &g, false).unwrap();
+    let d = max_abs_diff(&train, &inference);
+    assert!(
+        d < 1e-4,
+        "instance inference off the training forward by {d}"
+    );
+    let (net, x0, q, g) = instance_case(false, Variant::Ours, &[]);
+    let train = net.forward(&x0, &q, &g, true).unwrap();
+    let running = net.forward(&x0, &q, &g, false).unwrap();
+    let d = max_abs_diff(&train, &running);
+    assert!(d > 1e-2, "running statistics match the batch's ({d})");
+}
+
+/// The leading statistics queries give f2D's statistics and no output:
+/// when they are a copy of the other queries the result equals the forward
+/// without them; when they lie elsewhere the result changes.
+#[test]
+fn statistics_queries_give_the_f2d_statistics_and_no_output() {
+    let (net, x0, q, g) = instance_case(true, Variant::Ours, &[]);
+    let alone = net.forward(&x0, &q, &g, false).unwrap();
+    let n = g.queries;
+    let mut r = Pcg32::new(41, 3);
+    // The same queries instance_case draws after the cloud.
+    let _ = ground_points(&mut r, 1500, 1.0);
+    let same = ground_points(&mut r, 300, 0.9);
+    assert_eq!(same.len(), n);
+    let (net2, x0b, _, g2) = instance_case(true, Variant::Ours, &same);
+    // Query features: the copy's rows lead each channel block.
+    let ch = Effect::Gi.channels();
+    let fq = Effect::Gi.query_inputs();
+    let rows: Vec<Tensor> = (0..ch)
+        .flat_map(|k| {
+            let block = q.narrow(0, k * n, n).unwrap();
+            [block.clone(), block]
+        })
+        .collect();
+    let q2 = Tensor::cat(&rows, 0).unwrap();
+    assert_eq!(q2.dims(), &[2 * ch * n, fq]);
+    let with_copy = net2.forward(&x0b, &q2, &g2, false).unwrap();
+    assert_eq!(with_copy.dims(), alone.dims());
+    let d = max_abs_diff(&alone, &with_copy);
+    assert!(
+        d < 1e-5,
+        "statistics from a copy of the queries: off by {d}"
+    );
+    // Statistics from queries on a far corner of the ground.
+    let elsewhere: Vec<Vec3> = same
+        .iter()
+        .map(|p| *p * 0.2 + Vec3::new(0.35, 0.0, 0.35))
+        .collect();
+    let (net3, x0c, _, g3) = instance_case(true, Variant::Ours, &elsewhere);
+    let moved = net3.forward(&x0c, &q2, &g3, false).unwrap();
+    let d = max_abs_diff(&alone, &moved);
+    assert!(
+        d > 1e-3,
+        "statistics from other queries changed nothing ({d})"
+    );
+}
+
+/// A constant column under instance norm gives exactly beta (its deviations
+/// are summed from the first row, so they are exactly 0), not its rounding
+/// noise scaled by 1 / sqrt(eps).
+#[test]
+fn instance_norm_of_a_constant_column_is_beta() {
+    let mut p = Params::new(DType::F32, 3);
+    let bn = deeplight::net::layers::BatchNorm::new(&mut p, "bn", 2).unwrap();
+    bn.own_stats.set(true);
+    p.get("bn.beta")
+        .unwrap()
+        .set(&Tensor::new(&[0.25f32, -0.5], &Device::Cpu).unwrap())
+        .unwrap();
+    let col: Vec<f32> = (0..999).flat_map(|i| [0.1f32, i as f32 * 0.01]).collect();
+    let x = Tensor::from_vec(col, (999, 2), &Device::Cpu).unwrap();
+    let y: Vec<f32> = values(&bn.forward(&x, false).unwrap());
+    assert!(y.chunks(2).all(|r| r[0] == 0.25), "{:?}", &y[..6]);
+    let second: Vec<f32> = y.chunks(2).map(|r| r[1]).collect();
+    let mean = second.iter().sum::<f32>() / second.len() as f32;
+    assert!((mean + 0.5).abs() < 1e-4, "mean {mean}");
+}

@@ -176,9 +176,9 @@ fn bad_training_options_are_refused() {
     assert_clean_failure(&bad_bake(&["--ground-patch=-1"]), "--ground-patch -1");
 }
 
-/// `bench bn-r0` on a trained checkpoint: one row per r0 with three finite
+/// `bench bn-r0` on a trained checkpoint: one row per r0 with four finite
 /// validation losses (running statistics, re-estimated at that r0, each
-/// object's own); a checkpoint of another variant and zero objects are
+/// object's own, each object's own at the point layers only); a checkpoint of another variant and zero objects are
 /// clean errors.
 #[test]
 fn bench_bn_r0_scores_a_checkpoint_per_r0() {
@@ -207,9 +207,56 @@ fn bench_bn_r0_scores_a_checkpoint_per_r0() {
         .collect();
     assert_eq!(rows.len(), 2, "{text}");
     for r in &rows {
-        assert_eq!(r.len(), 4, "{text}");
+        assert_eq!(r.len(), 6, "{text}");
         assert!(r[1..].iter().all(|v| v.is_finite() && *v > 0.0), "{text}");
     }
     assert_clean_failure(&bench("2d-only", "2"), "variant");
     assert_clean_failure(&bench("ours", "0"), "--objects");
+}
+
+/// `export` writes a checkpoint's weights without the dataset: with running
+/// statistics (f3D's batch norms folded away) and with instance norm (gamma
+/// and beta kept, `encoder_norm = instance`); both run in `infer`. A weights
+/// file given as the checkpoint and an --out that is no .safetensors are
+/// clean errors that write nothing.
+#[test]
+fn export_writes_a_checkpoint_with_either_normalisation() {
+    let dir = TempDir::new("export");
+    let data = bake(&dir.0);
+    let out = dir.path("ao.safetensors");
+    assert_ok(&deeplight(&train_args(&data, out.to_str().unwrap(), "2")));
+    let ckpt = out.with_extension("ckpt");
+    for (flag, norm) in [("", "running"), (" --instance-norm", "instance")] {
+        let w = dir.path(&format!("{norm}.safetensors"));
+        assert_ok(&deeplight(&argv(
+            &format!("export --checkpoint {{}} --out {{}}{flag}"),
+            &[&ckpt, &w],
+        )));
+        let file = deeplight::core::weights_file::load(&w, None).unwrap();
+        assert_eq!(file.metadata["encoder_norm"], norm);
+        assert_eq!(file.config.instance_norm, norm == "instance");
+        assert_eq!(
+            file.tensors.contains_key("f3d.d0.bn.gamma"),
+            norm == "instance"
+        );
+        assert_ok(&deeplight(&argv(
+            "infer --weights {} --data {}",
+            &[&w, &data],
+        )));
+    }
+    let bad = dir.path("bad.safetensors");
+    assert_clean_failure(
+        &deeplight(&argv("export --checkpoint {} --out {}", &[&out, &bad])),
+        "checkpoint",
+    );
+    assert!(!bad.exists());
+    let not_weights = dir.path("w.bin");
+    assert_clean_failure(
+        &deeplight(&argv(
+            "export --checkpoint {} --out {}",
+            &[&ckpt, &not_weights],
+        )),
+        "safetensors",
+    );
+    assert!(!not_weights.exists());
 }

@@ -183,6 +183,8 @@ pub fn run_bench_bn(a: BenchBnArgs) -> anyhow::Result<()> {
     };
     let mut config = NetConfig::new(a.model.effect, a.model.variant);
     config.ground_patch = m.ground_patch.unwrap_or(crate::points::LEGACY_GROUND_PATCH);
+    // The columns choose the statistics; the first is the running ones.
+    config.instance_norm = false;
     let t = Trainer::new(config, options, DType::F32)?;
     let load = || {
         load_checkpoint(&t.net, &t.params, &a.checkpoint)
@@ -197,8 +199,8 @@ pub fn run_bench_bn(a: BenchBnArgs) -> anyhow::Result<()> {
         val.len(),
         objects.len()
     );
-    println!("r0 | running statistics | re-estimated at this r0 | each object's own");
-    let bar = indicatif::ProgressBar::new(3 * a.r0.len() as u64);
+    println!("r0 | running statistics | re-estimated at this r0 | each object's own | own in f3D, running in f2D | running in f3D, own in f2D");
+    let bar = indicatif::ProgressBar::new(5 * a.r0.len() as u64);
     let mut rows = Vec::new();
     for &r0 in &a.r0 {
         load()?;
@@ -210,11 +212,22 @@ pub fn run_bench_bn(a: BenchBnArgs) -> anyhow::Result<()> {
         load()?;
         let own = t.evaluate_with(&val, r0, true)?;
         bar.inc(1);
-        rows.push((r0, running, at_r0, own));
+        t.net.set_encoder_own_stats(true);
+        let own_points = t.evaluate(&val, r0)?;
+        t.net.set_encoder_own_stats(false);
+        bar.inc(1);
+        t.net.set_f2d_own_stats(true);
+        let own_queries = t.evaluate(&val, r0)?;
+        t.net.set_f2d_own_stats(false);
+        bar.inc(1);
+        rows.push((r0, [running, at_r0, own, own_points, own_queries]));
     }
     bar.finish_and_clear();
-    for (r0, running, at_r0, own) in rows {
-        println!("{r0} | {running:.5} | {at_r0:.5} | {own:.5}");
+    for (r0, v) in rows {
+        println!(
+            "{r0} | {:.5} | {:.5} | {:.5} | {:.5} | {:.5}",
+            v[0], v[1], v[2], v[3], v[4]
+        );
     }
     Ok(())
 }

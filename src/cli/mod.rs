@@ -7,6 +7,7 @@ pub mod bench;
 pub mod bench_train;
 pub mod dataset;
 pub mod eval;
+pub mod export;
 pub mod infer;
 pub mod reference;
 pub mod render;
@@ -62,6 +63,8 @@ pub enum Command {
     Train(train::TrainArgs),
     /// Run trained networks on a dataset split and report the 3D MSE (CPU).
     Infer(infer::InferArgs),
+    /// Write a training checkpoint's weights file (no dataset needed).
+    Export(export::ExportArgs),
     /// Every method against the path-traced ground truth: accuracy, GPU
     /// time and memory, points per r0, the speed/accuracy curve, temporal
     /// stability; writes a report (markdown, JSON, plots, image grids).
@@ -95,6 +98,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Dataset(DatasetCommand::Compare(a))) => dataset::run_dataset_compare(a),
         Some(Command::Train(a)) => train::run_train(a),
         Some(Command::Infer(a)) => infer::run_infer(a),
+        Some(Command::Export(a)) => export::run_export(a),
         Some(Command::Eval(a)) => eval::run(a),
     }
 }

@@ -58,6 +58,12 @@ pub struct TrainArgs {
     /// Latent channels of the network (the capacity knob; f2D's cost grows with it).
     #[arg(long, default_value_t = 8)]
     pub latent: usize,
+    /// Export (and validate) with instance norm: the batch norms of f3D and
+    /// f2D normalise each frame's object by its own statistics at inference,
+    /// as a training step does (docs/training.md). Training is unchanged, so
+    /// a checkpoint serves either way.
+    #[arg(long)]
+    pub instance_norm: bool,
     /// Save `<out>.ckpt` at least this often within an epoch (minutes).
     #[arg(long, default_value_t = 10.0)]
     pub checkpoint_minutes: f64,
@@ -193,6 +199,7 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
     };
     let mut config = NetConfig::new(a.model.effect, a.model.variant);
     config.latent = a.latent;
+    config.instance_norm = a.instance_norm;
     config.ground_patch = m.ground_patch.unwrap_or(crate::points::LEGACY_GROUND_PATCH);
     let mut t = Trainer::new(config, options, DType::F32)?;
     let ckpt = a.out.with_extension("ckpt");

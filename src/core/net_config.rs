@@ -76,6 +76,13 @@ pub struct NetConfig {
     /// training sees the bound instead of a clamp hiding the error after
     /// it. Weights from before it have a linear output (false).
     pub bounded_output: bool,
+    /// f3D's batch norms normalise each object's points by their own
+    /// statistics at inference too (instance norm), as training's
+    /// one-object batches do, instead of by running statistics averaged
+    /// over every object and r0 (whose mismatch doubles the error at the
+    /// ends of the r0 range: docs/training.md). Weights from before it fold
+    /// the running statistics into the 1x1 layers (false).
+    pub instance_norm: bool,
 }
 
 impl NetConfig {
@@ -94,8 +101,27 @@ impl NetConfig {
             gather_window: true,
             ground_patch: GROUND_PATCH,
             bounded_output: true,
+            instance_norm: false,
         }
     }
+}
+
+/// Queries f2D's batch norms take their statistics from at inference with
+/// instance norm: as many as training's per-object batch (`--max-queries`).
+pub const STAT_QUERIES: u32 = 2000;
+
+/// The surface samples (of `samples`) that are f2D's statistics queries:
+/// every k-th, k = ceil(samples / STAT_QUERIES), except those in L0
+/// (`l0`, sample ids), as training takes its queries from the samples
+/// outside L0 (mirrored by net_gather.comp's STATS mode, which finds an L0
+/// member by the L0 point at its exact position).
+pub fn stat_query_ids(samples: u32, l0: &[u32]) -> Vec<u32> {
+    let stride = samples.div_ceil(STAT_QUERIES).max(1);
+    let l0: std::collections::HashSet<u32> = l0.iter().copied().collect();
+    (0..samples)
+        .step_by(stride as usize)
+        .filter(|i| !l0.contains(i))
+        .collect()
 }
 
 /// The kernel width of a convolution of radius `r` with relative bandwidth

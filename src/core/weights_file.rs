@@ -45,6 +45,15 @@ pub fn config_metadata(c: &NetConfig) -> BTreeMap<String, String> {
         if c.gather_window { "quartic" } else { "none" }.into(),
     );
     m.insert(
+        "encoder_norm".into(),
+        if c.instance_norm {
+            "instance"
+        } else {
+            "running"
+        }
+        .into(),
+    );
+    m.insert(
         "input_normalisation".into(),
         "GI/SSS: direct irradiance and labels divided by the object's mean direct luminance; medium: ln(1+sigma_a), ln(1+sigma_s), ior-1".into(),
     );
@@ -104,6 +113,34 @@ pub fn load(path: &Path, expect: Option<(Effect, Variant)>) -> anyhow::Result<We
     if version != ARCHITECTURE_VERSION {
         bail!("{p}: architecture version {version}, this build needs {ARCHITECTURE_VERSION}: retrain or use matching weights");
     }
+    let config = config_from_metadata(&p.to_string(), &metadata, expect)?;
+    for (name, t) in &tensors {
+        if let Some(i) = t.data.iter().position(|x| !x.is_finite()) {
+            bail!("{p}: tensor '{name}' has a non-finite value at element {i}");
+        }
+    }
+    Ok(WeightsFile {
+        source: p.to_string(),
+        config,
+        metadata,
+        tensors,
+    })
+}
+
+/// The network configuration a weights file or checkpoint records in its
+/// metadata (`source` names it in messages); `expect` checks effect and
+/// variant.
+pub fn config_from_metadata(
+    source: &str,
+    metadata: &BTreeMap<String, String>,
+    expect: Option<(Effect, Variant)>,
+) -> anyhow::Result<NetConfig> {
+    let p = source;
+    let field = |k: &str| {
+        metadata
+            .get(k)
+            .ok_or_else(|| anyhow!("{p}: metadata '{k}' missing: not a deeplight weights file?"))
+    };
     let effect = parse_effect(field("effect")?)
         .ok_or_else(|| anyhow!("{p}: unknown effect {:?}", metadata["effect"]))?;
     let variant = parse_variant(field("variant")?)
@@ -170,18 +207,14 @@ pub fn load(path: &Path, expect: Option<(Effect, Variant)>) -> anyhow::Result<We
         Some("quartic") => true,
         Some(other) => bail!("{p}: unknown gather_window {other:?} (quartic or none)"),
     };
+    // Files from before instance norm have no such key: running statistics.
+    config.instance_norm = match metadata.get("encoder_norm").map(String::as_str) {
+        None | Some("running") => false,
+        Some("instance") => true,
+        Some(other) => bail!("{p}: unknown encoder_norm {other:?} (instance or running)"),
+    };
     if config.block == 0 || config.latent == 0 {
         bail!("{p}: block and latent must be positive");
     }
-    for (name, t) in &tensors {
-        if let Some(i) = t.data.iter().position(|x| !x.is_finite()) {
-            bail!("{p}: tensor '{name}' has a non-finite value at element {i}");
-        }
-    }
-    Ok(WeightsFile {
-        source: p.to_string(),
-        config,
-        metadata,
-        tensors,
-    })
+    Ok(config)
 }

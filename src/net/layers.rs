@@ -40,6 +40,9 @@ pub struct BatchNorm {
     pub name: String,
     /// Exported/loaded weights: the layer is the affine x * gamma + beta.
     pub folded: Cell<bool>,
+    /// Inference normalises by the input's own statistics (instance norm:
+    /// training's per-object batch is one object) instead of the running ones.
+    pub own_stats: Cell<bool>,
     pub gamma: Tensor,
     pub beta: Tensor,
     pub running_mean: RefCell<Tensor>,
@@ -55,6 +58,7 @@ impl BatchNorm {
         Ok(BatchNorm {
             name: name.to_string(),
             folded: Cell::new(false),
+            own_stats: Cell::new(false),
             gamma,
             beta,
             running_mean: RefCell::new(zeros),
@@ -63,8 +67,41 @@ impl BatchNorm {
     }
 
     pub fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        self.forward_rows(x, train, None)
+    }
+
+    /// [`BatchNorm::forward`]; with own statistics at inference, taken over
+    /// `stat_rows` of `x` (None: all rows).
+    pub fn forward_rows(
+        &self,
+        x: &Tensor,
+        train: bool,
+        stat_rows: Option<&Tensor>,
+    ) -> Result<Tensor> {
         if self.folded.get() {
             return x.broadcast_mul(&self.gamma)?.broadcast_add(&self.beta);
+        }
+        if !train && self.own_stats.get() {
+            let s = match stat_rows {
+                Some(rows) => x.index_select(rows, 0)?,
+                None => x.clone(),
+            };
+            if s.dim(0)? == 0 {
+                return Ok(x.clone());
+            }
+            // Sums of the offsets from the first row (as the GPU sums them):
+            // a constant column then has exactly zero deviations and gives
+            // beta, instead of its rounding noise scaled by 1 / sqrt(eps).
+            let first = s.narrow(0, 0, 1)?;
+            let offsets = s.broadcast_sub(&first)?;
+            let mean_offset = offsets.mean(0)?;
+            let var = offsets.broadcast_sub(&mean_offset)?.sqr()?.mean(0)?;
+            let mean = first.squeeze(0)?.add(&mean_offset)?;
+            let scale = self.gamma.broadcast_div(&(var + BN_EPS)?.sqrt()?)?;
+            return x
+                .broadcast_sub(&mean)?
+                .broadcast_mul(&scale)?
+                .broadcast_add(&self.beta);
         }
         if !(train && x.dim(0)? > 1) {
             return self.forward_composed(x, false);
@@ -146,11 +183,21 @@ impl Dense {
     }
 
     pub fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        self.forward_rows(x, train, None)
+    }
+
+    /// [`Dense::forward`] with the batch norm's own statistics over `stat_rows`.
+    pub fn forward_rows(
+        &self,
+        x: &Tensor,
+        train: bool,
+        stat_rows: Option<&Tensor>,
+    ) -> Result<Tensor> {
         let y = self.linear.forward(x)?;
         if self.folded.get() {
             return lrelu(&y);
         }
-        lrelu(&self.bn.forward(&y, train)?)
+        lrelu(&self.bn.forward_rows(&y, train, stat_rows)?)
     }
 
     /// The 1x1 weights with the batch norm folded in: (W * scale, b * scale + shift).

@@ -38,6 +38,10 @@ pub struct NetGeometry {
     /// ([`SPLAT_FALLBACK_WEIGHT`] over the query's total), per channel row;
     /// empty for the other variants.
     pub splat_fallback: Vec<f32>,
+    /// The first this many queries only give f2D's instance-norm statistics
+    /// (the renderer's statistics queries, [`crate::core::stat_query_ids`]):
+    /// the forward drops their outputs. 0: every query is both.
+    pub stat_queries: usize,
 }
 
 impl NetGeometry {
@@ -51,6 +55,7 @@ impl NetGeometry {
             gather: self.gather.clone(),
             pair_lists: Vec::new(),
             splat_fallback: self.splat_fallback.clone(),
+            stat_queries: self.stat_queries,
         }
     }
 
@@ -222,6 +227,7 @@ impl NetGeometry {
             gather,
             pair_lists,
             splat_fallback,
+            stat_queries: 0,
         })
     }
 }
@@ -377,6 +383,64 @@ impl Network {
         v
     }
 
+    /// f3D's 1x1 layers.
+    pub fn encoder_denses(&self) -> Vec<&Dense> {
+        self.f3d.as_ref().map(|e| e.denses()).unwrap_or_default()
+    }
+
+    /// The layers normalised by each object's own statistics at inference
+    /// (`config.instance_norm`; never folded): f3D's 1x1 layers, f2D's batch
+    /// norm and head. The ablations' per-point heads keep running statistics.
+    pub fn instance_norms(&self) -> Vec<&BatchNorm> {
+        if !self.config.instance_norm {
+            return Vec::new();
+        }
+        let mut v: Vec<&BatchNorm> = self.encoder_denses().into_iter().map(|d| &d.bn).collect();
+        v.extend(self.gather_bn.iter());
+        v.extend(self.head.iter().map(|(d, _)| &d.bn));
+        v
+    }
+
+    fn is_instance(&self, bn: &BatchNorm) -> bool {
+        self.instance_norms().iter().any(|b| b.name == bn.name)
+    }
+
+    /// The 1x1 layers whose batch norm folds into their weights on export.
+    pub fn folding_denses(&self) -> Vec<&Dense> {
+        self.denses()
+            .into_iter()
+            .filter(|d| !self.is_instance(&d.bn))
+            .collect()
+    }
+
+    /// The standalone batch norms exported as a folded per-channel affine.
+    pub fn folding_batch_norms(&self) -> Vec<&BatchNorm> {
+        self.standalone_batch_norms()
+            .into_iter()
+            .filter(|b| !self.is_instance(b))
+            .collect()
+    }
+
+    /// Inference normalises f2D's queries by each object's own statistics
+    /// (`own`) or by the running ones (`bench bn-r0` compares them).
+    pub fn set_f2d_own_stats(&self, own: bool) {
+        for bn in self
+            .gather_bn
+            .iter()
+            .chain(self.head.iter().map(|(d, _)| &d.bn))
+        {
+            bn.own_stats.set(own);
+        }
+    }
+
+    /// Inference normalises f3D's points by each object's own statistics
+    /// (`own`) or by the running ones (`bench bn-r0` compares them).
+    pub fn set_encoder_own_stats(&self, own: bool) {
+        for d in self.encoder_denses() {
+            d.bn.own_stats.set(own);
+        }
+    }
+
     /// Batch norms that follow a convolution (exported as a per-channel affine).
     pub fn standalone_batch_norms(&self) -> Vec<&BatchNorm> {
         self.gather_bn.iter().collect()
@@ -413,7 +477,7 @@ impl Network {
                 )),
             ),
         };
-        Ok(Network {
+        let net = Network {
             config,
             f3d,
             lift,
@@ -421,7 +485,11 @@ impl Network {
             gather,
             gather_bn,
             head,
-        })
+        };
+        for bn in net.instance_norms() {
+            bn.own_stats.set(true);
+        }
+        Ok(net)
     }
 
     /// `x0`: [channels * N0, point_inputs] attributes of the L0 points
@@ -429,14 +497,42 @@ impl Network {
     /// [channels * Nq, 1]. SSS is 0 at queries without a medium (the
     /// ground: ior - 1 = -1 in their last column), where the reference is 0
     /// by construction; the GPU's gather and splat skip those pixels.
+    /// The first `g.stat_queries` queries only give statistics: their rows
+    /// are not in the result.
     pub fn forward(&self, x0: &Tensor, q: &Tensor, g: &NetGeometry, train: bool) -> Result<Tensor> {
         let out = self.forward_unmasked(x0, q, g, train)?;
-        if self.config.effect != Effect::Sss {
-            return Ok(out);
+        let out = if self.config.effect != Effect::Sss {
+            out
+        } else {
+            let fq = q.dim(1)?;
+            let has_medium = q.narrow(1, fq - 1, 1)?.gt(-0.5)?.to_dtype(out.dtype())?;
+            (out * has_medium)?
+        };
+        match self.query_rows(g, false) {
+            Some(rows) => out.index_select(&rows, 0),
+            None => Ok(out),
         }
-        let fq = q.dim(1)?;
-        let has_medium = q.narrow(1, fq - 1, 1)?.gt(-0.5)?.to_dtype(out.dtype())?;
-        out * has_medium
+    }
+
+    /// Per channel block of the query rows: the statistics queries'
+    /// (`stats`) or the others'; None when every query is both.
+    fn query_rows(&self, g: &NetGeometry, stats: bool) -> Option<Tensor> {
+        if g.stat_queries == 0 {
+            return None;
+        }
+        let n = g.queries;
+        let rows: Vec<u32> = (0..self.config.effect.channels())
+            .flat_map(|k| {
+                let range = if stats {
+                    0..g.stat_queries
+                } else {
+                    g.stat_queries..n
+                };
+                range.map(move |j| (k * n + j) as u32)
+            })
+            .collect();
+        let len = rows.len();
+        Some(Tensor::from_vec(rows, len, &Device::Cpu).expect("an index tensor"))
     }
 
     fn forward_unmasked(
@@ -481,14 +577,18 @@ impl Network {
                     Some(f3d) => f3d.forward(x0, g, train)?,
                     None => self.lift.as_ref().unwrap().forward(x0, train)?,
                 };
-                let gathered = self
+                let gathered_raw = self
                     .gather
                     .as_ref()
                     .unwrap()
                     .forward_with(&latent, &g.gather, train)?;
-                let gathered = lrelu(&self.gather_bn.as_ref().unwrap().forward(&gathered, train)?)?;
+                let stat_rows = self.query_rows(g, true);
+                let stat_rows = stat_rows.as_ref();
+                let gathered = self.gather_bn.as_ref().unwrap();
+                let gathered = lrelu(&gathered.forward_rows(&gathered_raw, train, stat_rows)?)?;
                 let (d, out) = self.head.as_ref().unwrap();
-                let y = out.forward(&d.forward(&Tensor::cat(&[&gathered, q], 1)?, train)?)?;
+                let h = d.forward_rows(&Tensor::cat(&[&gathered, q], 1)?, train, stat_rows)?;
+                let y = out.forward(&h)?;
                 apply_output(self.config.output_activation(), &y)
             }
         }

@@ -22,9 +22,10 @@ fn tensor_data(t: &Tensor) -> anyhow::Result<NamedTensor> {
     ))
 }
 
-/// Names of parameters that do not go into the file (the folded batch norms).
+/// Names of parameters that do not go into the file (the folded batch norms;
+/// instance-normalised layers keep their gamma and beta).
 fn folded_away(net: &Network) -> HashSet<String> {
-    net.denses()
+    net.folding_denses()
         .iter()
         .flat_map(|d| {
             [
@@ -45,7 +46,7 @@ pub fn fold(net: &Network, params: &Params) -> anyhow::Result<()> {
             .set(value)?;
         Ok(())
     };
-    for d in net.denses() {
+    for d in net.folding_denses() {
         if d.folded.get() {
             continue;
         }
@@ -54,7 +55,7 @@ pub fn fold(net: &Network, params: &Params) -> anyhow::Result<()> {
         set(format!("{}.b", d.name), &b)?;
         d.folded.set(true);
     }
-    for bn in net.standalone_batch_norms() {
+    for bn in net.folding_batch_norms() {
         if bn.folded.get() {
             continue;
         }
@@ -125,10 +126,10 @@ pub fn load(path: &Path, expect: Option<(Effect, Variant)>) -> anyhow::Result<Lo
     let (config, metadata, tensors) = (file.config, file.metadata, file.tensors);
     let mut params = Params::new(DType::F32, 0);
     let net = Network::new(config, &mut params)?;
-    for d in net.denses() {
+    for d in net.folding_denses() {
         d.folded.set(true);
     }
-    for bn in net.standalone_batch_norms() {
+    for bn in net.folding_batch_norms() {
         bn.folded.set(true);
     }
     let skip = folded_away(&net);

@@ -113,8 +113,9 @@ impl LearnedShading {
             .unwrap_or_else(|| weights_path(settings.effect, settings.variant));
         let loaded = weights_file::load(&path, Some((settings.effect, settings.variant)))
             .map_err(|e| GpuError::Other(format!("{e:#}")))?;
-        // The ground patch the weights were trained on.
-        let patch = loaded.config.ground_patch;
+        // The ground patch the weights were trained on (with instance norm
+        // and a far field: the object's footprint and the far field's reach).
+        let patch = super::point_cloud::sampled_patch(scene, &loaded.config);
         let samples = scene_samples(scene, settings.samples.max(1) as usize, SAMPLE_SEED, patch);
         let point_cloud = PointCloudPass::create(ctx, geometry, &samples)?;
         let rest_cloud = Buffer::with_data(

@@ -4,6 +4,7 @@
 
 use super::point_layouts::{CloudPoint, SurfaceSample, PART_GROUND, PART_OBJECT};
 use super::scene_geometry::SceneGeometry;
+use crate::core::{FarField, NetConfig};
 use crate::gpu::{Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuResult};
 use crate::graph::{Access, Items, Pass, PassIo, Scopes};
 use crate::points::sample_surface;
@@ -11,10 +12,45 @@ use crate::scene::Scene;
 use crate::shaders;
 use crate::util::rng::Pcg32;
 use ash::vk;
+use glam::Vec3;
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
 pub use crate::points::GROUND_PATCH;
+
+/// The side of the ground patch the learned pass samples for `config`'s
+/// network: the patch it was trained on, or — with instance norm and a far
+/// field (AO) — the square around the object's footprint over the whole
+/// clip plus the far field's reach and band on every side, within the
+/// patches training drew ([`MIN_TRAINED_PATCH`], the trained patch).
+/// Instance norm normalises by the object's own statistics, so the share of
+/// ground samples sets them: on the AO scenes the error falls from the
+/// trained 4x4 patch to this one, and the ground beyond it is the far
+/// field's (docs/training.md, "Instance norm").
+pub fn sampled_patch(scene: &Scene, config: &NetConfig) -> f32 {
+    let trained = config.ground_patch;
+    if !config.instance_norm {
+        return trained;
+    }
+    let mut footprint: f32 = 0.0;
+    for frame in 0..scene.frame_count() {
+        if let Some((lo, hi)) = scene.object_bounds_at(scene.time_of_frame(frame)) {
+            footprint = footprint.max(lo.x.abs().max(hi.x.abs()).max(lo.z.abs()).max(hi.z.abs()));
+        }
+    }
+    let Some(far) = FarField::new(
+        config.effect,
+        scene.ao_radius,
+        Some((Vec3::ZERO, Vec3::ZERO)),
+    ) else {
+        return trained;
+    };
+    let side = 2.0 * (footprint + far.reach + far.band);
+    side.clamp(MIN_TRAINED_PATCH.min(trained), trained)
+}
+
+/// The smallest ground patch training draws (its ground sides start at 1).
+pub const MIN_TRAINED_PATCH: f32 = 1.0;
 
 /// Areas of the object (rest pose) and of the ground patch of side `patch`
 /// (at most the ground) that the samples cover.
@@ -205,4 +241,57 @@ pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     vec![crate::gpu::PushConstantBlock::of::<Constants>(&[
         "point_cloud.comp",
     ])]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::{Effect, Variant};
+
+    fn shipped(name: &str) -> Scene {
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("assets/scenes")
+            .join(name);
+        Scene::load(&p).unwrap()
+    }
+
+    fn config(effect: Effect, instance: bool) -> NetConfig {
+        let mut c = NetConfig::new(effect, Variant::Ours);
+        c.instance_norm = instance;
+        c
+    }
+
+    /// AO with instance norm: the footprint over the clip plus reach and
+    /// band on each side; everything else: the trained patch.
+    #[test]
+    fn the_sampled_patch_follows_the_footprint_only_for_instance_norm_with_a_far_field() {
+        let horse = shipped("default.toml");
+        let mut footprint: f32 = 0.0;
+        for f in 0..horse.frame_count() {
+            let (lo, hi) = horse.object_bounds_at(horse.time_of_frame(f)).unwrap();
+            footprint = footprint.max(lo.x.abs().max(hi.x.abs()).max(lo.z.abs()).max(hi.z.abs()));
+        }
+        assert!(horse.frame_count() > 1 && footprint > 0.4, "{footprint}");
+        let side = sampled_patch(&horse, &config(Effect::Ao, true));
+        let want = 2.0 * (footprint + 2.0 * horse.ao_radius);
+        assert!((side - want).abs() < 1e-6, "{side} vs {want}");
+        assert!(side < GROUND_PATCH);
+        for (effect, instance) in [(Effect::Ao, false), (Effect::Gi, true), (Effect::Sss, true)] {
+            let trained = config(effect, instance).ground_patch;
+            assert_eq!(sampled_patch(&horse, &config(effect, instance)), trained);
+        }
+        // Never below the smallest patch training drew, nor above the trained one.
+        let mut tiny = shipped("static.toml");
+        tiny.ao_radius = 0.001;
+        assert_eq!(
+            sampled_patch(&tiny, &config(Effect::Ao, true)),
+            MIN_TRAINED_PATCH
+        );
+        let mut wide = horse;
+        wide.ao_radius = 10.0;
+        assert_eq!(
+            sampled_patch(&wide, &config(Effect::Ao, true)),
+            GROUND_PATCH
+        );
+    }
 }

@@ -4,6 +4,7 @@
 //! constants), descriptor set and pipeline.
 
 use super::*;
+use crate::core::STAT_QUERIES;
 use crate::gpu::spec_words;
 
 /// What the layer builders share while `NetworkPass::create` runs.
@@ -140,10 +141,12 @@ impl<'a> Builder<'a> {
         })
     }
 
-    /// One 1x1 Dense (batch norm folded) + LeakyReLU of f3D.
+    /// One 1x1 Dense + LeakyReLU of f3D: batch norm folded, or (the
+    /// configuration's instance norm) the raw 1x1 then the norm pass.
     pub(super) fn dense_layer(
         &self,
         dense_pool: &DescriptorSets,
+        norm_pool: &DescriptorSets,
         spec: DenseSpec,
     ) -> GpuResult<Layer> {
         let Builder {
@@ -162,6 +165,7 @@ impl<'a> Builder<'a> {
         let base = rebase(&mut offsets);
         let [dw, db] = offsets;
         let level = Features::Level(spec.level);
+        let instance = self.config.instance_norm;
         let constants = DenseSpecConstants {
             col: colours,
             d_in: spec.d_in,
@@ -172,6 +176,7 @@ impl<'a> Builder<'a> {
             out_col: spec.out_col,
             dw,
             db,
+            raw: instance as u32,
         };
         let set = dense_pool.allocate()?;
         DescriptorWriter::default()
@@ -188,10 +193,43 @@ impl<'a> Builder<'a> {
             std::mem::size_of::<PointConstants>() as u32,
             spec_words(&constants),
         )?;
+        let norm = if instance {
+            let mut offsets = [
+                w.tensor(&format!("{}.bn.gamma", spec.name), &[d_out])?,
+                w.tensor(&format!("{}.bn.beta", spec.name), &[d_out])?,
+            ];
+            let base = rebase(&mut offsets);
+            let [gamma, beta] = offsets;
+            let norm_set = norm_pool.allocate()?;
+            DescriptorWriter::default()
+                .buffer(0, STORAGE, &levels.counts)
+                .buffer(2, STORAGE, buffer_of(spec.out))
+                .write(ctx, norm_set);
+            bind_weights(ctx, w, norm_set, 1, base);
+            let norm_pipeline = ComputePipeline::specialised(
+                ctx,
+                &format!("network {} instance norm", spec.name),
+                shaders::NET_INSTANCE_NORM_COMP,
+                &[norm_pool.layout],
+                std::mem::size_of::<PointConstants>() as u32,
+                spec_words(&InstanceNormSpecConstants {
+                    col: colours,
+                    d: spec.d_out,
+                    stride: stride_of(spec.out),
+                    col0: spec.out_col,
+                    gamma,
+                    beta,
+                }),
+            )?;
+            Some((norm_pipeline, norm_set))
+        } else {
+            None
+        };
         Ok(Layer::Dense {
             spec,
             pipeline,
             set,
+            norm,
         })
     }
 
@@ -282,9 +320,15 @@ impl<'a> Builder<'a> {
     }
 
     /// The per-pixel pass: f2D's gather, or the 3D-only splat.
+    #[allow(clippy::type_complexity)]
     pub(super) fn pixel_pass(
         &self,
-    ) -> GpuResult<(DescriptorSets, ComputePipeline, vk::DescriptorSet)> {
+    ) -> GpuResult<(
+        DescriptorSets,
+        ComputePipeline,
+        vk::DescriptorSet,
+        Option<InstanceStats>,
+    )> {
         let Builder {
             ctx,
             w,
@@ -325,9 +369,12 @@ impl<'a> Builder<'a> {
                     fallback_weight: crate::core::SPLAT_FALLBACK_WEIGHT,
                 }),
             )?;
-            (pool, pipeline, set)
+            (pool, pipeline, set, None)
         } else {
-            let pool = DescriptorSets::new(ctx, "network f2D gather", &compute_bindings(7, 3), 1)?;
+            let instance = config.instance_norm;
+            let mut bindings = compute_bindings(7, 3);
+            bindings.extend((10..14).map(|i| (i, STORAGE, vk::ShaderStageFlags::COMPUTE)));
+            let pool = DescriptorSets::new(ctx, "network f2D gather", &bindings, 1)?;
             let set = pool.allocate()?;
             DescriptorWriter::default()
                 .buffer(0, STORAGE, &l0.points)
@@ -340,6 +387,14 @@ impl<'a> Builder<'a> {
             let [bb, nb, w1, b1, w2, b2, w3, b3, bias] =
                 conv_weights(w, "f2d.gather", nc as usize, nc as usize, b)?;
             let hid = w.shape("f2d.d.b").map(|s| s[0]).unwrap_or(8);
+            let head_norm = if instance {
+                [
+                    w.tensor("f2d.d.bn.gamma", &[hid])?,
+                    w.tensor("f2d.d.bn.beta", &[hid])?,
+                ]
+            } else {
+                [0; 2]
+            };
             let mut offsets = [
                 w1,
                 b1,
@@ -354,10 +409,18 @@ impl<'a> Builder<'a> {
                 w.tensor("f2d.d.b", &[hid])?,
                 w.tensor("f2d.out.w", &[hid, 1])?,
                 w.tensor("f2d.out.b", &[1])?,
+                head_norm[0],
+                head_norm[1],
             ];
+            if !instance {
+                // No head norm: its slots repeat the first tensor.
+                offsets[13] = offsets[0];
+                offsets[14] = offsets[0];
+            }
             let base = rebase(&mut offsets);
             bind_weights(ctx, w, set, 3, base);
-            let [w1, b1, w2, b2, w3, b3, bias, gamma, beta, dw, db, ow, ob] = offsets;
+            let [w1, b1, w2, b2, w3, b3, bias, gamma, beta, dw, db, ow, ob, dgamma, dbeta] =
+                offsets;
             let constants = GatherSpecConstants {
                 b: bb,
                 nb,
@@ -380,6 +443,9 @@ impl<'a> Builder<'a> {
                 ob,
                 window: config.gather_window as u32,
                 output: config.output_activation() as u32,
+                stats: 0,
+                instance: instance as u32,
+                stat_max: STAT_QUERIES,
             };
             let pipeline = ComputePipeline::specialised(
                 ctx,
@@ -389,7 +455,92 @@ impl<'a> Builder<'a> {
                 std::mem::size_of::<GatherConstants>() as u32,
                 spec_words(&constants),
             )?;
-            (pool, pipeline, set)
+            let stats = if instance {
+                let floats = |n: u32| n as u64 * 4;
+                let rows = STAT_QUERIES * colours;
+                let stat_rows = Buffer::new(
+                    ctx,
+                    "network f2D statistics rows",
+                    floats(rows * (nc + fq + 1)),
+                    vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
+                    MemoryLocation::GpuOnly,
+                )?;
+                let affine = Buffer::new(
+                    ctx,
+                    "network f2D instance norm",
+                    floats(2 * (nc + hid as u32)),
+                    vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
+                    MemoryLocation::GpuOnly,
+                )?;
+                DescriptorWriter::default()
+                    .buffer(10, STORAGE, &levels.sets[0].points)
+                    .buffer(11, STORAGE, &levels.counts)
+                    .buffer(12, STORAGE, &stat_rows)
+                    .buffer(13, STORAGE, &affine)
+                    .write(ctx, set);
+                let gather_pipeline = ComputePipeline::specialised(
+                    ctx,
+                    "network f2D statistics queries",
+                    shaders::NET_GATHER_COMP,
+                    &[pool.layout],
+                    std::mem::size_of::<GatherConstants>() as u32,
+                    spec_words(&GatherSpecConstants {
+                        stats: 1,
+                        ..constants
+                    }),
+                )?;
+                let head_pool = DescriptorSets::new(
+                    ctx,
+                    "network f2D head statistics",
+                    &compute_bindings(4, 0),
+                    1,
+                )?;
+                let head_set = head_pool.allocate()?;
+                DescriptorWriter::default()
+                    .buffer(0, STORAGE, &levels.counts)
+                    .buffer(2, STORAGE, &stat_rows)
+                    .buffer(3, STORAGE, &affine)
+                    .write(ctx, head_set);
+                bind_weights(ctx, w, head_set, 1, base);
+                let head_pipeline = ComputePipeline::specialised(
+                    ctx,
+                    "network f2D head statistics",
+                    shaders::NET_HEAD_STATS_COMP,
+                    &[head_pool.layout],
+                    0,
+                    spec_words(&HeadStatsSpecConstants {
+                        c: nc,
+                        col: colours,
+                        fq,
+                        hid: hid as u32,
+                        gamma,
+                        beta,
+                        dw,
+                        db,
+                        dgamma,
+                        dbeta,
+                        stat_max: STAT_QUERIES,
+                    }),
+                )?;
+                Some(InstanceStats {
+                    gather_pipeline,
+                    head_pipeline,
+                    head_set,
+                    _head_pool: head_pool,
+                    _stat_rows: stat_rows,
+                    _affine: affine,
+                })
+            } else {
+                // Bound but never read: every binding of the layout is valid.
+                DescriptorWriter::default()
+                    .buffer(10, STORAGE, &levels.sets[0].points)
+                    .buffer(11, STORAGE, &levels.counts)
+                    .buffer(12, STORAGE, densities)
+                    .buffer(13, STORAGE, densities)
+                    .write(ctx, set);
+                None
+            };
+            (pool, pipeline, set, stats)
         })
     }
 }

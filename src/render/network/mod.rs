@@ -168,6 +168,18 @@ crate::gpu_struct! {
         out_col: u32,
         dw: u32,
         db: u32,
+        raw: u32,
+    }
+}
+
+crate::gpu_struct! {
+    struct InstanceNormSpecConstants {
+        col: u32,
+        d: u32,
+        stride: u32,
+        col0: u32,
+        gamma: u32,
+        beta: u32,
     }
 }
 
@@ -219,7 +231,41 @@ crate::gpu_struct! {
         ob: u32,
         window: u32,
         output: u32,
+        stats: u32,
+        instance: u32,
+        stat_max: u32,
     }
+}
+
+crate::gpu_struct! {
+    struct HeadStatsSpecConstants {
+        c: u32,
+        col: u32,
+        fq: u32,
+        hid: u32,
+        gamma: u32,
+        beta: u32,
+        dw: u32,
+        db: u32,
+        dgamma: u32,
+        dbeta: u32,
+        stat_max: u32,
+    }
+}
+
+/// f2D's instance norm: the statistics queries' gather, their rows and the
+/// head-statistics pass that turns them into the affine maps the pixel
+/// pipeline reads.
+struct InstanceStats {
+    gather_pipeline: ComputePipeline,
+    head_pipeline: ComputePipeline,
+    head_set: vk::DescriptorSet,
+    _head_pool: DescriptorSets,
+    /// Per statistics query and colour: C gathered values + bias, FQ
+    /// attributes, 1 (0: an L0 member, not counted).
+    _stat_rows: Buffer,
+    /// [scale C, shift C, head scale HID, head shift HID].
+    _affine: Buffer,
 }
 
 /// pi r², as `normalised_density` computes it.
@@ -244,6 +290,8 @@ enum Layer {
         spec: DenseSpec,
         pipeline: ComputePipeline,
         set: vk::DescriptorSet,
+        /// Instance norm + LeakyReLU after the raw 1x1 (one workgroup).
+        norm: Option<(ComputePipeline, vk::DescriptorSet)>,
     },
 }
 
@@ -313,9 +361,11 @@ pub struct NetworkPass {
     density_sets: [vk::DescriptorSet; 4],
     pixel_pipeline: ComputePipeline,
     pixel_set: vk::DescriptorSet,
+    instance_stats: Option<InstanceStats>,
     _density_pool: DescriptorSets,
     _conv_pool: DescriptorSets,
     _dense_pool: DescriptorSets,
+    _norm_pool: DescriptorSets,
     _point_pool: DescriptorSets,
     _pixel_pool: DescriptorSets,
     weights: GpuWeights,
@@ -465,6 +515,12 @@ impl NetworkPass {
             &compute_bindings(4, 0),
             (steps.len() - n_convs).max(1) as u32,
         )?;
+        let norm_pool = DescriptorSets::new(
+            ctx,
+            "network f3D instance norm",
+            &compute_bindings(3, 0),
+            (steps.len() - n_convs).max(1) as u32,
+        )?;
         let builder = build::Builder {
             ctx,
             w,
@@ -487,7 +543,9 @@ impl NetworkPass {
         for step in steps {
             match step {
                 Step::Conv(spec) => layers.push(builder.conv_layer(&conv_pool, spec)?),
-                Step::Dense(spec) => layers.push(builder.dense_layer(&dense_pool, spec)?),
+                Step::Dense(spec) => {
+                    layers.push(builder.dense_layer(&dense_pool, &norm_pool, spec)?)
+                }
             }
         }
 
@@ -497,7 +555,7 @@ impl NetworkPass {
         let point = builder.point_head(&point_pool)?;
 
         // The per-pixel pass.
-        let (pixel_pool, pixel_pipeline, pixel_set) = builder.pixel_pass()?;
+        let (pixel_pool, pixel_pipeline, pixel_set, instance_stats) = builder.pixel_pass()?;
 
         gpu_weights.check_all_requested()?;
         let mut pass = NetworkPass {
@@ -512,9 +570,11 @@ impl NetworkPass {
             density_sets,
             pixel_pipeline,
             pixel_set,
+            instance_stats,
             _density_pool: density_pool,
             _conv_pool: conv_pool,
             _dense_pool: dense_pool,
+            _norm_pool: norm_pool,
             _point_pool: point_pool,
             _pixel_pool: pixel_pool,
             weights: gpu_weights,
@@ -642,7 +702,11 @@ pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     vec![
         Block::of::<DensityConstants>(&["net_density.comp"]),
         Block::of::<ConvConstants>(&["net_conv.comp"]),
-        Block::of::<PointConstants>(&["net_dense.comp", "net_point.comp"]),
+        Block::of::<PointConstants>(&[
+            "net_dense.comp",
+            "net_point.comp",
+            "net_instance_norm.comp",
+        ]),
         Block::of::<GatherConstants>(&["net_gather.comp"]),
         Block::of::<SplatConstants>(&["net_splat.comp"]),
     ]
@@ -654,8 +718,10 @@ pub(crate) fn spec_constant_blocks() -> Vec<crate::gpu::SpecConstantBlock> {
     vec![
         Block::of::<ConvSpecConstants>("net_conv.comp"),
         Block::of::<DenseSpecConstants>("net_dense.comp"),
+        Block::of::<InstanceNormSpecConstants>("net_instance_norm.comp"),
         Block::of::<PointSpecConstants>("net_point.comp"),
         Block::of::<SplatSpecConstants>("net_splat.comp"),
         Block::of::<GatherSpecConstants>("net_gather.comp"),
+        Block::of::<HeadStatsSpecConstants>("net_head_stats.comp"),
     ]
 }

@@ -217,6 +217,7 @@ impl NetworkPass {
                     spec,
                     pipeline,
                     set,
+                    norm,
                 } => {
                     scope(cmd, spec.name);
                     let s = set_of(spec.level);
@@ -231,6 +232,10 @@ impl NetworkPass {
                         self.counts,
                         PointLevels::dispatch_offset(s),
                     );
+                    if let Some((norm_pipeline, norm_set)) = norm {
+                        compute_barrier();
+                        norm_pipeline.dispatch(cmd, *norm_set, &constants, [1, 1, 1]);
+                    }
                     if more {
                         compute_barrier();
                     }
@@ -297,6 +302,20 @@ impl NetworkPass {
                 far_lo,
                 far_hi,
             };
+            if let Some(stats) = &self.instance_stats {
+                stats.gather_pipeline.dispatch(
+                    cmd,
+                    self.pixel_set,
+                    &constants,
+                    [crate::core::STAT_QUERIES.div_ceil(64), 1, 1],
+                );
+                let barrier = || crate::gpu::compute_barrier(&self.ctx.device, cmd);
+                barrier();
+                stats
+                    .head_pipeline
+                    .dispatch(cmd, stats.head_set, &(), [1, 1, 1]);
+                barrier();
+            }
             self.pixel_pipeline
                 .dispatch(cmd, self.pixel_set, &constants, groups);
         }

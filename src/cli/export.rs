@@ -1,0 +1,66 @@
+//! `deeplight export`: a training checkpoint's weights file (batch norms
+//! folded, or kept for instance norm), without the dataset `train` needs.
+
+use crate::core::weights_file::{config_from_metadata, config_metadata};
+use crate::net::params::Params;
+use crate::net::weights::{export, load_checkpoint};
+use crate::net::Network;
+use crate::util::tensorfile::read_tensors;
+use anyhow::{bail, Context as _};
+use candle_core::DType;
+use clap::Args;
+use std::path::PathBuf;
+
+#[derive(Args, Debug)]
+pub struct ExportArgs {
+    /// A training checkpoint (`train`'s `<out>.ckpt` or `<out>.best.ckpt`).
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Output weights (.safetensors).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// With instance norm: each frame's object normalised by its own
+    /// statistics at inference (as `train --instance-norm`).
+    #[arg(long)]
+    pub instance_norm: bool,
+}
+
+pub fn run_export(a: ExportArgs) -> anyhow::Result<()> {
+    let p = a.checkpoint.display().to_string();
+    let (_, meta) = read_tensors(&a.checkpoint).with_context(|| format!("--checkpoint {p}"))?;
+    if meta.get("format").map(String::as_str) != Some("deeplight-checkpoint") {
+        bail!("--checkpoint {p}: not a deeplight training checkpoint (train writes <out>.ckpt)");
+    }
+    if a.out.extension().and_then(|e| e.to_str()) != Some("safetensors") {
+        bail!(
+            "--out {}: a weights file ends in .safetensors",
+            a.out.display()
+        );
+    }
+    let mut config = config_from_metadata(&p, &meta, None)?;
+    config.instance_norm = a.instance_norm;
+    let mut params = Params::new(DType::F32, 0);
+    let net = Network::new(config, &mut params)?;
+    load_checkpoint(&net, &params, &a.checkpoint).with_context(|| format!("--checkpoint {p}"))?;
+    // The checkpoint's provenance (data, options, curve), without its own
+    // format and configuration, which the export writes anew.
+    let own = config_metadata(&net.config);
+    let mut extra: std::collections::BTreeMap<String, String> = meta
+        .into_iter()
+        .filter(|(k, _)| !own.contains_key(k) && k != "progress")
+        .collect();
+    extra.insert("exported_from".into(), p.clone());
+    export(&net, &params, &a.out, &extra)?;
+    println!(
+        "wrote {} ({} {}, {} statistics) from {p}",
+        a.out.display(),
+        net.config.effect.name(),
+        net.config.variant.name(),
+        if a.instance_norm {
+            "instance"
+        } else {
+            "running"
+        }
+    );
+    Ok(())
+}
