@@ -234,6 +234,10 @@ fn export_writes_a_checkpoint_with_either_normalisation() {
         )));
         let file = deeplight::core::weights_file::load(&w, None).unwrap();
         assert_eq!(file.metadata["encoder_norm"], norm);
+        // Provenance: the training run's command and data, via the checkpoint.
+        assert!(file.metadata["training_command"].contains("train --effect ao"));
+        assert_eq!(file.metadata["training_data"], data);
+        assert!(file.metadata["exported_from"].ends_with("ao.ckpt"));
         assert_eq!(file.config.instance_norm, norm == "instance");
         assert_eq!(
             file.tensors.contains_key("f3d.d0.bn.gamma"),

@@ -50,6 +50,14 @@ pub fn run_export(a: ExportArgs) -> anyhow::Result<()> {
         .filter(|(k, _)| !own.contains_key(k) && k != "progress")
         .collect();
     extra.insert("exported_from".into(), p.clone());
+    extra.insert(
+        "export_command".into(),
+        std::env::args().collect::<Vec<_>>().join(" "),
+    );
+    // Checkpoints from before they kept the training command say so.
+    extra.entry("training_command".into()).or_insert_with(|| {
+        format!("not recorded in {p} (written before checkpoints kept it; docs/training.md has the runs)")
+    });
     export(&net, &params, &a.out, &extra)?;
     println!(
         "wrote {} ({} {}, {} statistics) from {p}",

@@ -254,6 +254,12 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
         meta.insert("epoch".to_string(), progress.epoch.to_string());
         meta.insert("progress".to_string(), serde_json::to_string(progress)?);
         meta.insert("curve".to_string(), serde_json::to_string(curve)?);
+        // Provenance for `export` (the weights file records the same).
+        meta.insert("training_data".into(), a.model.data.display().to_string());
+        meta.insert(
+            "training_command".into(),
+            std::env::args().collect::<Vec<_>>().join(" "),
+        );
         save_checkpoint(&t.net, &t.params, path, &meta)
     };
     while progress.epoch < a.epochs {
