@@ -10,8 +10,10 @@
 // mean and variance over the same rows). One workgroup: the reductions
 // need every row.
 #include "points.glsl"
+#define WORKGROUP_SUM_SIZE 256u
+#include "workgroup_sum.glsl"
 
-layout(local_size_x = 256) in;
+layout(local_size_x = WORKGROUP_SUM_SIZE) in;
 
 layout(constant_id = 0) const uint C = 8;
 layout(constant_id = 1) const uint COL = 1;
@@ -30,30 +32,16 @@ layout(set = 0, binding = 1, std430) readonly buffer Weights { float wt[]; };
 layout(set = 0, binding = 2, std430) readonly buffer StatRows { float stat_rows[]; };
 layout(set = 0, binding = 3, std430) writeonly buffer Affine { float affine[]; };
 
-const uint GROUP = 256u;
+const uint GROUP = WORKGROUP_SUM_SIZE;
 const uint W = C + FQ + 1u;
 // src/net/layers.rs BN_EPS.
 const float EPS = 1e-5;
 
-shared float partial[GROUP];
 shared float scale1[C];
 shared float shift1[C];
 
 float net_lrelu(float x) {
     return x >= 0.0 ? x : 0.2 * x;
-}
-
-float workgroup_sum(float v) {
-    uint t = gl_LocalInvocationID.x;
-    partial[t] = v;
-    barrier();
-    for (uint s = GROUP / 2u; s > 0u; s >>= 1u) {
-        if (t < s) partial[t] += partial[t + s];
-        barrier();
-    }
-    float total = partial[0];
-    barrier();
-    return total;
 }
 
 // The head's raw output o at row r (its 1x1 before the batch norm).

@@ -7,8 +7,10 @@
 // shifted by beta, in place. One workgroup: a level has at most a few
 // thousand rows, and the two reductions need them all.
 #include "points.glsl"
+#define WORKGROUP_SUM_SIZE 256u
+#include "workgroup_sum.glsl"
 
-layout(local_size_x = 256) in;
+layout(local_size_x = WORKGROUP_SUM_SIZE) in;
 
 layout(constant_id = 0) const uint COL = 1;
 layout(constant_id = 1) const uint D = 8;
@@ -28,28 +30,12 @@ layout(push_constant) uniform Constants {
     uint pad2;
 } pc;
 
-const uint GROUP = 256u;
+const uint GROUP = WORKGROUP_SUM_SIZE;
 // src/net/layers.rs BN_EPS.
 const float EPS = 1e-5;
 
-shared float partial[GROUP];
-
 float net_lrelu(float x) {
     return x >= 0.0 ? x : 0.2 * x;
-}
-
-// The sum of every thread's `v` (all threads call it).
-float workgroup_sum(float v) {
-    uint t = gl_LocalInvocationID.x;
-    partial[t] = v;
-    barrier();
-    for (uint s = GROUP / 2u; s > 0u; s >>= 1u) {
-        if (t < s) partial[t] += partial[t + s];
-        barrier();
-    }
-    float total = partial[0];
-    barrier();
-    return total;
 }
 
 void main() {

@@ -31,6 +31,18 @@ fn values<T: candle_core::WithDType>(t: &Tensor) -> Vec<T> {
     t.flatten_all().unwrap().to_vec1().unwrap()
 }
 
+/// The largest |a - b| over all elements.
+fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
+    (a - b)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap()
+}
+
 /// `n` ground points (y = 0) drawn from `r`, uniform over the square of
 /// side `side` centred on the origin.
 fn ground_points(r: &mut Pcg32, n: usize, side: f32) -> Vec<Vec3> {
@@ -270,14 +282,7 @@ fn batch_norm_folding_preserves_outputs() {
     let (w, b) = dense.folded().unwrap();
     let folded =
         deeplight::net::layers::lrelu(&x.matmul(&w).unwrap().broadcast_add(&b).unwrap()).unwrap();
-    let diff = (inference - folded)
-        .unwrap()
-        .abs()
-        .unwrap()
-        .max_all()
-        .unwrap()
-        .to_scalar::<f32>()
-        .unwrap();
+    let diff = max_abs_diff(&inference, &folded);
     assert!(diff < 1e-5, "{diff}");
 }
 
@@ -646,17 +651,6 @@ fn instance_case(
     let x0 = random_tensor(ch * g.level_sizes[0], effect.point_inputs(), 1, DType::F32);
     let q = random_tensor(ch * queries.len(), effect.query_inputs(), 2, DType::F32);
     (net, x0, q, g)
-}
-
-fn max_abs_diff(a: &Tensor, b: &Tensor) -> f32 {
-    (a - b)
-        .unwrap()
-        .abs()
-        .unwrap()
-        .max_all()
-        .unwrap()
-        .to_scalar::<f32>()
-        .unwrap()
 }
 
 /// Instance norm: inference normalises by each object's own statistics,

@@ -176,16 +176,22 @@ fn bad_training_options_are_refused() {
     assert_clean_failure(&bad_bake(&["--ground-patch=-1"]), "--ground-patch -1");
 }
 
-/// `bench bn-r0` on a trained checkpoint: one row per r0 with four finite
-/// validation losses (running statistics, re-estimated at that r0, each
-/// object's own, each object's own at the point layers only); a checkpoint of another variant and zero objects are
-/// clean errors.
-#[test]
-fn bench_bn_r0_scores_a_checkpoint_per_r0() {
-    let dir = TempDir::new("bench-bn");
+/// A small dataset in `dir` and a 2-epoch AO run on it: (data, weights).
+fn trained(dir: &TempDir) -> (String, std::path::PathBuf) {
     let data = bake(&dir.0);
     let out = dir.path("ao.safetensors");
     assert_ok(&deeplight(&train_args(&data, out.to_str().unwrap(), "2")));
+    (data, out)
+}
+
+/// `bench bn-r0` on a trained checkpoint: one row per r0 with five finite
+/// validation losses (running statistics, re-estimated at that r0, each
+/// object's own, its own in f3D only, its own in f2D only); a checkpoint of
+/// another variant and zero objects are clean errors.
+#[test]
+fn bench_bn_r0_scores_a_checkpoint_per_r0() {
+    let dir = TempDir::new("bench-bn");
+    let (data, out) = trained(&dir);
     let ckpt = out.with_extension("best.ckpt");
     assert!(ckpt.is_file());
     let bench = |variant: &str, objects: &str| {
@@ -222,9 +228,7 @@ fn bench_bn_r0_scores_a_checkpoint_per_r0() {
 #[test]
 fn export_writes_a_checkpoint_with_either_normalisation() {
     let dir = TempDir::new("export");
-    let data = bake(&dir.0);
-    let out = dir.path("ao.safetensors");
-    assert_ok(&deeplight(&train_args(&data, out.to_str().unwrap(), "2")));
+    let (data, out) = trained(&dir);
     let ckpt = out.with_extension("ckpt");
     for (flag, norm) in [("", "running"), (" --instance-norm", "instance")] {
         let w = dir.path(&format!("{norm}.safetensors"));

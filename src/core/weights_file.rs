@@ -101,11 +101,8 @@ impl WeightsSource for WeightsFile {
 pub fn load(path: &Path, expect: Option<(Effect, Variant)>) -> anyhow::Result<WeightsFile> {
     let p = path.display();
     let (tensors, metadata) = read_tensors(path)?;
-    let field = |k: &str| {
-        metadata
-            .get(k)
-            .ok_or_else(|| anyhow!("{p}: metadata '{k}' missing: not a deeplight weights file?"))
-    };
+    let p = p.to_string();
+    let field = |k: &str| metadata_field(&p, &metadata, k);
     if field("format")? != FORMAT {
         bail!("{p}: format {:?}, expected {FORMAT}", field("format")?);
     }
@@ -113,7 +110,7 @@ pub fn load(path: &Path, expect: Option<(Effect, Variant)>) -> anyhow::Result<We
     if version != ARCHITECTURE_VERSION {
         bail!("{p}: architecture version {version}, this build needs {ARCHITECTURE_VERSION}: retrain or use matching weights");
     }
-    let config = config_from_metadata(&p.to_string(), &metadata, expect)?;
+    let config = config_from_metadata(&p, &metadata, expect)?;
     for (name, t) in &tensors {
         if let Some(i) = t.data.iter().position(|x| !x.is_finite()) {
             bail!("{p}: tensor '{name}' has a non-finite value at element {i}");
@@ -127,6 +124,17 @@ pub fn load(path: &Path, expect: Option<(Effect, Variant)>) -> anyhow::Result<We
     })
 }
 
+/// Metadata entry `k` of `source`, or the error that it is not ours.
+fn metadata_field<'m>(
+    source: &str,
+    metadata: &'m BTreeMap<String, String>,
+    k: &str,
+) -> anyhow::Result<&'m String> {
+    metadata
+        .get(k)
+        .ok_or_else(|| anyhow!("{source}: metadata '{k}' missing: not a deeplight weights file?"))
+}
+
 /// The network configuration a weights file or checkpoint records in its
 /// metadata (`source` names it in messages); `expect` checks effect and
 /// variant.
@@ -136,11 +144,7 @@ pub fn config_from_metadata(
     expect: Option<(Effect, Variant)>,
 ) -> anyhow::Result<NetConfig> {
     let p = source;
-    let field = |k: &str| {
-        metadata
-            .get(k)
-            .ok_or_else(|| anyhow!("{p}: metadata '{k}' missing: not a deeplight weights file?"))
-    };
+    let field = |k: &str| metadata_field(p, metadata, k);
     let effect = parse_effect(field("effect")?)
         .ok_or_else(|| anyhow!("{p}: unknown effect {:?}", metadata["effect"]))?;
     let variant = parse_variant(field("variant")?)

@@ -376,7 +376,7 @@ impl Encoder {
 impl Network {
     /// Every 1x1 + batch-norm layer (their batch norms fold into the weights).
     pub fn denses(&self) -> Vec<&Dense> {
-        let mut v = self.f3d.as_ref().map(|e| e.denses()).unwrap_or_default();
+        let mut v = self.encoder_denses();
         v.extend(self.lift.iter());
         v.extend(self.point_head.iter().map(|(d, _)| d));
         v.extend(self.head.iter().map(|(d, _)| d));
