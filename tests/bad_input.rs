@@ -63,42 +63,44 @@ fn scene_files() {
     assert!(out.exists());
     std::fs::remove_file(&out).unwrap();
 
-    // Syntax errors carry line:column.
-    let s = write(
-        d,
-        "syntax.toml",
-        good.replace("mesh = \"tri.obj\"", "mesh = \"tri.obj"),
-    );
-    export_fails(d, &s, &["syntax.toml:3:"]);
-    let s = write(d, "header.toml", good.replace("[ground]", "[ground"));
-    export_fails(
-        d,
-        &s,
-        &["header.toml:5:8: invalid table header; expected `.`, `]`"],
-    );
-    let s = write(d, "equals.toml", good.replace("size = 4.0", "size = = 4.0"));
-    export_fails(d, &s, &["equals.toml:6:8:"]);
-    // Negative and zero sizes.
-    let s = write(
-        d,
-        "negative.toml",
-        good.replace("size = 4.0", "size = -4.0"),
-    );
-    export_fails(
-        d,
-        &s,
-        &["negative.toml:6:8: ground.size must be a finite number > 0 (got -4)"],
-    );
-    let s = write(
-        d,
-        "radius.toml",
-        good.replace("ao_radius = 0.1", "ao_radius = -0.1"),
-    );
-    export_fails(
-        d,
-        &s,
-        &["radius.toml:1:13: ao_radius must be a finite number > 0"],
-    );
+    // (the file, what of the good scene it replaces, by what, the error)
+    for (name, from, to, needle) in [
+        // Syntax errors carry line:column.
+        (
+            "syntax.toml",
+            "mesh = \"tri.obj\"",
+            "mesh = \"tri.obj",
+            "syntax.toml:3:",
+        ),
+        (
+            "header.toml",
+            "[ground]",
+            "[ground",
+            "header.toml:5:8: invalid table header; expected `.`, `]`",
+        ),
+        (
+            "equals.toml",
+            "size = 4.0",
+            "size = = 4.0",
+            "equals.toml:6:8:",
+        ),
+        // Negative and zero sizes.
+        (
+            "negative.toml",
+            "size = 4.0",
+            "size = -4.0",
+            "negative.toml:6:8: ground.size must be a finite number > 0 (got -4)",
+        ),
+        (
+            "radius.toml",
+            "ao_radius = 0.1",
+            "ao_radius = -0.1",
+            "radius.toml:1:13: ao_radius must be a finite number > 0",
+        ),
+    ] {
+        let s = write(d, name, good.replace(from, to));
+        export_fails(d, &s, &[needle]);
+    }
     // Field of view out of range.
     for (name, fov) in [
         ("fov0", "0.0"),
@@ -813,6 +815,11 @@ fn dataset_files() {
     assert!(!weights.exists());
 }
 
+/// The arguments `render --out PNG ARGS`.
+fn render_args<'a>(png: &'a str, args: &[&'a str]) -> Vec<&'a str> {
+    [&["render", "--out", png], args].concat()
+}
+
 #[test]
 fn command_line_values() {
     let dir = TempDir::new("bad-cli");
@@ -821,148 +828,163 @@ fn command_line_values() {
     let png = png_path.to_str().unwrap();
     let exr_path = d.join("x.exr");
     let exr = exr_path.to_str().unwrap();
-    let render = |args: &[&str]| {
-        let mut a = vec!["render", "--out", png];
-        a.extend_from_slice(args);
-        deeplight(&a)
-    };
-    // Sizes: zero, huge (the limit is named), malformed.
-    assert_clean_failure(
-        &render(&["--size", "0x0"]),
-        "'0x0': width and height must be at least 1",
-    );
-    assert_clean_failure(
-        &render(&["--size", "16x0"]),
-        "width and height must be at least 1",
-    );
-    assert_clean_failure(
-        &render(&["--size", "100000x100000"]),
-        "'100000x100000': at most 8192x8192",
-    );
-    assert_clean_failure(
-        &render(&["--size", "99999999999x2"]),
-        "is not a whole number",
-    );
-    assert_clean_failure(&render(&["--size", "big"]), "use WIDTHxHEIGHT");
-    assert_clean_failure(
-        &deeplight(&["view", "--size", "100000x100000"]),
-        "at most 8192x8192",
-    );
-    assert_clean_failure(
-        &deeplight(&argv(
-            "reference --effect ao --spp 1 --size 100000x100000 --out {}",
-            &[&exr],
-        )),
-        "at most 8192x8192",
-    );
-    // Unknown effect and method.
-    assert_clean_failure(
-        &render(&["--effect", "caustics"]),
-        "invalid value 'caustics' for '--effect",
-    );
-    assert_clean_failure(
-        &render(&["--effect", "ao", "--method", "4d"]),
-        "invalid value '4d' for '--method",
-    );
-    assert_clean_failure(
-        &deeplight(&["reference", "--effect", "glow", "--spp", "1", "--out", exr]),
-        "invalid value 'glow'",
-    );
-    assert_clean_failure(
-        &deeplight(&["rendr", "--out", png]),
-        "unrecognized subcommand 'rendr'",
-    );
-    assert_clean_failure(
-        &render(&["--no-such-flag"]),
-        "unexpected argument '--no-such-flag'",
-    );
-    // Conflicting or incomplete flags.
-    assert_clean_failure(
-        &render(&["--frame", "2", "--time", "0.5"]),
-        "'--frame <FRAME>' cannot be used with '--time <TIME>'",
-    );
     let ao = asset("weights/ao.safetensors");
-    assert_clean_failure(
-        &render(&["--weights", &ao]),
-        "--weights needs --effect ao|gi|sss",
-    );
-    assert_clean_failure(
-        &render(&["--effect", "ao", "--method", "ss", "--weights", &ao]),
-        "--weights is for the learned methods, not --method ss",
-    );
-    assert_clean_failure(
-        &render(&["--method", "ss"]),
-        "--method ss needs --effect ao|gi|sss",
-    );
-    assert_clean_failure(
-        &render(&["--radiance-exr", exr]),
-        "--radiance-exr needs --effect",
-    );
-    assert_clean_failure(
-        &deeplight(&["view", "--screenshot", png]),
-        "--screenshot: needs --exit-after-frames or --exit-at-spp",
-    );
-    // Out-of-range numbers.
-    assert_clean_failure(
-        &render(&["--effect", "ao", "--samples", "0"]),
-        "--samples 0: must be in 1..=4000000",
-    );
-    assert_clean_failure(
-        &render(&["--effect", "ao", "--samples", "4000001"]),
-        "--samples 4000001: must be in 1..=4000000",
-    );
-    assert_clean_failure(
-        &render(&["--effect", "ao", "--samples", "99999999999"]),
-        "--samples",
-    );
-    assert_clean_failure(
-        &render(&["--effect", "ao", "--r0", "0"]),
-        "--r0 0: must be in (0, 1]",
-    );
-    assert_clean_failure(&render(&["--effect", "ao", "--r0", "NaN"]), "--r0 NaN");
-    assert_clean_failure(
-        &render(&["--exposure=-1"]),
-        "--exposure -1: must be a positive number",
-    );
-    assert_clean_failure(
-        &render(&["--shadow-map-size", "100000"]),
-        "--shadow-map-size 100000",
-    );
-    assert_clean_failure(&render(&["--time=-1"]), "--time -1");
-    assert_clean_failure(&render(&["--repeat", "0"]), "--repeat 0");
-    // The viewer's live-reference options, refused before a window opens.
-    assert_clean_failure(
-        &render(&["--effect", "ao", "--view-mode", "error"]),
-        "--view-mode error is the viewer's error map",
-    );
-    assert_clean_failure(
-        &deeplight(&["view", "--effect", "off", "--view-mode", "error"]),
-        "--view-mode error: needs an effect on",
-    );
-    assert_clean_failure(
-        &deeplight(&["view", "--exit-at-spp", "4"]),
-        "--exit-at-spp: needs the live reference",
-    );
     let live = d.join("live");
-    assert_clean_failure(
-        &deeplight(&["view", "--reference-out", live.to_str().unwrap()]),
-        "--reference-out: needs the live reference",
-    );
-    assert_clean_failure(
-        &deeplight(&["reference", "--effect", "ao", "--spp", "0", "--out", exr]),
-        "--spp 0: must be at least 1",
-    );
-    // Within the command line's limits but beyond the device's (lavapipe:
-    // 128 MiB per storage-buffer binding): a message naming the buffer, the
-    // bytes and the limit, before any frame is submitted — not a device loss.
-    assert_clean_failure(
-        &render(&["--effect", "ao", "--samples", "4000000", "--size", "16x16"]),
-        "over the device's storage-buffer range",
-    );
-    assert_clean_failure(
-        &render(&["--effect", "gi", "--samples", "200000", "--size", "16x16"]),
-        "use fewer samples",
-    );
+    // (the arguments, what the one-line error names)
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        // Sizes: zero, huge (the limit is named), malformed.
+        (
+            render_args(png, &["--size", "0x0"]),
+            "'0x0': width and height must be at least 1",
+        ),
+        (
+            render_args(png, &["--size", "16x0"]),
+            "width and height must be at least 1",
+        ),
+        (
+            render_args(png, &["--size", "100000x100000"]),
+            "'100000x100000': at most 8192x8192",
+        ),
+        (
+            render_args(png, &["--size", "99999999999x2"]),
+            "is not a whole number",
+        ),
+        (render_args(png, &["--size", "big"]), "use WIDTHxHEIGHT"),
+        (vec!["view", "--size", "100000x100000"], "at most 8192x8192"),
+        (
+            vec![
+                "reference",
+                "--effect",
+                "ao",
+                "--spp",
+                "1",
+                "--size",
+                "100000x100000",
+                "--out",
+                exr,
+            ],
+            "at most 8192x8192",
+        ),
+        // Unknown effect and method.
+        (
+            render_args(png, &["--effect", "caustics"]),
+            "invalid value 'caustics' for '--effect",
+        ),
+        (
+            render_args(png, &["--effect", "ao", "--method", "4d"]),
+            "invalid value '4d' for '--method",
+        ),
+        (
+            vec!["reference", "--effect", "glow", "--spp", "1", "--out", exr],
+            "invalid value 'glow'",
+        ),
+        (
+            vec!["rendr", "--out", png],
+            "unrecognized subcommand 'rendr'",
+        ),
+        (
+            render_args(png, &["--no-such-flag"]),
+            "unexpected argument '--no-such-flag'",
+        ),
+        // Conflicting or incomplete flags.
+        (
+            render_args(png, &["--frame", "2", "--time", "0.5"]),
+            "'--frame <FRAME>' cannot be used with '--time <TIME>'",
+        ),
+        (
+            render_args(png, &["--weights", &ao]),
+            "--weights needs --effect ao|gi|sss",
+        ),
+        (
+            render_args(png, &["--effect", "ao", "--method", "ss", "--weights", &ao]),
+            "--weights is for the learned methods, not --method ss",
+        ),
+        (
+            render_args(png, &["--method", "ss"]),
+            "--method ss needs --effect ao|gi|sss",
+        ),
+        (
+            render_args(png, &["--radiance-exr", exr]),
+            "--radiance-exr needs --effect",
+        ),
+        (
+            vec!["view", "--screenshot", png],
+            "--screenshot: needs --exit-after-frames or --exit-at-spp",
+        ),
+        // Out-of-range numbers.
+        (
+            render_args(png, &["--effect", "ao", "--samples", "0"]),
+            "--samples 0: must be in 1..=4000000",
+        ),
+        (
+            render_args(png, &["--effect", "ao", "--samples", "4000001"]),
+            "--samples 4000001: must be in 1..=4000000",
+        ),
+        (
+            render_args(png, &["--effect", "ao", "--samples", "99999999999"]),
+            "--samples",
+        ),
+        (
+            render_args(png, &["--effect", "ao", "--r0", "0"]),
+            "--r0 0: must be in (0, 1]",
+        ),
+        (
+            render_args(png, &["--effect", "ao", "--r0", "NaN"]),
+            "--r0 NaN",
+        ),
+        (
+            render_args(png, &["--exposure=-1"]),
+            "--exposure -1: must be a positive number",
+        ),
+        (
+            render_args(png, &["--shadow-map-size", "100000"]),
+            "--shadow-map-size 100000",
+        ),
+        (render_args(png, &["--time=-1"]), "--time -1"),
+        (render_args(png, &["--repeat", "0"]), "--repeat 0"),
+        // The viewer's live-reference options, refused before a window opens.
+        (
+            render_args(png, &["--effect", "ao", "--view-mode", "error"]),
+            "--view-mode error is the viewer's error map",
+        ),
+        (
+            vec!["view", "--effect", "off", "--view-mode", "error"],
+            "--view-mode error: needs an effect on",
+        ),
+        (
+            vec!["view", "--exit-at-spp", "4"],
+            "--exit-at-spp: needs the live reference",
+        ),
+        (
+            vec!["view", "--reference-out", live.to_str().unwrap()],
+            "--reference-out: needs the live reference",
+        ),
+        (
+            vec!["reference", "--effect", "ao", "--spp", "0", "--out", exr],
+            "--spp 0: must be at least 1",
+        ),
+        // Within the command line's limits but beyond the device's (lavapipe:
+        // 128 MiB per storage-buffer binding): a message naming the buffer, the
+        // bytes and the limit, before any frame is submitted — not a device loss.
+        (
+            render_args(
+                png,
+                &["--effect", "ao", "--samples", "4000000", "--size", "16x16"],
+            ),
+            "over the device's storage-buffer range",
+        ),
+        (
+            render_args(
+                png,
+                &["--effect", "gi", "--samples", "200000", "--size", "16x16"],
+            ),
+            "use fewer samples",
+        ),
+    ];
+    for (args, needle) in &cases {
+        eprintln!("case {args:?}");
+        assert_clean_failure(&deeplight(args), needle);
+    }
     // Nothing was written.
     let left: Vec<_> = std::fs::read_dir(d).unwrap().collect();
     assert!(left.is_empty(), "{left:?}");

@@ -329,17 +329,12 @@ fn viewer_reference_view_restarts_when_the_scene_moves() {
             &argv(
                 "--scene {} --effect ao --view-mode reference --size 200x150 --samples 6000 \
                  --exit-after-frames 5 --screenshot {}",
-                &[&assets().join("scenes").join(scene), &shot],
+                &[&scene_file(scene), &shot],
             ),
         );
         assert_ok(&o);
-        let out = String::from_utf8_lossy(&o.stdout).to_string();
-        let line = out
-            .lines()
-            .find(|l| l.starts_with("reference: "))
-            .unwrap_or_else(|| panic!("no reference line:\n{out}"))
-            .to_string();
-        line.split_whitespace()
+        stdout_line(&o, "reference: ")
+            .split_whitespace()
             .nth(1)
             .unwrap()
             .parse::<u64>()
@@ -427,24 +422,24 @@ fn bad_input_fails_cleanly() {
             &[&scene, &out],
         ))
     };
-    let with_mesh = |name: &str, obj: &[u8]| {
-        write(d, &format!("{name}.obj"), obj);
+    // `name`.toml with the `[object]` lines `object`; returns its path.
+    let with_object = |name: &str, object: &str| {
         write(
             d,
             &format!("{name}.toml"),
-            scene_toml(&format!("[object]\nmesh = \"{name}.obj\"")).as_bytes(),
+            scene_toml(&format!("[object]\n{object}")),
         )
+    };
+    let with_mesh = |name: &str, obj: &[u8]| {
+        write(d, &format!("{name}.obj"), obj);
+        with_object(name, &format!("mesh = \"{name}.obj\""))
     };
 
     // Missing scene file.
     let missing = d.join("nope.toml");
     assert_clean_failure(&render_scene(missing.to_str().unwrap()), "nope.toml");
     // Missing mesh.
-    let s = write(
-        d,
-        "nomesh.toml",
-        scene_toml("[object]\nmesh = \"absent.obj\"").as_bytes(),
-    );
+    let s = with_object("nomesh", "mesh = \"absent.obj\"");
     assert_clean_failure(&render_scene(&s), "absent.obj");
     // Malformed OBJ (binary garbage).
     let s = with_mesh(
@@ -468,18 +463,10 @@ fn bad_input_fails_cleanly() {
         "anim/frame_001.obj",
         b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n",
     );
-    let s = write(
-        d,
-        "anim.toml",
-        scene_toml("[object]\nanimation = \"anim\"").as_bytes(),
-    );
+    let s = with_object("anim", "animation = \"anim\"");
     assert_clean_failure(&render_scene(&s), "frame_001.obj");
     // Unknown TOML key.
-    let s = write(
-        d,
-        "key.toml",
-        scene_toml("[object]\nmesh = \"nan.obj\"\nalbdo = 1").as_bytes(),
-    );
+    let s = with_object("key", "mesh = \"nan.obj\"\nalbdo = 1");
     assert_clean_failure(&render_scene(&s), "key.toml");
     // Wrong type.
     write(d, "tri.obj", TRIANGLE.as_bytes());
@@ -534,8 +521,7 @@ fn bad_input_fails_cleanly() {
 fn viewer_reference_converges_to_the_cli_reference() {
     let dir = TempDir::new("cli-view-converge");
     let live = dir.path("live");
-    let scene = assets().join("scenes").join("static.toml");
-    let scene = scene.to_str().unwrap();
+    let scene = scene_file("static.toml");
     let o = deeplight_under_xvfb(
         "640x480x24",
         &argv(
@@ -612,8 +598,7 @@ fn viewer_error_map_is_the_flip_of_the_method_against_the_reference() {
     let dir = TempDir::new("cli-view-error");
     let live = dir.path("live");
     let shot = dir.path("shot.png");
-    let scene = assets().join("scenes").join("static.toml");
-    let scene = scene.to_str().unwrap();
+    let scene = scene_file("static.toml");
     // 600 px wide: the panel docks (300 px) and the scene is the other 300.
     let o = deeplight_under_xvfb(
         "800x600x24",
@@ -624,11 +609,7 @@ fn viewer_error_map_is_the_flip_of_the_method_against_the_reference() {
         ),
     );
     assert_ok(&o);
-    let out = String::from_utf8_lossy(&o.stdout);
-    let line = out
-        .lines()
-        .find(|l| l.starts_with("error map: mean FLIP "))
-        .unwrap_or_else(|| panic!("no error map line:\n{out}"));
+    let line = stdout_line(&o, "error map: mean FLIP ");
     let words: Vec<&str> = line.split_whitespace().collect();
     let mean: f64 = words[4].parse().unwrap();
     let spp: u32 = words[9].parse().unwrap();

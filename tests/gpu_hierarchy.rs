@@ -248,34 +248,35 @@ fn random_unit(n: usize, seed: u64) -> Vec<Vec3> {
         .collect()
 }
 
+/// Runs `test` on a hierarchy pass for `capacity` samples; the validation
+/// check follows once the pass and its context are gone.
+fn with_pass(capacity: u32, test: impl FnOnce(&mut PointHierarchyPass)) {
+    with_context(|ctx| test(&mut PointHierarchyPass::create(ctx, capacity).unwrap()));
+}
+
 #[test]
 fn levels_match_cpu_on_the_default_scene() {
     let scene = scene("default.toml");
-    let ctx = context();
     let n = 20_000;
     let samples = default_scene_points(&scene, n, 7);
-    let mut pass = PointHierarchyPass::create(&ctx, n as u32).unwrap();
-    for r0 in [0.01, 0.02, 0.04, 0.002, 0.2] {
-        let gpu = build(&mut pass, &samples, r0);
-        let label = format!("default scene, r0 = {r0}");
-        assert_matches_cpu(&label, &gpu, &samples, r0, n as u32);
-        // Not a degenerate comparison: the levels coarsen.
-        let c: Vec<u32> = (0..POINT_SETS).map(|s| gpu.counts.set(s)).collect();
-        assert!(
-            c[1] > 0 && c.windows(2).all(|w| w[1] <= w[0]),
-            "{label}: {c:?}"
-        );
-    }
-    drop(pass);
-    drop(ctx);
-    assert_no_validation_errors();
+    with_pass(n as u32, |pass| {
+        for r0 in [0.01, 0.02, 0.04, 0.002, 0.2] {
+            let gpu = build(pass, &samples, r0);
+            let label = format!("default scene, r0 = {r0}");
+            assert_matches_cpu(&label, &gpu, &samples, r0, n as u32);
+            // Not a degenerate comparison: the levels coarsen.
+            let c: Vec<u32> = (0..POINT_SETS).map(|s| gpu.counts.set(s)).collect();
+            assert!(
+                c[1] > 0 && c.windows(2).all(|w| w[1] <= w[0]),
+                "{label}: {c:?}"
+            );
+        }
+    });
 }
 
 #[test]
 fn adversarial_inputs_match_cpu() {
-    let ctx = context();
     let capacity = 4000;
-    let mut pass = PointHierarchyPass::create(&ctx, capacity).unwrap();
     let r0 = 0.01;
     let dup = random_unit(400, 2);
     let cases: Vec<(&str, Vec<CloudPoint>)> = vec![
@@ -311,15 +312,14 @@ fn adversarial_inputs_match_cpu() {
         ("two close points", cloud([Vec3::ZERO, Vec3::splat(0.001)])),
         ("no points", Vec::new()),
     ];
-    for (label, samples) in &cases {
-        for r0 in [r0, 0.05] {
-            let gpu = build(&mut pass, samples, r0);
-            assert_matches_cpu(&format!("{label}, r0 = {r0}"), &gpu, samples, r0, capacity);
+    with_pass(capacity, |pass| {
+        for (label, samples) in &cases {
+            for r0 in [r0, 0.05] {
+                let gpu = build(pass, samples, r0);
+                assert_matches_cpu(&format!("{label}, r0 = {r0}"), &gpu, samples, r0, capacity);
+            }
         }
-    }
-    drop(pass);
-    drop(ctx);
-    assert_no_validation_errors();
+    });
 }
 
 /// Points spread far apart (one per cell) hash into 2048 buckets: many
@@ -327,56 +327,50 @@ fn adversarial_inputs_match_cpu() {
 /// layout; the levels, a copy of the samples at every radius, too.
 #[test]
 fn grids_equal_the_cpu_layout_under_collisions() {
-    let ctx = context();
     let capacity = 1000;
-    let mut pass = PointHierarchyPass::create(&ctx, capacity).unwrap();
-    let samples = cloud(random_unit(1000, 4).into_iter().map(|p| p * 40.0 - 20.0));
-    let gpu = build(&mut pass, &samples, 0.01);
-    assert_matches_cpu("sparse cloud", &gpu, &samples, 0.01, capacity);
-    // Collisions really happen: buckets holding points of different cells.
-    let set0 = &gpu.sets[0];
-    let pos = positions(&set0.points);
-    let buckets = set0.grid.bucket_mask as usize + 1;
-    let colliding = (0..buckets)
-        .filter(|&b| {
-            let cells: std::collections::HashSet<glam::IVec3> = set0.entries
-                [set0.starts[b] as usize..set0.starts[b + 1] as usize]
-                .iter()
-                .map(|&j| (pos[j as usize] * set0.grid.inv_cell).floor().as_ivec3())
-                .collect();
-            cells.len() > 1
-        })
-        .count();
-    assert!(colliding > 50, "only {colliding} buckets with collisions");
-    drop(pass);
-    drop(ctx);
-    assert_no_validation_errors();
+    with_pass(capacity, |pass| {
+        let samples = cloud(random_unit(1000, 4).into_iter().map(|p| p * 40.0 - 20.0));
+        let gpu = build(pass, &samples, 0.01);
+        assert_matches_cpu("sparse cloud", &gpu, &samples, 0.01, capacity);
+        // Collisions really happen: buckets holding points of different cells.
+        let set0 = &gpu.sets[0];
+        let pos = positions(&set0.points);
+        let buckets = set0.grid.bucket_mask as usize + 1;
+        let colliding = (0..buckets)
+            .filter(|&b| {
+                let cells: std::collections::HashSet<glam::IVec3> = set0.entries
+                    [set0.starts[b] as usize..set0.starts[b + 1] as usize]
+                    .iter()
+                    .map(|&j| (pos[j as usize] * set0.grid.inv_cell).floor().as_ivec3())
+                    .collect();
+                cells.len() > 1
+            })
+            .count();
+        assert!(colliding > 50, "only {colliding} buckets with collisions");
+    });
 }
 
 #[test]
 fn building_twice_gives_identical_bytes() {
     let scene = scene("default.toml");
-    let ctx = context();
     let a = default_scene_points(&scene, 8000, 1);
     let b = default_scene_points(&scene, 3000, 2);
-    let mut pass = PointHierarchyPass::create(&ctx, 8000).unwrap();
-    let first = build(&mut pass, &a, 0.015);
-    let again = build(&mut pass, &a, 0.015);
-    assert!(
-        same_bits(&first, &again),
-        "two builds of the same samples differ"
-    );
-    // Nothing carries over from a different build in between.
-    let other = build(&mut pass, &b, 0.03);
-    assert!(other != first);
-    let after = build(&mut pass, &a, 0.015);
-    assert!(
-        same_bits(&first, &after),
-        "a build depends on the build before it"
-    );
-    drop(pass);
-    drop(ctx);
-    assert_no_validation_errors();
+    with_pass(8000, |pass| {
+        let first = build(pass, &a, 0.015);
+        let again = build(pass, &a, 0.015);
+        assert!(
+            same_bits(&first, &again),
+            "two builds of the same samples differ"
+        );
+        // Nothing carries over from a different build in between.
+        let other = build(pass, &b, 0.03);
+        assert!(other != first);
+        let after = build(pass, &a, 0.015);
+        assert!(
+            same_bits(&first, &after),
+            "a build depends on the build before it"
+        );
+    });
 }
 
 /// A line whose ranks increase along it needs one round per two points:
@@ -384,7 +378,6 @@ fn building_twice_gives_identical_bytes() {
 /// what was accepted is still a subset of the CPU's choice.
 #[test]
 fn round_limit_sets_the_status_flag() {
-    let ctx = context();
     let n = 400u32;
     let r0 = 0.01;
     let mut by_rank: Vec<u32> = (0..n).collect();
@@ -400,21 +393,19 @@ fn round_limit_sets_the_status_flag() {
         cpu_rounds > MAX_POISSON_ROUNDS as usize,
         "{cpu_rounds} rounds"
     );
-    let mut pass = PointHierarchyPass::create(&ctx, n).unwrap();
-    let gpu = build(&mut pass, &samples, r0);
-    assert_eq!(gpu.counts.status[0], 1, "status {:?}", gpu.counts.status);
-    assert_eq!(gpu.rounds[0], None);
-    let l0 = &gpu.sets[1].ids;
-    assert_eq!(l0.len(), MAX_POISSON_ROUNDS as usize, "one point per round");
-    assert!(l0.windows(2).all(|w| w[0] < w[1]));
-    assert!(l0.iter().all(|i| cpu_l0.contains(i)));
-    // The next build of an ordinary cloud clears the flag.
-    let fine = cloud(random_unit(300, 5));
-    let gpu = build(&mut pass, &fine, 0.05);
-    assert_matches_cpu("after the limit", &gpu, &fine, 0.05, n);
-    drop(pass);
-    drop(ctx);
-    assert_no_validation_errors();
+    with_pass(n, |pass| {
+        let gpu = build(pass, &samples, r0);
+        assert_eq!(gpu.counts.status[0], 1, "status {:?}", gpu.counts.status);
+        assert_eq!(gpu.rounds[0], None);
+        let l0 = &gpu.sets[1].ids;
+        assert_eq!(l0.len(), MAX_POISSON_ROUNDS as usize, "one point per round");
+        assert!(l0.windows(2).all(|w| w[0] < w[1]));
+        assert!(l0.iter().all(|i| cpu_l0.contains(i)));
+        // The next build of an ordinary cloud clears the flag.
+        let fine = cloud(random_unit(300, 5));
+        let gpu = build(pass, &fine, 0.05);
+        assert_matches_cpu("after the limit", &gpu, &fine, 0.05, n);
+    });
 }
 
 #[test]

@@ -92,11 +92,12 @@ fn frame_uniforms_agree_with_frame_glsl() {
 
 #[test]
 fn point_layouts_agree_with_points_glsl() {
+    use deeplight::render::{point_layouts, point_levels};
     let src = glsl("points.glsl");
     let defs = defines(&src);
-    let all = deeplight::render::point_layouts::point_layouts()
+    let all = point_layouts::point_layouts()
         .into_iter()
-        .chain(deeplight::render::point_levels::level_layouts());
+        .chain(point_levels::level_layouts());
     for (name, rust) in all {
         let glsl: Vec<(String, usize, usize)> = members(&src, name, &defs);
         let rust: Vec<(String, usize, usize)> = rust
@@ -105,22 +106,14 @@ fn point_layouts_agree_with_points_glsl() {
             .collect();
         assert_eq!(glsl, rust, "struct {name}");
     }
-    assert_eq!(
-        defs["PART_OBJECT"].parse::<u32>().unwrap(),
-        deeplight::render::point_layouts::PART_OBJECT
-    );
-    assert_eq!(
-        defs["PART_GROUND"].parse::<u32>().unwrap(),
-        deeplight::render::point_layouts::PART_GROUND
-    );
-    assert_eq!(
-        defs["POINT_SETS"].parse::<usize>().unwrap(),
-        deeplight::render::point_levels::POINT_SETS
-    );
-    assert_eq!(
-        defs["POINT_GROUP"].parse::<u32>().unwrap(),
-        deeplight::render::point_levels::POINT_GROUP
-    );
+    for (name, rust) in [
+        ("PART_OBJECT", point_layouts::PART_OBJECT as usize),
+        ("PART_GROUND", point_layouts::PART_GROUND as usize),
+        ("POINT_SETS", point_levels::POINT_SETS),
+        ("POINT_GROUP", point_levels::POINT_GROUP as usize),
+    ] {
+        assert_eq!(defs[name].parse::<usize>().unwrap(), rust, "{name}");
+    }
 }
 
 #[test]

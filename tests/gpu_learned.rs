@@ -155,126 +155,126 @@ fn medium_columns(ground: bool, medium: Option<deeplight::scene::Medium>, k: usi
 /// the input rows are exactly those of src/net/features.rs.
 #[test]
 fn light_at_points_matches_the_path_tracer_and_the_cpu_inputs() {
-    let ctx = context();
-    let dir = TempDir::new("learned-light");
-    for (scene_file, effect) in [("default.toml", Effect::Gi), ("sss.toml", Effect::Sss)] {
-        let scene = scene(scene_file);
-        let w = random_weights(effect, Variant::Ours, &dir);
-        let f = render(&ctx, &scene, effect, Variant::Ours, 0.03, Some(w), 32);
-        let learned = f.renderer.learned().unwrap();
-        let l0 = l0_points(&ctx, &f.renderer);
-        assert!(l0.len() > 500, "{} L0 points", l0.len());
-        let direct_bytes = read_buffer(&ctx, &learned.light().direct);
-        let direct: Vec<Vec3> = bytemuck::cast_slice::<u8, [f32; 4]>(&direct_bytes)[..l0.len()]
-            .iter()
-            .map(|d| Vec3::new(d[0], d[1], d[2]))
-            .collect();
-        let trace = TraceScene::from_scene(&scene, f.options.time).unwrap();
-        let points: Vec<SurfacePoint> = l0
-            .iter()
-            .map(|p| SurfacePoint {
-                position: Vec3::from_slice(&p.position[..3]),
-                normal: Vec3::from_slice(&p.normal[..3]),
-                on_object: p.position[3] < 0.5,
-            })
-            .collect();
-        let exact = trace.direct(&points, &TraceParams::new(1, 1)).unwrap();
-        let mean = exact.iter().map(|e| e.y).sum::<f32>() / exact.len() as f32;
-        let close = direct
-            .iter()
-            .zip(&exact)
-            .filter(|(g, c)| {
-                (**g - **c).abs().max_element() <= 0.05 * c.max_element() + 0.02 * mean
-            })
-            .count();
-        let frac = close as f32 / l0.len() as f32;
-        // Shadow-map edges and acne are the only disagreements.
-        assert!(frac > 0.9, "{scene_file}: {frac} of the points agree");
-        let mae = direct
-            .iter()
-            .zip(&exact)
-            .map(|(g, c)| (*g - *c).abs().y)
-            .sum::<f32>()
-            / l0.len() as f32;
-        assert!(
-            mae < 0.05 * mean,
-            "{scene_file}: mean abs error {mae}, mean {mean}"
-        );
+    with_context(|ctx| {
+        let dir = TempDir::new("learned-light");
+        for (scene_file, effect) in [("default.toml", Effect::Gi), ("sss.toml", Effect::Sss)] {
+            let scene = scene(scene_file);
+            let w = random_weights(effect, Variant::Ours, &dir);
+            let f = render(ctx, &scene, effect, Variant::Ours, 0.03, Some(w), 32);
+            let learned = f.renderer.learned().unwrap();
+            let l0 = l0_points(ctx, &f.renderer);
+            assert!(l0.len() > 500, "{} L0 points", l0.len());
+            let direct_bytes = read_buffer(ctx, &learned.light().direct);
+            let direct: Vec<Vec3> = bytemuck::cast_slice::<u8, [f32; 4]>(&direct_bytes)[..l0.len()]
+                .iter()
+                .map(|d| Vec3::new(d[0], d[1], d[2]))
+                .collect();
+            let trace = TraceScene::from_scene(&scene, f.options.time).unwrap();
+            let points: Vec<SurfacePoint> = l0
+                .iter()
+                .map(|p| SurfacePoint {
+                    position: Vec3::from_slice(&p.position[..3]),
+                    normal: Vec3::from_slice(&p.normal[..3]),
+                    on_object: p.position[3] < 0.5,
+                })
+                .collect();
+            let exact = trace.direct(&points, &TraceParams::new(1, 1)).unwrap();
+            let mean = exact.iter().map(|e| e.y).sum::<f32>() / exact.len() as f32;
+            let close = direct
+                .iter()
+                .zip(&exact)
+                .filter(|(g, c)| {
+                    (**g - **c).abs().max_element() <= 0.05 * c.max_element() + 0.02 * mean
+                })
+                .count();
+            let frac = close as f32 / l0.len() as f32;
+            // Shadow-map edges and acne are the only disagreements.
+            assert!(frac > 0.9, "{scene_file}: {frac} of the points agree");
+            let mae = direct
+                .iter()
+                .zip(&exact)
+                .map(|(g, c)| (*g - *c).abs().y)
+                .sum::<f32>()
+                / l0.len() as f32;
+            assert!(
+                mae < 0.05 * mean,
+                "{scene_file}: mean abs error {mae}, mean {mean}"
+            );
 
-        let scale_bytes = read_buffer(&ctx, &learned.light().light_scale);
-        let scale = f32::from_le_bytes(scale_bytes[..4].try_into().unwrap());
-        let want = deeplight::net::features::light_scale(&direct);
-        assert!((scale - want).abs() <= 1e-5 * want, "{scale} vs {want}");
+            let scale_bytes = read_buffer(ctx, &learned.light().light_scale);
+            let scale = f32::from_le_bytes(scale_bytes[..4].try_into().unwrap());
+            let want = deeplight::net::features::light_scale(&direct);
+            assert!((scale - want).abs() <= 1e-5 * want, "{scale} vs {want}");
 
-        let x0_bytes = read_buffer(&ctx, &learned.light().x0);
-        let x0: &[f32] = bytemuck::cast_slice(&x0_bytes);
-        let fin = effect.point_inputs();
-        let medium = scene.material.medium;
-        for (i, p) in l0.iter().enumerate() {
-            let ground = p.position[3] > 0.5;
-            let albedo = if ground {
-                scene.ground.albedo
-            } else {
-                scene.material.albedo
-            };
-            for k in 0..3 {
-                let mut want = vec![p.normal[0], p.normal[1], p.normal[2]];
-                want.push(direct[i][k] / scale);
-                want.push(albedo[k]);
-                if effect == Effect::Sss {
-                    want.extend(medium_columns(ground, medium, k));
-                }
-                let row = &x0[(i * 3 + k) * fin..(i * 3 + k + 1) * fin];
-                for (g, w) in row.iter().zip(&want) {
-                    assert!(
-                        (g - w).abs() <= 1e-5 * w.abs().max(1.0),
-                        "point {i} ch {k}: {row:?} vs {want:?}"
-                    );
+            let x0_bytes = read_buffer(ctx, &learned.light().x0);
+            let x0: &[f32] = bytemuck::cast_slice(&x0_bytes);
+            let fin = effect.point_inputs();
+            let medium = scene.material.medium;
+            for (i, p) in l0.iter().enumerate() {
+                let ground = p.position[3] > 0.5;
+                let albedo = if ground {
+                    scene.ground.albedo
+                } else {
+                    scene.material.albedo
+                };
+                for k in 0..3 {
+                    let mut want = vec![p.normal[0], p.normal[1], p.normal[2]];
+                    want.push(direct[i][k] / scale);
+                    want.push(albedo[k]);
+                    if effect == Effect::Sss {
+                        want.extend(medium_columns(ground, medium, k));
+                    }
+                    let row = &x0[(i * 3 + k) * fin..(i * 3 + k + 1) * fin];
+                    for (g, w) in row.iter().zip(&want) {
+                        assert!(
+                            (g - w).abs() <= 1e-5 * w.abs().max(1.0),
+                            "point {i} ch {k}: {row:?} vs {want:?}"
+                        );
+                    }
                 }
             }
         }
-    }
-    assert_no_validation_errors();
+    });
 }
 
 /// No light at the points: the GPU's light scale is 0, as the CPU's
 /// `features::light_scale`, and the light columns of the inputs are 0.
 #[test]
 fn without_light_the_scale_and_the_light_inputs_are_zero_as_on_the_cpu() {
-    let ctx = context();
-    let dir = TempDir::new("learned-unlit");
-    let mut scene = scene("default.toml");
-    scene.light = deeplight::scene::Light::Point {
-        position: Vec3::new(0.0, 3.0, 0.0),
-        intensity: Vec3::ZERO,
-    };
-    let effect = Effect::Gi;
-    let w = random_weights(effect, Variant::Ours, &dir);
-    let f = render(&ctx, &scene, effect, Variant::Ours, 0.03, Some(w), 16);
-    let learned = f.renderer.learned().unwrap();
-    let n = l0_points(&ctx, &f.renderer).len();
-    let direct_bytes = read_buffer(&ctx, &learned.light().direct);
-    let direct: Vec<Vec3> = bytemuck::cast_slice::<u8, [f32; 4]>(&direct_bytes)[..n]
-        .iter()
-        .map(|d| Vec3::new(d[0], d[1], d[2]))
-        .collect();
-    assert!(direct.iter().all(|d| *d == Vec3::ZERO));
-    let scale_bytes = read_buffer(&ctx, &learned.light().light_scale);
-    let scale = f32::from_le_bytes(scale_bytes[..4].try_into().unwrap());
-    assert_eq!(scale, deeplight::net::features::light_scale(&direct));
-    assert_eq!(scale, 0.0);
-    let x0_bytes = read_buffer(&ctx, &learned.light().x0);
-    let x0: &[f32] = bytemuck::cast_slice(&x0_bytes);
-    let fin = effect.point_inputs();
-    assert!(x0[..n * 3 * fin].chunks(fin).all(|row| row[3] == 0.0));
-    let nonzero: Vec<&[f32]> = f
-        .effect
-        .chunks(4)
-        .filter(|p| p[..3] != [0.0; 3])
-        .take(4)
-        .collect();
-    assert!(nonzero.is_empty(), "GI without light is 0: {nonzero:?}");
-    assert_no_validation_errors();
+    with_context(|ctx| {
+        let dir = TempDir::new("learned-unlit");
+        let mut scene = scene("default.toml");
+        scene.light = deeplight::scene::Light::Point {
+            position: Vec3::new(0.0, 3.0, 0.0),
+            intensity: Vec3::ZERO,
+        };
+        let effect = Effect::Gi;
+        let w = random_weights(effect, Variant::Ours, &dir);
+        let f = render(ctx, &scene, effect, Variant::Ours, 0.03, Some(w), 16);
+        let learned = f.renderer.learned().unwrap();
+        let n = l0_points(ctx, &f.renderer).len();
+        let direct_bytes = read_buffer(ctx, &learned.light().direct);
+        let direct: Vec<Vec3> = bytemuck::cast_slice::<u8, [f32; 4]>(&direct_bytes)[..n]
+            .iter()
+            .map(|d| Vec3::new(d[0], d[1], d[2]))
+            .collect();
+        assert!(direct.iter().all(|d| *d == Vec3::ZERO));
+        let scale_bytes = read_buffer(ctx, &learned.light().light_scale);
+        let scale = f32::from_le_bytes(scale_bytes[..4].try_into().unwrap());
+        assert_eq!(scale, deeplight::net::features::light_scale(&direct));
+        assert_eq!(scale, 0.0);
+        let x0_bytes = read_buffer(ctx, &learned.light().x0);
+        let x0: &[f32] = bytemuck::cast_slice(&x0_bytes);
+        let fin = effect.point_inputs();
+        assert!(x0[..n * 3 * fin].chunks(fin).all(|row| row[3] == 0.0));
+        let nonzero: Vec<&[f32]> = f
+            .effect
+            .chunks(4)
+            .filter(|p| p[..3] != [0.0; 3])
+            .take(4)
+            .collect();
+        assert!(nonzero.is_empty(), "GI without light is 0: {nonzero:?}");
+    });
 }
 
 /// The effect buffer equals the CPU network evaluated on the frame's own
@@ -282,27 +282,23 @@ fn without_light_the_scale_and_the_light_inputs_are_zero_as_on_the_cpu() {
 /// for every effect and variant.
 #[test]
 fn effect_buffer_matches_the_cpu_network_on_the_same_inputs() {
-    let ctx = context();
-    let dir = TempDir::new("learned-parity");
-    for (scene_file, effect) in [
-        ("default.toml", Effect::Ao),
-        ("default.toml", Effect::Gi),
-        ("sss.toml", Effect::Sss),
-    ] {
-        let scene = scene(scene_file);
-        for variant in [Variant::Ours, Variant::TwoDOnly, Variant::ThreeDOnly] {
-            let w = random_weights(effect, variant, &dir);
-            assert_matches_cpu_network(&ctx, &scene, effect, variant, 0.03, &w, 24, scene_file);
+    with_context(|ctx| {
+        let dir = TempDir::new("learned-parity");
+        for (scene_file, effect) in EFFECT_SCENES {
+            let scene = scene(scene_file);
+            for variant in [Variant::Ours, Variant::TwoDOnly, Variant::ThreeDOnly] {
+                let w = random_weights(effect, variant, &dir);
+                assert_matches_cpu_network(ctx, &scene, effect, variant, 0.03, &w, 24, scene_file);
+            }
+            // Instance norm: f3D's norm passes and f2D's statistics queries,
+            // the CPU's statistics from this frame's surface samples.
+            for variant in [Variant::Ours, Variant::TwoDOnly] {
+                let w = random_weights_normalised(effect, variant, true, &dir);
+                let label = format!("{scene_file} instance norm");
+                assert_matches_cpu_network(ctx, &scene, effect, variant, 0.03, &w, 24, &label);
+            }
         }
-        // Instance norm: f3D's norm passes and f2D's statistics queries,
-        // the CPU's statistics from this frame's surface samples.
-        for variant in [Variant::Ours, Variant::TwoDOnly] {
-            let w = random_weights_normalised(effect, variant, true, &dir);
-            let label = format!("{scene_file} instance norm");
-            assert_matches_cpu_network(&ctx, &scene, effect, variant, 0.03, &w, 24, &label);
-        }
-    }
-    assert_no_validation_errors();
+    });
 }
 
 /// The same parity at the extremes of the inputs (docs/robustness.md):
@@ -311,80 +307,81 @@ fn effect_buffer_matches_the_cpu_network_on_the_same_inputs() {
 /// min_r0, and 0.2), for every variant.
 #[test]
 fn parity_holds_at_the_extremes() {
-    let ctx = context();
-    let dir = TempDir::new("learned-parity-extremes");
-    let default = scene("default.toml");
-    let sss = scene("sss.toml");
-    let with = |base: &Scene, edit: &dyn Fn(&mut Scene)| {
-        let mut s = base.clone();
-        edit(&mut s);
-        s
-    };
-    let light = |intensity: f32| {
-        move |s: &mut Scene| {
-            if let deeplight::scene::Light::Point { intensity: i, .. } = &mut s.light {
-                *i = Vec3::splat(intensity);
+    with_context(|ctx| {
+        let dir = TempDir::new("learned-parity-extremes");
+        let default = scene("default.toml");
+        let sss = scene("sss.toml");
+        let with = |base: &Scene, edit: &dyn Fn(&mut Scene)| {
+            let mut s = base.clone();
+            edit(&mut s);
+            s
+        };
+        // The object's and the ground's albedo.
+        let albedo = |albedo: Vec3| {
+            move |s: &mut Scene| {
+                s.material.albedo = albedo;
+                s.ground.albedo = albedo;
+            }
+        };
+        let light = |intensity: f32| {
+            move |s: &mut Scene| {
+                if let deeplight::scene::Light::Point { intensity: i, .. } = &mut s.light {
+                    *i = Vec3::splat(intensity);
+                }
+            }
+        };
+        let medium = |sigma_a: f32, ior: f32| {
+            move |s: &mut Scene| {
+                let m = s.material.medium.as_mut().unwrap();
+                m.sigma_a = Vec3::splat(sigma_a);
+                m.ior = ior;
+            }
+        };
+        let inside = |s: &mut Scene| {
+            // The centroid of the pose's vertices lies inside the horse's body.
+            let frame = &s.keyframes[3 % s.keyframes.len()];
+            let c = frame.iter().copied().sum::<Vec3>() / frame.len() as f32;
+            s.camera.position = c;
+            s.camera.target = c + Vec3::new(1.0, -0.2, 0.3);
+        };
+        let cases: Vec<(&str, Scene, Effect, f32)> = vec![
+            (
+                "albedo 0",
+                with(&default, &albedo(Vec3::ZERO)),
+                Effect::Gi,
+                0.03,
+            ),
+            (
+                "albedo 1",
+                with(&default, &albedo(Vec3::ONE)),
+                Effect::Gi,
+                0.03,
+            ),
+            ("light 0", with(&default, &light(0.0)), Effect::Gi, 0.03),
+            ("light 1e6", with(&default, &light(1e6)), Effect::Gi, 0.03),
+            (
+                "sigma_a 1e6, ior 2",
+                with(&sss, &medium(1e6, 2.0)),
+                Effect::Sss,
+                0.03,
+            ),
+            (
+                "sigma_a 1e-6, ior 1",
+                with(&sss, &medium(1e-6, 1.0)),
+                Effect::Sss,
+                0.03,
+            ),
+            ("camera inside", with(&default, &inside), Effect::Ao, 0.03),
+            ("r0 0.002", default.clone(), Effect::Ao, 0.002),
+            ("r0 0.2", default.clone(), Effect::Ao, 0.2),
+        ];
+        for (label, scene, effect, r0) in &cases {
+            for variant in [Variant::Ours, Variant::TwoDOnly, Variant::ThreeDOnly] {
+                let w = random_weights(*effect, variant, &dir);
+                assert_matches_cpu_network(ctx, scene, *effect, variant, *r0, &w, 24, label);
             }
         }
-    };
-    let medium = |sigma_a: f32, ior: f32| {
-        move |s: &mut Scene| {
-            let m = s.material.medium.as_mut().unwrap();
-            m.sigma_a = Vec3::splat(sigma_a);
-            m.ior = ior;
-        }
-    };
-    let inside = |s: &mut Scene| {
-        // The centroid of the pose's vertices lies inside the horse's body.
-        let frame = &s.keyframes[3 % s.keyframes.len()];
-        let c = frame.iter().copied().sum::<Vec3>() / frame.len() as f32;
-        s.camera.position = c;
-        s.camera.target = c + Vec3::new(1.0, -0.2, 0.3);
-    };
-    let cases: Vec<(&str, Scene, Effect, f32)> = vec![
-        (
-            "albedo 0",
-            with(&default, &|s| {
-                s.material.albedo = Vec3::ZERO;
-                s.ground.albedo = Vec3::ZERO
-            }),
-            Effect::Gi,
-            0.03,
-        ),
-        (
-            "albedo 1",
-            with(&default, &|s| {
-                s.material.albedo = Vec3::ONE;
-                s.ground.albedo = Vec3::ONE
-            }),
-            Effect::Gi,
-            0.03,
-        ),
-        ("light 0", with(&default, &light(0.0)), Effect::Gi, 0.03),
-        ("light 1e6", with(&default, &light(1e6)), Effect::Gi, 0.03),
-        (
-            "sigma_a 1e6, ior 2",
-            with(&sss, &medium(1e6, 2.0)),
-            Effect::Sss,
-            0.03,
-        ),
-        (
-            "sigma_a 1e-6, ior 1",
-            with(&sss, &medium(1e-6, 1.0)),
-            Effect::Sss,
-            0.03,
-        ),
-        ("camera inside", with(&default, &inside), Effect::Ao, 0.03),
-        ("r0 0.002", default.clone(), Effect::Ao, 0.002),
-        ("r0 0.2", default.clone(), Effect::Ao, 0.2),
-    ];
-    for (label, scene, effect, r0) in &cases {
-        for variant in [Variant::Ours, Variant::TwoDOnly, Variant::ThreeDOnly] {
-            let w = random_weights(*effect, variant, &dir);
-            assert_matches_cpu_network(&ctx, scene, *effect, variant, *r0, &w, 24, label);
-        }
-    }
-    assert_no_validation_errors();
+    });
 }
 
 /// Renders `scene` with the network `w` and checks the effect buffer
@@ -574,25 +571,25 @@ fn assert_matches_cpu_network(
 /// output stays finite.
 #[test]
 fn r0_changes_the_point_counts_and_both_ends_work() {
-    let ctx = context();
-    let scene = scene("default.toml");
-    let mut counts = Vec::new();
-    for r0 in [0.005, 0.02, 0.05, 0.2] {
-        let f = render(&ctx, &scene, Effect::Ao, Variant::Ours, r0, None, 32);
-        let c = f.renderer.learned().unwrap().level_counts().0;
-        assert!(f.effect.iter().all(|v| v.is_finite()), "r0 {r0}");
-        counts.push(c);
-    }
-    // L0 shrinks as r0 grows; within a frame the levels are nested subsets
-    // (L1 may grow with r0: once L0 is as sparse as L1's radius, L1 = L0).
-    for w in counts.windows(2) {
-        assert!(w[0][1] > w[1][1], "L0 counts {counts:?}");
-    }
-    for c in &counts {
-        assert!(c.windows(2).all(|l| l[0] >= l[1] && l[1] > 0), "{counts:?}");
-    }
-    assert_eq!(counts[0][0], 6000);
-    assert_no_validation_errors();
+    with_context(|ctx| {
+        let scene = scene("default.toml");
+        let mut counts = Vec::new();
+        for r0 in [0.005, 0.02, 0.05, 0.2] {
+            let f = render(ctx, &scene, Effect::Ao, Variant::Ours, r0, None, 32);
+            let c = f.renderer.learned().unwrap().level_counts().0;
+            assert!(f.effect.iter().all(|v| v.is_finite()), "r0 {r0}");
+            counts.push(c);
+        }
+        // L0 shrinks as r0 grows; within a frame the levels are nested subsets
+        // (L1 may grow with r0: once L0 is as sparse as L1's radius, L1 = L0).
+        for w in counts.windows(2) {
+            assert!(w[0][1] > w[1][1], "L0 counts {counts:?}");
+        }
+        for c in &counts {
+            assert!(c.windows(2).all(|l| l[0] >= l[1] && l[1] > 0), "{counts:?}");
+        }
+        assert_eq!(counts[0][0], 6000);
+    });
 }
 
 /// The sample ids and counts of L0..L3 of the renderer's last frame.
@@ -635,53 +632,53 @@ fn options_at(
 /// points move with the horse; a new r0 selects anew.
 #[test]
 fn the_levels_keep_their_samples_while_the_animal_moves() {
-    let ctx = context();
-    let scene = scene("default.toml");
-    let o = options_at(Effect::Ao, 0.04, 0.0, None, 24);
-    let mut r = new_renderer(&ctx, &scene, &o).unwrap();
-    let mut first: Option<Vec<Vec<u32>>> = None;
-    let mut l0_positions = Vec::new();
-    for frame in 0..6 {
-        let o = options_at(Effect::Ao, 0.04, scene.time_of_frame(frame), None, 24);
-        let f = render_with(&ctx, &mut r, &scene, &o).unwrap();
-        assert!(f.effect.iter().all(|v| v.is_finite()));
-        let ids = selection_ids(&ctx, &r);
-        assert!(ids.iter().all(|l| !l.is_empty()));
-        match &first {
-            None => first = Some(ids),
-            Some(f0) => assert_eq!(&ids, f0, "frame {frame}: the selection changed"),
+    with_context(|ctx| {
+        let scene = scene("default.toml");
+        let o = options_at(Effect::Ao, 0.04, 0.0, None, 24);
+        let mut r = new_renderer(ctx, &scene, &o).unwrap();
+        let mut first: Option<Vec<Vec<u32>>> = None;
+        let mut l0_positions = Vec::new();
+        for frame in 0..6 {
+            let o = options_at(Effect::Ao, 0.04, scene.time_of_frame(frame), None, 24);
+            let f = render_with(ctx, &mut r, &scene, &o).unwrap();
+            assert!(f.effect.iter().all(|v| v.is_finite()));
+            let ids = selection_ids(ctx, &r);
+            assert!(ids.iter().all(|l| !l.is_empty()));
+            match &first {
+                None => first = Some(ids),
+                Some(f0) => assert_eq!(&ids, f0, "frame {frame}: the selection changed"),
+            }
+            l0_positions.push(l0_points(ctx, &r));
         }
-        l0_positions.push(l0_points(&ctx, &r));
-    }
-    // The same samples, at this frame's positions: the object's L0 points move.
-    let moved = l0_positions[0]
-        .iter()
-        .zip(&l0_positions[3])
-        .filter(|(a, b)| a.position != b.position)
-        .count();
-    assert!(
-        moved > 50,
-        "only {moved} L0 points moved between frames 0 and 3"
-    );
-    // A new r0 (the slider) selects anew: other counts and members.
-    let o = options_at(Effect::Ao, 0.06, scene.time_of_frame(2), None, 24);
-    r.set_learned(&scene, o.settings.learned, None).unwrap();
-    render_with(&ctx, &mut r, &scene, &o).unwrap();
-    let other = selection_ids(&ctx, &r);
-    let f0 = first.unwrap();
-    assert!(
-        other[0].len() < f0[0].len(),
-        "{} vs {}",
-        other[0].len(),
-        f0[0].len()
-    );
-    // ... and going back to the first r0 gives the first selection again
-    // (it is made on the rest pose, whatever frame asks for it).
-    let o = options_at(Effect::Ao, 0.04, scene.time_of_frame(4), None, 24);
-    r.set_learned(&scene, o.settings.learned, None).unwrap();
-    render_with(&ctx, &mut r, &scene, &o).unwrap();
-    assert_eq!(selection_ids(&ctx, &r), f0);
-    assert_no_validation_errors();
+        // The same samples, at this frame's positions: the object's L0 points move.
+        let moved = l0_positions[0]
+            .iter()
+            .zip(&l0_positions[3])
+            .filter(|(a, b)| a.position != b.position)
+            .count();
+        assert!(
+            moved > 50,
+            "only {moved} L0 points moved between frames 0 and 3"
+        );
+        // A new r0 (the slider) selects anew: other counts and members.
+        let o = options_at(Effect::Ao, 0.06, scene.time_of_frame(2), None, 24);
+        r.set_learned(&scene, o.settings.learned, None).unwrap();
+        render_with(ctx, &mut r, &scene, &o).unwrap();
+        let other = selection_ids(ctx, &r);
+        let f0 = first.unwrap();
+        assert!(
+            other[0].len() < f0[0].len(),
+            "{} vs {}",
+            other[0].len(),
+            f0[0].len()
+        );
+        // ... and going back to the first r0 gives the first selection again
+        // (it is made on the rest pose, whatever frame asks for it).
+        let o = options_at(Effect::Ao, 0.04, scene.time_of_frame(4), None, 24);
+        r.set_learned(&scene, o.settings.learned, None).unwrap();
+        render_with(ctx, &mut r, &scene, &o).unwrap();
+        assert_eq!(selection_ids(ctx, &r), f0);
+    });
 }
 
 /// Flicker without a reference: static camera and light, only the
@@ -689,30 +686,30 @@ fn the_levels_keep_their_samples_while_the_animal_moves() {
 /// change must shrink with eps (no pops left when the motion is small).
 #[test]
 fn the_learned_output_changes_smoothly_with_time() {
-    let ctx = context();
-    let dir = TempDir::new("learned-eps-flicker");
-    let scene = scene("default.toml");
-    let w = random_weights(Effect::Ao, Variant::Ours, &dir);
-    let t0 = scene.time_of_frame(2);
-    let keyframe = scene.time_of_frame(1) - scene.time_of_frame(0);
-    let o = options_at(Effect::Ao, 0.04, t0, Some(w.clone()), 48);
-    let mut r = new_renderer(&ctx, &scene, &o).unwrap();
-    r.set_latent_reuse(false);
-    let base = render_with(&ctx, &mut r, &scene, &o).unwrap().effect;
-    let mut changes = Vec::new();
-    for eps in [0.5f32, 0.05, 0.005] {
-        let o = options_at(Effect::Ao, 0.04, t0 + eps * keyframe, Some(w.clone()), 48);
-        let e = render_with(&ctx, &mut r, &scene, &o).unwrap().effect;
-        let n = (e.len() / 4) as f64;
-        let mean: f64 = (0..e.len() / 4)
-            .map(|i| (e[i * 4] - base[i * 4]).abs() as f64)
-            .sum::<f64>()
-            / n;
-        changes.push(mean);
-    }
-    assert!(
-        changes.windows(2).all(|w| w[1] < w[0]) && changes[2] < 0.2 * changes[0],
-        "mean |change| at eps 0.5 / 0.05 / 0.005 keyframes: {changes:?}"
-    );
-    assert_no_validation_errors();
+    with_context(|ctx| {
+        let dir = TempDir::new("learned-eps-flicker");
+        let scene = scene("default.toml");
+        let w = random_weights(Effect::Ao, Variant::Ours, &dir);
+        let t0 = scene.time_of_frame(2);
+        let keyframe = scene.time_of_frame(1) - scene.time_of_frame(0);
+        let o = options_at(Effect::Ao, 0.04, t0, Some(w.clone()), 48);
+        let mut r = new_renderer(ctx, &scene, &o).unwrap();
+        r.set_latent_reuse(false);
+        let base = render_with(ctx, &mut r, &scene, &o).unwrap().effect;
+        let mut changes = Vec::new();
+        for eps in [0.5f32, 0.05, 0.005] {
+            let o = options_at(Effect::Ao, 0.04, t0 + eps * keyframe, Some(w.clone()), 48);
+            let e = render_with(ctx, &mut r, &scene, &o).unwrap().effect;
+            let n = (e.len() / 4) as f64;
+            let mean: f64 = (0..e.len() / 4)
+                .map(|i| (e[i * 4] - base[i * 4]).abs() as f64)
+                .sum::<f64>()
+                / n;
+            changes.push(mean);
+        }
+        assert!(
+            changes.windows(2).all(|w| w[1] < w[0]) && changes[2] < 0.2 * changes[0],
+            "mean |change| at eps 0.5 / 0.05 / 0.005 keyframes: {changes:?}"
+        );
+    });
 }

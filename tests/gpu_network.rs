@@ -27,6 +27,7 @@ use deeplight::graph::FrameGraph;
 use deeplight::net::features::prepare;
 use deeplight::net::layers::{lrelu, Dense};
 use deeplight::net::mcconv::McConv;
+use deeplight::net::pairs::Pairs;
 use deeplight::net::weights::{export, load, LoadedWeights};
 use deeplight::net::{Effect, NetConfig, NetGeometry, Network, ObjectRecord, Params, Variant};
 use deeplight::points::{sample_surface, PointHierarchy};
@@ -339,15 +340,9 @@ fn cpu_latent(w: &LoadedWeights, x0: &Tensor, g: &NetGeometry) -> Tensor {
     }
     let conv0 = McConv::full(p, "f3d.conv0", fin, 8, b).unwrap();
     let d0 = Dense::new(p, "f3d.d0", 8, 16).unwrap();
-    let pool01 = McConv::depthwise(p, "f3d.pool01", 16, b).unwrap();
-    let d1 = Dense::new(p, "f3d.d1", 16, 16).unwrap();
-    let conv1 = McConv::depthwise(p, "f3d.conv1", 16, b).unwrap();
-    let pool12 = McConv::depthwise(p, "f3d.pool12", 32, b).unwrap();
-    let d2 = Dense::new(p, "f3d.d2", 32, 32).unwrap();
-    let conv2 = McConv::depthwise(p, "f3d.conv2", 32, b).unwrap();
-    let pool23 = McConv::depthwise(p, "f3d.pool23", 64, b).unwrap();
-    let d3 = Dense::new(p, "f3d.d3", 64, 64).unwrap();
-    let conv3 = McConv::depthwise(p, "f3d.conv3", 64, b).unwrap();
+    let level1 = DownLevel::new(p, 1, 16, b);
+    let level2 = DownLevel::new(p, 2, 32, b);
+    let level3 = DownLevel::new(p, 3, 64, b);
     let up32 = McConv::depthwise(p, "f3d.up32", 64, b).unwrap();
     let m2 = Dense::new(p, "f3d.m2", 128, 32).unwrap();
     let up21 = McConv::depthwise(p, "f3d.up21", 32, b).unwrap();
@@ -355,7 +350,15 @@ fn cpu_latent(w: &LoadedWeights, x0: &Tensor, g: &NetGeometry) -> Tensor {
     let up10 = McConv::depthwise(p, "f3d.up10", 16, b).unwrap();
     let m0 = Dense::new(p, "f3d.m0", 32, c.latent).unwrap();
     copy_params(p, w);
-    for d in [&d0, &d1, &d2, &d3, &m2, &m1, &m0] {
+    for d in [
+        &d0,
+        &level1.dense,
+        &level2.dense,
+        &level3.dense,
+        &m2,
+        &m1,
+        &m0,
+    ] {
         // Instance norm keeps the batch norms, normalised by own statistics.
         if c.instance_norm {
             d.bn.own_stats.set(true);
@@ -369,20 +372,43 @@ fn cpu_latent(w: &LoadedWeights, x0: &Tensor, g: &NetGeometry) -> Tensor {
     let dn = |d: &Dense, t: &Tensor| d.forward(t, false).unwrap();
     let c0 = l(conv0.forward(x0, &cv[0]).unwrap());
     let e0 = dn(&d0, &c0);
-    let p1 = l(pool01.forward(&e0, &cv[1]).unwrap());
-    let c1 = l(conv1.forward(&dn(&d1, &p1), &cv[2]).unwrap());
+    let (p1, c1) = level1.forward(&e0, &cv[1], &cv[2]);
     let e1 = cat(&p1, &c1);
-    let p2 = l(pool12.forward(&e1, &cv[3]).unwrap());
-    let c2 = l(conv2.forward(&dn(&d2, &p2), &cv[4]).unwrap());
+    let (p2, c2) = level2.forward(&e1, &cv[3], &cv[4]);
     let e2 = cat(&p2, &c2);
-    let p3 = l(pool23.forward(&e2, &cv[5]).unwrap());
-    let e3 = l(conv3.forward(&dn(&d3, &p3), &cv[6]).unwrap());
+    let (_, e3) = level3.forward(&e2, &cv[5], &cv[6]);
     let u2 = l(up32.forward(&e3, &cv[7]).unwrap());
     let mm2 = dn(&m2, &cat(&u2, &e2));
     let u1 = l(up21.forward(&mm2, &cv[8]).unwrap());
     let mm1 = dn(&m1, &cat(&u1, &e1));
     let u0 = l(up10.forward(&mm1, &cv[9]).unwrap());
     dn(&m0, &cat(&u0, &e0))
+}
+
+/// Encoder level `k` of f3D as `Encoder::new` builds it: a pool from level
+/// k - 1, then a dense and a depthwise convolution, all of `ch` channels.
+struct DownLevel {
+    pool: McConv,
+    dense: Dense,
+    conv: McConv,
+}
+
+impl DownLevel {
+    fn new(p: &mut Params, k: usize, ch: usize, block: usize) -> DownLevel {
+        DownLevel {
+            pool: McConv::depthwise(p, &format!("f3d.pool{}{k}", k - 1), ch, block).unwrap(),
+            dense: Dense::new(p, &format!("f3d.d{k}"), ch, ch).unwrap(),
+            conv: McConv::depthwise(p, &format!("f3d.conv{k}"), ch, block).unwrap(),
+        }
+    }
+
+    /// The pooled features of `prev` and the level's convolution of them.
+    fn forward(&self, prev: &Tensor, pool: &Pairs, conv: &Pairs) -> (Tensor, Tensor) {
+        let pooled = lrelu(&self.pool.forward(prev, pool).unwrap()).unwrap();
+        let dense = self.dense.forward(&pooled, false).unwrap();
+        let out = lrelu(&self.conv.forward(&dense, conv).unwrap()).unwrap();
+        (pooled, out)
+    }
 }
 
 fn copy_params(p: &Params, w: &LoadedWeights) {

@@ -55,7 +55,9 @@ impl Default for SceneKnobs {
     }
 }
 
-fn make_scene(dir: &TempDir, name: &str, k: &SceneKnobs) -> Scene {
+/// The scene of `k`, written as `name`.toml to a scratch folder of its own
+/// (the scene holds all it loaded).
+fn make_scene(name: &str, k: &SceneKnobs) -> Scene {
     let medium = k.medium.map_or(String::new(), |(a, s, ior)| {
         format!(
             "[object.medium]\nsigma_a = [{a}, {a}, {a}]\nsigma_s = [{s}, {s}, {s}]\nior = {ior}\n"
@@ -73,6 +75,7 @@ fn make_scene(dir: &TempDir, name: &str, k: &SceneKnobs) -> Scene {
         c = k.camera,
         t = k.target,
     );
+    let dir = TempDir::new(name);
     let path = dir.path(&format!("{name}.toml"));
     std::fs::write(&path, &text).unwrap();
     Scene::load(&path).unwrap_or_else(|e| panic!("{name}: {e}\n{text}"))
@@ -163,6 +166,22 @@ fn checked_frame(
     Ok(f)
 }
 
+/// [`with_context`] holding the GPU lock (see the module doc).
+fn serial_gpu_test(test: impl FnOnce(&Arc<Context>)) {
+    let _g = serial();
+    with_context(test);
+}
+
+/// The error (with its causes) of what must fail; panics with `unexpected`
+/// when it succeeds.
+#[track_caller]
+fn error_text<T>(result: anyhow::Result<T>, unexpected: &str) -> String {
+    match result {
+        Ok(_) => panic!("{unexpected}"),
+        Err(e) => format!("{e:#}"),
+    }
+}
+
 fn has_pass(f: &HeadlessFrame, name: &str) -> bool {
     f.pass_times.iter().any(|p| p.name == name)
 }
@@ -171,53 +190,50 @@ fn has_pass(f: &HeadlessFrame, name: &str) -> bool {
 /// names the first resource it reaches; a normal frame passes.
 #[test]
 fn finite_check_names_the_resource_that_holds_nan() {
-    let _g = serial();
-    let ctx = context();
-    let scene = scene("static.toml");
-    let mut o = options(learned(Effect::Gi, Variant::Ours, 0.03, 4000), 16, 0.0);
-    let f = checked_frame(&ctx, &scene, &o).expect("a normal frame is finite");
-    assert!(f.effect.iter().all(|v| v.is_finite()));
+    serial_gpu_test(|ctx| {
+        let scene = scene("static.toml");
+        let mut o = options(learned(Effect::Gi, Variant::Ours, 0.03, 4000), 16, 0.0);
+        let f = checked_frame(ctx, &scene, &o).expect("a normal frame is finite");
+        assert!(f.effect.iter().all(|v| v.is_finite()));
 
-    o.settings.light_gain = f32::NAN;
-    let err = match checked_frame(&ctx, &scene, &o) {
-        Ok(_) => panic!("a NaN light passed the finite check"),
-        Err(e) => format!("{e:#}"),
-    };
-    assert!(err.contains("NaN/Inf"), "{err}");
-    assert!(err.contains("direct irradiance"), "{err}");
-    assert!(err.contains("HDR image"), "{err}");
-    // Screen-space frames are checked too.
-    let mut ss = options(screen_space(Effect::Ao), 16, 0.0);
-    checked_frame(&ctx, &scene, &ss).unwrap();
-    ss.settings.light_gain = f32::INFINITY;
-    let err = format!("{:#}", checked_frame(&ctx, &scene, &ss).err().unwrap());
-    assert!(err.contains("HDR image"), "{err}");
-    assert_no_validation_errors();
+        o.settings.light_gain = f32::NAN;
+        let err = error_text(
+            checked_frame(ctx, &scene, &o),
+            "a NaN light passed the finite check",
+        );
+        assert!(err.contains("NaN/Inf"), "{err}");
+        assert!(err.contains("direct irradiance"), "{err}");
+        assert!(err.contains("HDR image"), "{err}");
+        // Screen-space frames are checked too.
+        let mut ss = options(screen_space(Effect::Ao), 16, 0.0);
+        checked_frame(ctx, &scene, &ss).unwrap();
+        ss.settings.light_gain = f32::INFINITY;
+        let err = format!("{:#}", checked_frame(ctx, &scene, &ss).err().unwrap());
+        assert!(err.contains("HDR image"), "{err}");
+    });
 }
 
 /// Every effect x method at both ends of r0 (a point per sample vs a
 /// handful) at 16x16: no NaN/Inf in any buffer.
 #[test]
 fn every_effect_and_method_is_finite_at_both_ends_of_r0() {
-    let _g = serial();
-    let ctx = context();
-    let dir = TempDir::new("robust-r0");
-    let scene = make_scene(&dir, "base", &SceneKnobs::default());
-    for effect in [Effect::Ao, Effect::Gi, Effect::Sss] {
-        for variant in [Variant::Ours, Variant::TwoDOnly, Variant::ThreeDOnly] {
-            for r0 in [0.002, 0.2] {
-                let o = options(learned(effect, variant, r0, 4000), 16, 0.0);
-                let f = checked_frame(&ctx, &scene, &o).unwrap_or_else(|e| {
-                    panic!("{} {} r0 {r0}: {e:#}", effect.name(), variant.name())
-                });
-                let l0 = f.level_counts.unwrap()[1];
-                assert!(l0 > 0, "r0 {r0}: no L0 point");
+    serial_gpu_test(|ctx| {
+        let scene = make_scene("base", &SceneKnobs::default());
+        for effect in [Effect::Ao, Effect::Gi, Effect::Sss] {
+            for variant in [Variant::Ours, Variant::TwoDOnly, Variant::ThreeDOnly] {
+                for r0 in [0.002, 0.2] {
+                    let o = options(learned(effect, variant, r0, 4000), 16, 0.0);
+                    let f = checked_frame(ctx, &scene, &o).unwrap_or_else(|e| {
+                        panic!("{} {} r0 {r0}: {e:#}", effect.name(), variant.name())
+                    });
+                    let l0 = f.level_counts.unwrap()[1];
+                    assert!(l0 > 0, "r0 {r0}: no L0 point");
+                }
             }
+            checked_frame(ctx, &scene, &options(screen_space(effect), 16, 0.0))
+                .unwrap_or_else(|e| panic!("{} ss: {e:#}", effect.name()));
         }
-        checked_frame(&ctx, &scene, &options(screen_space(effect), 16, 0.0))
-            .unwrap_or_else(|e| panic!("{} ss: {e:#}", effect.name()));
-    }
-    assert_no_validation_errors();
+    });
 }
 
 /// Odd scenes: camera inside the object, albedo 0 and 1, light 0 and 1e6,
@@ -226,150 +242,148 @@ fn every_effect_and_method_is_finite_at_both_ends_of_r0() {
 /// learned (ours) and screen-space: no NaN/Inf anywhere.
 #[test]
 fn extreme_scenes_stay_finite_for_every_effect() {
-    let _g = serial();
-    let ctx = context();
-    let dir = TempDir::new("robust-extremes");
-    let unit = box_obj(&dir, "unit", [1.0; 3], "");
-    // A repeated vertex and three collinear vertices: two zero-area faces.
-    let degenerate = box_obj(
-        &dir,
-        "degenerate",
-        [1.0; 3],
-        "v 0.5 0.5 0.5\nv 0.75 0.75 0.75\nf 1 1 2\nf 1 8 9\nf 9 9 9\n",
-    );
-    let thin = box_obj(&dir, "thin", [1.0, 1e-4, 1.0], "");
-    let large = box_obj(&dir, "large", [3e6, 1e6, 2e6], "");
-    let base = SceneKnobs::default();
-    let cases: Vec<(&str, SceneKnobs)> = vec![
-        (
-            "camera inside",
-            SceneKnobs {
-                mesh: unit.clone(),
-                camera: [0.0, 0.5, 0.0],
-                target: [0.0, 0.5, 1.0],
-                ..base.clone()
-            },
-        ),
-        (
-            "albedo 0",
-            SceneKnobs {
-                albedo: 0.0,
-                ..base.clone()
-            },
-        ),
-        (
-            "albedo 1",
-            SceneKnobs {
-                albedo: 1.0,
-                ..base.clone()
-            },
-        ),
-        (
-            "light 0",
-            SceneKnobs {
-                intensity: 0.0,
-                ..base.clone()
-            },
-        ),
-        (
-            "light 1e6",
-            SceneKnobs {
-                intensity: 1e6,
-                ..base.clone()
-            },
-        ),
-        (
-            "sigma_a 1e-6",
-            SceneKnobs {
-                medium: Some((1e-6, 25.0, 1.3)),
-                ..base.clone()
-            },
-        ),
-        (
-            "sigma_a 1e6",
-            SceneKnobs {
-                medium: Some((1e6, 25.0, 1.3)),
-                ..base.clone()
-            },
-        ),
-        (
-            "ior 1.0",
-            SceneKnobs {
-                medium: Some((0.8, 25.0, 1.0)),
-                ..base.clone()
-            },
-        ),
-        (
-            "ior 2.0",
-            SceneKnobs {
-                medium: Some((0.8, 25.0, 2.0)),
-                ..base.clone()
-            },
-        ),
-        (
-            "zero-area triangles",
-            SceneKnobs {
-                mesh: degenerate,
-                ..base.clone()
-            },
-        ),
-        (
-            "thin mesh",
-            SceneKnobs {
-                mesh: thin,
-                ..base.clone()
-            },
-        ),
-        (
-            "large mesh",
-            SceneKnobs {
-                mesh: large,
-                ..base.clone()
-            },
-        ),
-    ];
-    for (i, (name, knobs)) in cases.iter().enumerate() {
-        let scene = make_scene(&dir, &format!("case{i}"), knobs);
-        let medium_only = name.starts_with("sigma") || name.starts_with("ior");
-        let effects: &[Effect] = if medium_only {
-            &[Effect::Sss]
-        } else {
-            &[Effect::Ao, Effect::Gi, Effect::Sss]
-        };
-        for &effect in effects {
-            for settings in [
-                learned(effect, Variant::Ours, 0.03, 3000),
-                screen_space(effect),
-            ] {
-                let o = options(settings, 16, 0.0);
-                checked_frame(&ctx, &scene, &o)
-                    .unwrap_or_else(|e| panic!("{name}, {}: {e:#}", effect.name()));
+    serial_gpu_test(|ctx| {
+        let dir = TempDir::new("robust-extremes");
+        let unit = box_obj(&dir, "unit", [1.0; 3], "");
+        // A repeated vertex and three collinear vertices: two zero-area faces.
+        let degenerate = box_obj(
+            &dir,
+            "degenerate",
+            [1.0; 3],
+            "v 0.5 0.5 0.5\nv 0.75 0.75 0.75\nf 1 1 2\nf 1 8 9\nf 9 9 9\n",
+        );
+        let thin = box_obj(&dir, "thin", [1.0, 1e-4, 1.0], "");
+        let large = box_obj(&dir, "large", [3e6, 1e6, 2e6], "");
+        let base = SceneKnobs::default();
+        let cases: Vec<(&str, SceneKnobs)> = vec![
+            (
+                "camera inside",
+                SceneKnobs {
+                    mesh: unit.clone(),
+                    camera: [0.0, 0.5, 0.0],
+                    target: [0.0, 0.5, 1.0],
+                    ..base.clone()
+                },
+            ),
+            (
+                "albedo 0",
+                SceneKnobs {
+                    albedo: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "albedo 1",
+                SceneKnobs {
+                    albedo: 1.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "light 0",
+                SceneKnobs {
+                    intensity: 0.0,
+                    ..base.clone()
+                },
+            ),
+            (
+                "light 1e6",
+                SceneKnobs {
+                    intensity: 1e6,
+                    ..base.clone()
+                },
+            ),
+            (
+                "sigma_a 1e-6",
+                SceneKnobs {
+                    medium: Some((1e-6, 25.0, 1.3)),
+                    ..base.clone()
+                },
+            ),
+            (
+                "sigma_a 1e6",
+                SceneKnobs {
+                    medium: Some((1e6, 25.0, 1.3)),
+                    ..base.clone()
+                },
+            ),
+            (
+                "ior 1.0",
+                SceneKnobs {
+                    medium: Some((0.8, 25.0, 1.0)),
+                    ..base.clone()
+                },
+            ),
+            (
+                "ior 2.0",
+                SceneKnobs {
+                    medium: Some((0.8, 25.0, 2.0)),
+                    ..base.clone()
+                },
+            ),
+            (
+                "zero-area triangles",
+                SceneKnobs {
+                    mesh: degenerate,
+                    ..base.clone()
+                },
+            ),
+            (
+                "thin mesh",
+                SceneKnobs {
+                    mesh: thin,
+                    ..base.clone()
+                },
+            ),
+            (
+                "large mesh",
+                SceneKnobs {
+                    mesh: large,
+                    ..base.clone()
+                },
+            ),
+        ];
+        for (i, (name, knobs)) in cases.iter().enumerate() {
+            let scene = make_scene(&format!("case{i}"), knobs);
+            let medium_only = name.starts_with("sigma") || name.starts_with("ior");
+            let effects: &[Effect] = if medium_only {
+                &[Effect::Sss]
+            } else {
+                &[Effect::Ao, Effect::Gi, Effect::Sss]
+            };
+            for &effect in effects {
+                for settings in [
+                    learned(effect, Variant::Ours, 0.03, 3000),
+                    screen_space(effect),
+                ] {
+                    let o = options(settings, 16, 0.0);
+                    checked_frame(ctx, &scene, &o)
+                        .unwrap_or_else(|e| panic!("{name}, {}: {e:#}", effect.name()));
+                }
             }
         }
-    }
-    assert_no_validation_errors();
+    });
 }
 
 /// The largest headless size (2048x2048) for one cheap combination (AO,
 /// ours, r0 at the top of the slider): finite, every pixel written.
 #[test]
 fn a_2048_frame_is_finite() {
-    let _g = serial();
-    let ctx = context();
-    let scene = scene("static.toml");
-    let o = options(learned(Effect::Ao, Variant::Ours, 0.05, 4000), 2048, 0.0);
-    let f = checked_frame(&ctx, &scene, &o).unwrap();
-    assert_eq!(f.effect.len(), 2048 * 2048 * 4);
-    // Every pixel that sees a surface got the effect (a = 1).
-    let mut seen = 0;
-    for px in 0..2048 * 2048 {
-        if f.position_id[px * 4 + 3].round() as u32 != 0 {
-            assert_eq!(f.effect[px * 4 + 3], 1.0, "pixel {px}");
-            seen += 1;
+    serial_gpu_test(|ctx| {
+        let scene = scene("static.toml");
+        let o = options(learned(Effect::Ao, Variant::Ours, 0.05, 4000), 2048, 0.0);
+        let f = checked_frame(ctx, &scene, &o).unwrap();
+        assert_eq!(f.effect.len(), 2048 * 2048 * 4);
+        // Every pixel that sees a surface got the effect (a = 1).
+        let mut seen = 0;
+        for px in 0..2048 * 2048 {
+            if f.position_id[px * 4 + 3].round() as u32 != 0 {
+                assert_eq!(f.effect[px * 4 + 3], 1.0, "pixel {px}");
+                seen += 1;
+            }
         }
-    }
-    assert!(seen > 1_000_000, "{seen} pixels see a surface");
-    assert_no_validation_errors();
+        assert!(seen > 1_000_000, "{seen} pixels see a surface");
+    });
 }
 
 /// Mean absolute AO error against the path-traced reference (64 spp) of
@@ -403,52 +417,51 @@ fn ao_error(f: &HeadlessFrame, reference: &deeplight::reference::Image) -> f32 {
 #[test]
 fn ao_error_against_the_reference_has_no_cliff_across_r0() {
     const CLIFF: f32 = 1.5;
-    let _g = serial();
-    let ctx = context();
-    let scene = scene("static.toml");
-    let size = 40;
-    let reference = deeplight::reference::render_reference(
-        &scene,
-        0.0,
-        deeplight::reference::Effect::Ao,
-        64,
-        size,
-        size,
-        1,
-        &std::sync::atomic::AtomicBool::new(false),
-    )
-    .unwrap();
-    for samples in [80_000, LearnedSettings::DEFAULT_SAMPLES] {
-        let mut errors = Vec::new();
-        for r0 in [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.04, 0.05] {
-            let o = options(learned(Effect::Ao, Variant::Ours, r0, samples), size, 0.0);
-            let mut r = checked_renderer(&ctx, &scene, &o);
-            let f = render_with(&ctx, &mut r, &scene, &o).unwrap();
-            let effective = r.learned().unwrap().effective_r0();
-            assert!(effective >= r0);
-            errors.push((
-                r0,
-                effective,
-                ao_error(&f, &reference),
-                f.level_counts.unwrap()[1],
-            ));
-        }
-        eprintln!(
-            "{samples} samples: AO mean abs error vs the reference (r0, effective r0, error, L0 points): {errors:?}"
-        );
-        for w in errors.windows(2) {
-            let (a, b) = (w[0].2, w[1].2);
-            let (na, nb) = (w[0].3 as f32, w[1].3 as f32);
-            let spacing = (na.max(nb) / na.min(nb).max(1.0)).sqrt();
-            assert!(
-                a.max(b) <= CLIFF * spacing * a.min(b),
-                "{samples} samples: error jumps between r0 {} and {}: {errors:?}",
-                w[0].0,
-                w[1].0
+    serial_gpu_test(|ctx| {
+        let scene = scene("static.toml");
+        let size = 40;
+        let reference = deeplight::reference::render_reference(
+            &scene,
+            0.0,
+            deeplight::reference::Effect::Ao,
+            64,
+            size,
+            size,
+            1,
+            &std::sync::atomic::AtomicBool::new(false),
+        )
+        .unwrap();
+        for samples in [80_000, LearnedSettings::DEFAULT_SAMPLES] {
+            let mut errors = Vec::new();
+            for r0 in [0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.04, 0.05] {
+                let o = options(learned(Effect::Ao, Variant::Ours, r0, samples), size, 0.0);
+                let mut r = checked_renderer(ctx, &scene, &o);
+                let f = render_with(ctx, &mut r, &scene, &o).unwrap();
+                let effective = r.learned().unwrap().effective_r0();
+                assert!(effective >= r0);
+                errors.push((
+                    r0,
+                    effective,
+                    ao_error(&f, &reference),
+                    f.level_counts.unwrap()[1],
+                ));
+            }
+            eprintln!(
+                "{samples} samples: AO mean abs error vs the reference (r0, effective r0, error, L0 points): {errors:?}"
             );
+            for w in errors.windows(2) {
+                let (a, b) = (w[0].2, w[1].2);
+                let (na, nb) = (w[0].3 as f32, w[1].3 as f32);
+                let spacing = (na.max(nb) / na.min(nb).max(1.0)).sqrt();
+                assert!(
+                    a.max(b) <= CLIFF * spacing * a.min(b),
+                    "{samples} samples: error jumps between r0 {} and {}: {errors:?}",
+                    w[0].0,
+                    w[1].0
+                );
+            }
         }
-    }
-    assert_no_validation_errors();
+    });
 }
 
 /// A static scene with a static light re-uses its latent codes: frame 2
@@ -457,118 +470,116 @@ fn ao_error_against_the_reference_has_no_cliff_across_r0() {
 /// latents); a change of r0 or the light runs f3D again.
 #[test]
 fn a_static_scene_reuses_its_latents_until_something_changes() {
-    let _g = serial();
-    let ctx = context();
-    let scene = scene("static.toml");
-    let o = options(learned(Effect::Gi, Variant::Ours, 0.03, 6000), 24, 0.0);
-    let mut r = checked_renderer(&ctx, &scene, &o);
-    let f1 = render_with(&ctx, &mut r, &scene, &o).unwrap();
-    assert!(!f1.latents_reused);
-    for p in deeplight::render::learned::LearnedShading::PASSES {
-        assert!(has_pass(&f1, p), "{p} missing from frame 1");
-    }
-    // Same inputs, a later time (the scene is static).
-    let o2 = HeadlessOptions {
-        time: 1.5,
-        ..o.clone()
-    };
-    let f2 = render_with(&ctx, &mut r, &scene, &o2).unwrap();
-    assert!(f2.latents_reused);
-    for p in ["point cloud", "point hierarchy", "light at points", "f3D"] {
-        assert!(!has_pass(&f2, p), "{p} ran on a reused frame");
-    }
-    assert!(has_pass(&f2, "f2D"));
-    assert_eq!(f1.effect, f2.effect, "reused latents changed the effect");
-    let gpu_ms = |f: &HeadlessFrame| f.pass_times.iter().map(|p| p.ms).sum::<f64>();
-    eprintln!(
-        "GI 24x24, 6000 samples: full frame {:.2} GPU ms, reused-latents frame {:.2} GPU ms",
-        gpu_ms(&f1),
-        gpu_ms(&f2)
-    );
-    let rec = deeplight::headless::timings::FrameRecord::new(
-        2,
-        false,
-        "dev",
-        (24, 24),
-        &o.settings,
-        f2.level_counts,
-        1.0,
-        &f2.pass_times,
-    );
-    assert!(rec.latents_reused);
+    serial_gpu_test(|ctx| {
+        let scene = scene("static.toml");
+        let o = options(learned(Effect::Gi, Variant::Ours, 0.03, 6000), 24, 0.0);
+        let mut r = checked_renderer(ctx, &scene, &o);
+        let f1 = render_with(ctx, &mut r, &scene, &o).unwrap();
+        assert!(!f1.latents_reused);
+        for p in deeplight::render::learned::LearnedShading::PASSES {
+            assert!(has_pass(&f1, p), "{p} missing from frame 1");
+        }
+        // Same inputs, a later time (the scene is static).
+        let o2 = HeadlessOptions {
+            time: 1.5,
+            ..o.clone()
+        };
+        let f2 = render_with(ctx, &mut r, &scene, &o2).unwrap();
+        assert!(f2.latents_reused);
+        for p in ["point cloud", "point hierarchy", "light at points", "f3D"] {
+            assert!(!has_pass(&f2, p), "{p} ran on a reused frame");
+        }
+        assert!(has_pass(&f2, "f2D"));
+        assert_eq!(f1.effect, f2.effect, "reused latents changed the effect");
+        let gpu_ms = |f: &HeadlessFrame| f.pass_times.iter().map(|p| p.ms).sum::<f64>();
+        eprintln!(
+            "GI 24x24, 6000 samples: full frame {:.2} GPU ms, reused-latents frame {:.2} GPU ms",
+            gpu_ms(&f1),
+            gpu_ms(&f2)
+        );
+        let rec = deeplight::headless::timings::FrameRecord::new(
+            2,
+            false,
+            "dev",
+            (24, 24),
+            &o.settings,
+            f2.level_counts,
+            1.0,
+            &f2.pass_times,
+        );
+        assert!(rec.latents_reused);
 
-    // A camera move: f2D only, on new pixels.
-    let mut moved = o.clone();
-    moved.camera = Some(Camera {
-        position: scene.camera.position + Vec3::new(0.3, 0.2, 0.0),
-        ..scene.camera.clone()
+        // A camera move: f2D only, on new pixels.
+        let mut moved = o.clone();
+        moved.camera = Some(Camera {
+            position: scene.camera.position + Vec3::new(0.3, 0.2, 0.0),
+            ..scene.camera.clone()
+        });
+        let f3 = render_with(ctx, &mut r, &scene, &moved).unwrap();
+        assert!(f3.latents_reused);
+        assert_ne!(f1.effect, f3.effect, "the camera move changed nothing");
+        // The same view without reuse agrees.
+        let mut fresh = checked_renderer(ctx, &scene, &moved);
+        fresh.set_latent_reuse(false);
+        let full = render_with(ctx, &mut fresh, &scene, &moved).unwrap();
+        assert!(!full.latents_reused);
+        let worst = full
+            .effect
+            .iter()
+            .zip(&f3.effect)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst <= 1e-4, "reused vs full frame differ by {worst}");
+        drop(fresh);
+
+        // r0 changes: everything reruns, then is reused again. (Up, not down:
+        // 6000 samples over a 4x4 ground patch raise any r0 below ~0.036 to
+        // what they support, so a smaller one would not change the levels.)
+        let before = r.learned().unwrap().effective_r0();
+        let mut r0 = o.clone();
+        r0.settings.learned.as_mut().unwrap().r0 = 0.05;
+        r.set_learned(&scene, r0.settings.learned, None).unwrap();
+        assert_ne!(
+            r.learned().unwrap().effective_r0(),
+            before,
+            "r0 did not change"
+        );
+        let f4 = render_with(ctx, &mut r, &scene, &r0).unwrap();
+        assert!(!f4.latents_reused && has_pass(&f4, "f3D"));
+        assert!(
+            render_with(ctx, &mut r, &scene, &r0)
+                .unwrap()
+                .latents_reused
+        );
+
+        // The light changes.
+        r.settings.light_gain = 2.0;
+        let f5 = render_with(ctx, &mut r, &scene, &r0).unwrap();
+        assert!(!f5.latents_reused && has_pass(&f5, "f3D"));
+        // Reuse off: f3D every frame.
+        r.set_latent_reuse(false);
+        let f6 = render_with(ctx, &mut r, &scene, &r0).unwrap();
+        assert!(!f6.latents_reused && has_pass(&f6, "f3D"));
     });
-    let f3 = render_with(&ctx, &mut r, &scene, &moved).unwrap();
-    assert!(f3.latents_reused);
-    assert_ne!(f1.effect, f3.effect, "the camera move changed nothing");
-    // The same view without reuse agrees.
-    let mut fresh = checked_renderer(&ctx, &scene, &moved);
-    fresh.set_latent_reuse(false);
-    let full = render_with(&ctx, &mut fresh, &scene, &moved).unwrap();
-    assert!(!full.latents_reused);
-    let worst = full
-        .effect
-        .iter()
-        .zip(&f3.effect)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
-    assert!(worst <= 1e-4, "reused vs full frame differ by {worst}");
-    drop(fresh);
-
-    // r0 changes: everything reruns, then is reused again. (Up, not down:
-    // 6000 samples over a 4x4 ground patch raise any r0 below ~0.036 to
-    // what they support, so a smaller one would not change the levels.)
-    let before = r.learned().unwrap().effective_r0();
-    let mut r0 = o.clone();
-    r0.settings.learned.as_mut().unwrap().r0 = 0.05;
-    r.set_learned(&scene, r0.settings.learned, None).unwrap();
-    assert_ne!(
-        r.learned().unwrap().effective_r0(),
-        before,
-        "r0 did not change"
-    );
-    let f4 = render_with(&ctx, &mut r, &scene, &r0).unwrap();
-    assert!(!f4.latents_reused && has_pass(&f4, "f3D"));
-    assert!(
-        render_with(&ctx, &mut r, &scene, &r0)
-            .unwrap()
-            .latents_reused
-    );
-
-    // The light changes.
-    r.settings.light_gain = 2.0;
-    let f5 = render_with(&ctx, &mut r, &scene, &r0).unwrap();
-    assert!(!f5.latents_reused && has_pass(&f5, "f3D"));
-    // Reuse off: f3D every frame.
-    r.set_latent_reuse(false);
-    let f6 = render_with(&ctx, &mut r, &scene, &r0).unwrap();
-    assert!(!f6.latents_reused && has_pass(&f6, "f3D"));
-    assert_no_validation_errors();
 }
 
 /// An animated object never re-uses latents across a change of time; the
 /// same time twice does.
 #[test]
 fn an_animated_scene_reruns_f3d_whenever_time_changes() {
-    let _g = serial();
-    let ctx = context();
-    let scene = scene("default.toml");
-    assert!(scene.is_animated());
-    let mut o = options(learned(Effect::Ao, Variant::Ours, 0.03, 4000), 16, 0.0);
-    let mut r = checked_renderer(&ctx, &scene, &o);
-    for frame in 0..4 {
-        o.time = scene.time_of_frame(frame) + 0.01;
-        let f = render_with(&ctx, &mut r, &scene, &o).unwrap();
-        assert!(!f.latents_reused && has_pass(&f, "f3D"), "frame {frame}");
-    }
-    let f = render_with(&ctx, &mut r, &scene, &o).unwrap();
-    assert!(f.latents_reused, "the same time twice");
-    assert_no_validation_errors();
+    serial_gpu_test(|ctx| {
+        let scene = scene("default.toml");
+        assert!(scene.is_animated());
+        let mut o = options(learned(Effect::Ao, Variant::Ours, 0.03, 4000), 16, 0.0);
+        let mut r = checked_renderer(ctx, &scene, &o);
+        for frame in 0..4 {
+            o.time = scene.time_of_frame(frame) + 0.01;
+            let f = render_with(ctx, &mut r, &scene, &o).unwrap();
+            assert!(!f.latents_reused && has_pass(&f, "f3D"), "frame {frame}");
+        }
+        let f = render_with(ctx, &mut r, &scene, &o).unwrap();
+        assert!(f.latents_reused, "the same time twice");
+    });
 }
 
 /// Passes of effects and methods that are off do not run (they are absent
@@ -576,50 +587,49 @@ fn an_animated_scene_reruns_f3d_whenever_time_changes() {
 /// screen-space).
 #[test]
 fn passes_that_are_off_do_not_run() {
-    let _g = serial();
-    let ctx = context();
-    let scene = scene("static.toml");
-    let learned_passes = deeplight::render::learned::LearnedShading::PASSES;
-    let ss_passes = deeplight::render::screen_space::ScreenSpacePass::PASSES;
+    serial_gpu_test(|ctx| {
+        let scene = scene("static.toml");
+        let learned_passes = deeplight::render::learned::LearnedShading::PASSES;
+        let ss_passes = deeplight::render::screen_space::ScreenSpacePass::PASSES;
 
-    let off = checked_frame(&ctx, &scene, &options(Default::default(), 16, 0.0)).unwrap();
-    for p in learned_passes.iter().chain(&ss_passes) {
-        assert!(!has_pass(&off, p), "{p} ran with no effect on");
-    }
-    assert!(has_pass(
-        &off,
-        deeplight::render::gbuffer::GBufferPass::NAME
-    ));
+        let off = checked_frame(ctx, &scene, &options(Default::default(), 16, 0.0)).unwrap();
+        for p in learned_passes.iter().chain(&ss_passes) {
+            assert!(!has_pass(&off, p), "{p} ran with no effect on");
+        }
+        assert!(has_pass(
+            &off,
+            deeplight::render::gbuffer::GBufferPass::NAME
+        ));
 
-    let ao = checked_frame(
-        &ctx,
-        &scene,
-        &options(learned(Effect::Ao, Variant::Ours, 0.03, 4000), 16, 0.0),
-    )
-    .unwrap();
-    for p in &ss_passes {
-        assert!(!has_pass(&ao, p), "{p} ran with learned AO");
-    }
-    // 2D-only has no f3D encoder, but its lift layer is timed as f3D.
-    let ss = checked_frame(&ctx, &scene, &options(screen_space(Effect::Gi), 16, 0.0)).unwrap();
-    for p in learned_passes.iter().chain(&["SSAO", "SSSS"]) {
-        assert!(!has_pass(&ss, p), "{p} ran with SSGI");
-    }
-    assert!(has_pass(&ss, "SSGI"));
+        let ao = checked_frame(
+            ctx,
+            &scene,
+            &options(learned(Effect::Ao, Variant::Ours, 0.03, 4000), 16, 0.0),
+        )
+        .unwrap();
+        for p in &ss_passes {
+            assert!(!has_pass(&ao, p), "{p} ran with learned AO");
+        }
+        // 2D-only has no f3D encoder, but its lift layer is timed as f3D.
+        let ss = checked_frame(ctx, &scene, &options(screen_space(Effect::Gi), 16, 0.0)).unwrap();
+        for p in learned_passes.iter().chain(&["SSAO", "SSSS"]) {
+            assert!(!has_pass(&ss, p), "{p} ran with SSGI");
+        }
+        assert!(has_pass(&ss, "SSGI"));
 
-    // static.toml has no medium: SSS is refused, naming the fix.
-    assert!(scene.material.medium.is_none());
-    for settings in [
-        learned(Effect::Sss, Variant::Ours, 0.03, 4000),
-        screen_space(Effect::Sss),
-    ] {
-        let err = match new_renderer(&ctx, &scene, &options(settings, 16, 0.0)) {
-            Ok(_) => panic!("SSS ran on a scene without a medium"),
-            Err(e) => format!("{e:#}"),
-        };
-        assert!(err.contains("[object.medium]"), "{err}");
-    }
-    assert_no_validation_errors();
+        // static.toml has no medium: SSS is refused, naming the fix.
+        assert!(scene.material.medium.is_none());
+        for settings in [
+            learned(Effect::Sss, Variant::Ours, 0.03, 4000),
+            screen_space(Effect::Sss),
+        ] {
+            let err = error_text(
+                new_renderer(ctx, &scene, &options(settings, 16, 0.0)),
+                "SSS ran on a scene without a medium",
+            );
+            assert!(err.contains("[object.medium]"), "{err}");
+        }
+    });
 }
 
 /// The point cloud covers surfaces only: the same object with a 4x larger
@@ -627,52 +637,50 @@ fn passes_that_are_off_do_not_run() {
 /// bytes and gets about the same points per level.
 #[test]
 fn empty_volume_costs_no_memory_or_points() {
-    let _g = serial();
-    let ctx = context();
-    let dir = TempDir::new("robust-volume");
-    let near = make_scene(&dir, "near", &SceneKnobs::default());
-    let far_knobs = SceneKnobs {
-        ground: 16.0,
-        camera: [8.0, 3.2, 5.2],
-        target: [0.0, 0.3, 0.0],
-        ..SceneKnobs::default()
-    };
-    let far = make_scene(&dir, "far", &far_knobs);
-    let mut results = Vec::new();
-    for (name, scene) in [("near", &near), ("far", &far)] {
-        let before = live_gpu_bytes();
-        let o = options(learned(Effect::Gi, Variant::Ours, 0.03, 20_000), 64, 0.0);
-        let mut r = new_renderer(&ctx, scene, &o).unwrap();
-        r.set_latent_reuse(false);
-        let bytes = live_gpu_bytes() - before;
-        let mut f3d = Vec::new();
-        let mut counts = [0; 5];
-        for _ in 0..3 {
-            let f = render_with(&ctx, &mut r, scene, &o).unwrap();
-            counts = f.level_counts.unwrap();
-            let ms: f64 = f
-                .pass_times
-                .iter()
-                .filter(|p| ["point hierarchy", "f3D"].contains(&p.name))
-                .map(|p| p.ms)
-                .sum();
-            f3d.push(ms);
+    serial_gpu_test(|ctx| {
+        let near = make_scene("near", &SceneKnobs::default());
+        let far_knobs = SceneKnobs {
+            ground: 16.0,
+            camera: [8.0, 3.2, 5.2],
+            target: [0.0, 0.3, 0.0],
+            ..SceneKnobs::default()
+        };
+        let far = make_scene("far", &far_knobs);
+        let mut results = Vec::new();
+        for (name, scene) in [("near", &near), ("far", &far)] {
+            let before = live_gpu_bytes();
+            let o = options(learned(Effect::Gi, Variant::Ours, 0.03, 20_000), 64, 0.0);
+            let mut r = new_renderer(ctx, scene, &o).unwrap();
+            r.set_latent_reuse(false);
+            let bytes = live_gpu_bytes() - before;
+            let mut f3d = Vec::new();
+            let mut counts = [0; 5];
+            for _ in 0..3 {
+                let f = render_with(ctx, &mut r, scene, &o).unwrap();
+                counts = f.level_counts.unwrap();
+                let ms: f64 = f
+                    .pass_times
+                    .iter()
+                    .filter(|p| ["point hierarchy", "f3D"].contains(&p.name))
+                    .map(|p| p.ms)
+                    .sum();
+                f3d.push(ms);
+            }
+            results.push((name, bytes, counts, f3d));
         }
-        results.push((name, bytes, counts, f3d));
-    }
-    eprintln!("(scene, GPU bytes, points per set, hierarchy+f3D ms per frame): {results:?}");
-    assert_eq!(
-        results[0].1, results[1].1,
-        "GPU bytes grew with empty volume"
-    );
-    for s in 0..5 {
-        let (a, b) = (results[0].2[s] as f32, results[1].2[s] as f32);
-        assert!(
-            (a - b).abs() <= 0.05 * a.max(b) + 2.0,
-            "set {s}: {results:?}"
+        eprintln!("(scene, GPU bytes, points per set, hierarchy+f3D ms per frame): {results:?}");
+        assert_eq!(
+            results[0].1, results[1].1,
+            "GPU bytes grew with empty volume"
         );
-    }
-    assert_no_validation_errors();
+        for s in 0..5 {
+            let (a, b) = (results[0].2[s] as f32, results[1].2[s] as f32);
+            assert!(
+                (a - b).abs() <= 0.05 * a.max(b) + 2.0,
+                "set {s}: {results:?}"
+            );
+        }
+    });
 }
 
 fn host_rss_bytes() -> u64 {
@@ -684,43 +692,42 @@ fn host_rss_bytes() -> u64 {
 /// `frames` headless frames of the animated scene at 32x32 with r0 changing
 /// every `every` frames: host RSS and GPU bytes after warm-up stay put.
 fn soak(frames: usize, every: usize) {
-    let _g = serial();
-    let ctx = context();
-    let scene = scene("default.toml");
-    let r0s = [0.03, 0.01, 0.05, 0.02];
-    let mut o = options(learned(Effect::Gi, Variant::Ours, r0s[0], 6000), 32, 0.0);
-    let mut r = checked_renderer(&ctx, &scene, &o);
-    let warmup = 2 * every;
-    let (mut rss0, mut gpu0) = (0, 0);
-    let (mut rss_max, mut gpu_max) = (0, 0);
-    for i in 0..frames {
-        if i % every == 0 {
-            let l = o.settings.learned.as_mut().unwrap();
-            l.r0 = r0s[(i / every) % r0s.len()];
-            r.set_learned(&scene, o.settings.learned, None).unwrap();
+    serial_gpu_test(|ctx| {
+        let scene = scene("default.toml");
+        let r0s = [0.03, 0.01, 0.05, 0.02];
+        let mut o = options(learned(Effect::Gi, Variant::Ours, r0s[0], 6000), 32, 0.0);
+        let mut r = checked_renderer(ctx, &scene, &o);
+        let warmup = 2 * every;
+        let (mut rss0, mut gpu0) = (0, 0);
+        let (mut rss_max, mut gpu_max) = (0, 0);
+        for i in 0..frames {
+            if i % every == 0 {
+                let l = o.settings.learned.as_mut().unwrap();
+                l.r0 = r0s[(i / every) % r0s.len()];
+                r.set_learned(&scene, o.settings.learned, None).unwrap();
+            }
+            o.time = scene.time_of_frame(i);
+            let f =
+                render_with(ctx, &mut r, &scene, &o).unwrap_or_else(|e| panic!("frame {i}: {e:#}"));
+            assert!(!f.latents_reused);
+            if i == warmup {
+                (rss0, gpu0) = (host_rss_bytes(), live_gpu_bytes());
+            }
+            if i >= warmup {
+                rss_max = rss_max.max(host_rss_bytes());
+                gpu_max = gpu_max.max(live_gpu_bytes());
+            }
         }
-        o.time = scene.time_of_frame(i);
-        let f =
-            render_with(&ctx, &mut r, &scene, &o).unwrap_or_else(|e| panic!("frame {i}: {e:#}"));
-        assert!(!f.latents_reused);
-        if i == warmup {
-            (rss0, gpu0) = (host_rss_bytes(), live_gpu_bytes());
-        }
-        if i >= warmup {
-            rss_max = rss_max.max(host_rss_bytes());
-            gpu_max = gpu_max.max(live_gpu_bytes());
-        }
-    }
-    eprintln!(
-        "soak {frames} frames: host RSS {rss0} -> max {rss_max} bytes, GPU {gpu0} -> max {gpu_max} bytes"
-    );
-    assert_eq!(gpu_max, gpu0, "GPU allocations grew");
-    // Allocator and driver caches settle within a few MiB.
-    assert!(
-        rss_max <= rss0 + 16 * 1024 * 1024,
-        "host RSS grew from {rss0} to {rss_max}"
-    );
-    assert_no_validation_errors();
+        eprintln!(
+            "soak {frames} frames: host RSS {rss0} -> max {rss_max} bytes, GPU {gpu0} -> max {gpu_max} bytes"
+        );
+        assert_eq!(gpu_max, gpu0, "GPU allocations grew");
+        // Allocator and driver caches settle within a few MiB.
+        assert!(
+            rss_max <= rss0 + 16 * 1024 * 1024,
+            "host RSS grew from {rss0} to {rss_max}"
+        );
+    });
 }
 
 /// CI soak: 300 frames, animation running, r0 changing every 20 frames.
@@ -742,43 +749,42 @@ fn soak_10000_frames_does_not_grow() {
 /// indirect light.
 #[test]
 fn gi_scales_with_the_light_and_vanishes_without_it() {
-    let _g = serial();
-    let ctx = context();
-    let dir = TempDir::new("robust-linear");
-    let mut frames = Vec::new();
-    for intensity in [15.0, 1e6, 0.0] {
-        let knobs = SceneKnobs {
-            intensity,
-            medium: None,
-            ..SceneKnobs::default()
+    serial_gpu_test(|ctx| {
+        let mut frames = Vec::new();
+        for intensity in [15.0, 1e6, 0.0] {
+            let knobs = SceneKnobs {
+                intensity,
+                medium: None,
+                ..SceneKnobs::default()
+            };
+            let scene = make_scene(&format!("i{}", intensity as u32), &knobs);
+            let o = options(learned(Effect::Gi, Variant::Ours, 0.03, 6000), 24, 0.0);
+            frames.push(checked_frame(ctx, &scene, &o).unwrap().effect);
+        }
+        // rgb only (a = 1 where a surface is seen).
+        let rgb = |f: &[f32]| -> Vec<f32> {
+            f.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect()
         };
-        let scene = make_scene(&dir, &format!("i{}", intensity as u32), &knobs);
-        let o = options(learned(Effect::Gi, Variant::Ours, 0.03, 6000), 24, 0.0);
-        frames.push(checked_frame(&ctx, &scene, &o).unwrap().effect);
-    }
-    // rgb only (a = 1 where a surface is seen).
-    let rgb =
-        |f: &[f32]| -> Vec<f32> { f.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect() };
-    let (base, bright) = (rgb(&frames[0]), rgb(&frames[1]));
-    let peak = base.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-    assert!(peak > 0.0);
-    let k = 1e6 / 15.0;
-    let worst = base
-        .iter()
-        .zip(&bright)
-        .map(|(a, b)| (b / k - a).abs())
-        .fold(0.0f32, f32::max);
-    let zero = frames[2]
-        .chunks_exact(4)
-        .map(|p| p[0].abs().max(p[1].abs()).max(p[2].abs()))
-        .fold(0.0f32, f32::max);
-    eprintln!("GI: peak {peak}, 1e6 vs 15 W/sr worst {worst}, no light: max {zero}");
-    assert!(
-        worst <= 1e-4 * peak,
-        "1e6 W/sr is not 15 W/sr scaled: {worst} of {peak}"
-    );
-    assert!(zero <= 1e-6, "GI without light: {zero}");
-    assert_no_validation_errors();
+        let (base, bright) = (rgb(&frames[0]), rgb(&frames[1]));
+        let peak = base.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        assert!(peak > 0.0);
+        let k = 1e6 / 15.0;
+        let worst = base
+            .iter()
+            .zip(&bright)
+            .map(|(a, b)| (b / k - a).abs())
+            .fold(0.0f32, f32::max);
+        let zero = frames[2]
+            .chunks_exact(4)
+            .map(|p| p[0].abs().max(p[1].abs()).max(p[2].abs()))
+            .fold(0.0f32, f32::max);
+        eprintln!("GI: peak {peak}, 1e6 vs 15 W/sr worst {worst}, no light: max {zero}");
+        assert!(
+            worst <= 1e-4 * peak,
+            "1e6 W/sr is not 15 W/sr scaled: {worst} of {peak}"
+        );
+        assert!(zero <= 1e-6, "GI without light: {zero}");
+    });
 }
 
 /// A size or point count the device cannot hold: the allocation that would
@@ -808,10 +814,10 @@ fn over_the_memory_budget_is_an_error_and_the_context_stays_usable() {
         ),
     ] {
         let o = options(settings, size, 0.0);
-        let err = match new_renderer(&ctx, &scene, &o) {
-            Ok(_) => panic!("{size}x{size} fits a 96 MiB budget"),
-            Err(e) => format!("{e:#}"),
-        };
+        let err = error_text(
+            new_renderer(&ctx, &scene, &o),
+            &format!("{size}x{size} fits a 96 MiB budget"),
+        );
         assert!(err.contains("not enough GPU memory for"), "{err}");
         assert!(err.contains(needle), "{err}");
         assert!(

@@ -311,20 +311,6 @@ fn assert_finite(what: &str, frame: &Frame) {
     }
 }
 
-/// The shipped scene `name` and the position and intensity of its point
-/// light.
-fn scene_with_point_light(name: &str) -> (Scene, Vec3, Vec3) {
-    let scene = scene(name);
-    let Light::Point {
-        position,
-        intensity,
-    } = scene.light.clone()
-    else {
-        panic!("{name} has a point light")
-    };
-    (scene, position, intensity)
-}
-
 #[test]
 fn ssao_matches_cpu_and_is_one_on_open_ground() {
     let scene = scene("default.toml");

@@ -17,6 +17,24 @@ fn plane_points(n: usize, seed: u64, size: f32) -> Vec<Vec3> {
         .collect()
 }
 
+/// Points and outputs, `(count, seed)` each, on the plane square of side
+/// `size`, and the pairs between them at radius `r` (kernel width r / 4).
+fn plane_pairs(
+    points: (usize, u64),
+    outputs: (usize, u64),
+    size: f32,
+    r: f32,
+    channels: usize,
+    dt: DType,
+) -> (Vec<Vec3>, Vec<Vec3>, Pairs) {
+    let pts = plane_points(points.0, points.1, size);
+    let outs = plane_points(outputs.0, outputs.1, size);
+    let density = normalised_density(&pts, r, 0.25 * r);
+    let list = PairList::build(&pts, &density, &outs, r);
+    let pairs = Pairs::new(&list, channels, dt, &Device::Cpu).unwrap();
+    (pts, outs, pairs)
+}
+
 fn random_tensor(rows: usize, cols: usize, seed: u64, dtype: DType) -> Tensor {
     let mut r = Pcg32::new(seed, 12);
     let v: Vec<f64> = (0..rows * cols).map(|_| r.next_f64() * 2.0 - 1.0).collect();
@@ -86,12 +104,7 @@ fn scalar(t: &Tensor) -> f64 {
 /// for every parameter tensor (a few elements each) and the input features.
 fn gradient_check(full: bool, channels: usize) {
     let dt = DType::F64;
-    let pts = plane_points(120, 1, 0.2);
-    let outs = plane_points(30, 2, 0.2);
-    let r = 0.06;
-    let density = normalised_density(&pts, r, 0.25 * r);
-    let list = PairList::build(&pts, &density, &outs, r);
-    let pairs = Pairs::new(&list, channels, dt, &Device::Cpu).unwrap();
+    let (pts, outs, pairs) = plane_pairs((120, 1), (30, 2), 0.2, 0.06, channels, dt);
     let mut p = Params::new(dt, 3);
     let (c_in, c_out) = (3, 4);
     let conv = if full {
@@ -414,12 +427,7 @@ fn gather_weights_are_independent_of_r0() {
 fn fused_conv_sum_matches_the_composed_ops() {
     for (full, channels) in [(false, 1), (true, 1), (false, 3), (true, 3)] {
         let dt = DType::F64;
-        let pts = plane_points(300, 7, 0.3);
-        let outs = plane_points(90, 8, 0.3);
-        let r = 0.05;
-        let density = normalised_density(&pts, r, 0.25 * r);
-        let list = PairList::build(&pts, &density, &outs, r);
-        let mut pairs = Pairs::new(&list, channels, dt, &Device::Cpu).unwrap();
+        let (pts, outs, mut pairs) = plane_pairs((300, 7), (90, 8), 0.3, 0.05, channels, dt);
         if channels == 3 {
             // The training augmentation's rotation about +Y (cos, sin).
             pairs.rotation = [0.6, 0.8];

@@ -301,15 +301,16 @@ fn environment_importance_sampling_matches_quadrature() {
     // A non-constant, rotated, scaled map (a hot spot + a gradient) and
     // tilted normals, no geometry: E_direct = integral of L(w) max(0, n.w) dw.
     let (w, h) = (64u32, 32u32);
-    let texels = (0..w * h)
-        .map(|k| {
-            let (i, j) = (k % w, k / w);
-            let spot = if (10..13).contains(&i) && (8..11).contains(&j) {
-                80.0
-            } else {
-                0.0
-            };
-            Vec3::new(0.3 + spot, 0.1 + 0.02 * j as f32 + spot, 0.05 + spot * 0.5)
+    let texels = (0..h)
+        .flat_map(|j| {
+            (0..w).map(move |i| {
+                let spot = if (10..13).contains(&i) && (8..11).contains(&j) {
+                    80.0
+                } else {
+                    0.0
+                };
+                Vec3::new(0.3 + spot, 0.1 + 0.02 * j as f32 + spot, 0.05 + spot * 0.5)
+            })
         })
         .collect();
     let map = EnvMap::from_texels(w, h, texels).unwrap();

@@ -8,18 +8,10 @@ mod common;
 use common::cli::{
     argv, assert_clean_failure, assert_ok, deeplight_unvalidated as deeplight, interrupt, stderr,
 };
-use common::{assets, TempDir};
+use common::{assets, scene_file, TempDir, EFFECT_SCENES};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Command, Stdio};
-
-fn scene_path(name: &str) -> String {
-    assets()
-        .join("scenes")
-        .join(name)
-        .to_string_lossy()
-        .into_owned()
-}
 
 /// A scene file in `dir` with the shipped T-rex and the given `[light]` body.
 fn write_scene(dir: &TempDir, name: &str, light: &str) -> String {
@@ -66,7 +58,7 @@ fn reference_writes_exr_and_png_for_every_effect() {
         let png = dir.path(&format!("{effect}.png"));
         let o = deeplight(&argv(
             "reference --scene {} --frame 2 --effect {} --spp 2 --size 24x16 --out {} --png {}",
-            &[&scene_path(scene), &effect, &exr, &png],
+            &[&scene_file(scene), &effect, &exr, &png],
         ));
         assert!(o.status.success(), "{effect}: {}", stderr(&o));
         assert!(png.is_file());
@@ -219,12 +211,8 @@ fn ctrl_c_stops_cleanly_without_writing() {
 #[test]
 fn screen_space_exr_is_the_effect_in_reference_units() {
     let dir = TempDir::new("ref-ss-units");
-    for (effect, scene) in [
-        ("ao", "default.toml"),
-        ("gi", "default.toml"),
-        ("sss", "sss.toml"),
-    ] {
-        let scene = scene_path(scene);
+    for (scene, effect) in EFFECT_SCENES {
+        let (scene, effect) = (scene_file(scene), effect.name());
         let ss = dir.path(&format!("ss-{effect}.exr"));
         let radiance = dir.path(&format!("radiance-{effect}.exr"));
         let reference = dir.path(&format!("ref-{effect}.exr"));

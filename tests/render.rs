@@ -7,7 +7,7 @@ mod common;
 use common::*;
 use deeplight::headless::{render_frame, HeadlessFrame, HeadlessOptions};
 use deeplight::render::{RenderSettings, ViewMode};
-use deeplight::scene::{Light, Scene};
+use deeplight::scene::Scene;
 use glam::Vec3;
 
 fn render(scene: &Scene, size: u32, time: f32, view_mode: ViewMode) -> HeadlessFrame {
@@ -146,14 +146,7 @@ fn different_frames_give_different_poses() {
 /// L = albedo/pi * I cos(theta) / d^2 exactly.
 #[test]
 fn ground_shadow_and_point_light_radiance() {
-    let scene = scene("default.toml");
-    let Light::Point {
-        position,
-        intensity,
-    } = scene.light.clone()
-    else {
-        panic!("default scene has a point light")
-    };
+    let (scene, position, intensity) = scene_with_point_light("default.toml");
     let shadow = render(&scene, 128, 0.0, ViewMode::Shadow);
     let lit = render(&scene, 128, 0.0, ViewMode::Lit);
     let mut ground = 0;

@@ -72,6 +72,20 @@ fn scene_with_object(object: &str) -> String {
     format!("ao_radius = 0.1\n[object]\n{object}\nalbedo = [0.8, 0.7, 0.6]\n{REST}")
 }
 
+/// Parses the scene `dir`/x.toml would hold with the `[object]` lines
+/// `object` (the file itself need not exist).
+fn load_with_object(dir: &TempDir, object: &str) -> Result<Scene, SceneError> {
+    Scene::from_toml_str(&scene_with_object(object), &dir.path().join("x.toml"))
+}
+
+/// The scene of the mesh `file` with the text `obj` (in a scratch folder:
+/// the scene holds all it loaded).
+fn mesh_scene(file: &str, obj: &str) -> Scene {
+    let dir = TempDir::new(file);
+    dir.write(file, obj);
+    load_with_object(&dir, &format!("mesh = \"{file}\"")).unwrap()
+}
+
 const TETRA: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
 
 fn bbox(p: &[Vec3]) -> (Vec3, Vec3) {
@@ -232,17 +246,11 @@ fn shipped_animal_is_normalised_by_its_first_keyframe() {
 
 #[test]
 fn fixture_mesh_with_known_extents() {
-    let dir = TempDir::new("extents");
     // box corners (1,2,3)..(3,6,4): largest side 4 (y)
-    dir.write(
+    let s = mesh_scene(
         "m.obj",
         "v 1 2 3\nv 3 2 3\nv 3 6 3\nv 1 6 4\nv 2 4 3.5\nf 1 2 3\nf 1 3 4\nf 2 5 4\n",
     );
-    let s = Scene::from_toml_str(
-        &scene_with_object("mesh = \"m.obj\""),
-        &dir.path().join("x.toml"),
-    )
-    .unwrap();
     let (scale, t) = s.normalisation;
     assert_eq!(scale, 0.25);
     assert_eq!(t, Vec3::new(-0.5, -0.5, -0.875));
@@ -276,11 +284,7 @@ fn three_frame_animation(dir: &TempDir) -> Scene {
             .collect();
         dir.write(&format!("anim/frame_{k:03}.obj"), text);
     }
-    Scene::from_toml_str(
-        &scene_with_object("animation = \"anim\"\nfps = 10"),
-        &dir.path().join("x.toml"),
-    )
-    .unwrap()
+    load_with_object(dir, "animation = \"anim\"\nfps = 10").unwrap()
 }
 
 #[test]
@@ -365,13 +369,7 @@ fn normals_are_unit_and_finite() {
         assert!(g.ground.normals.iter().all(|n| *n == Vec3::Y));
     }
     // outward normals of a closed mesh: the apex of the tetrahedron points away from its centre
-    let dir = TempDir::new("normals");
-    dir.write("t.obj", TETRA);
-    let t = Scene::from_toml_str(
-        &scene_with_object("mesh = \"t.obj\""),
-        &dir.path().join("x.toml"),
-    )
-    .unwrap();
+    let t = mesh_scene("t.obj", TETRA);
     let g = t.geometry_at(0.0);
     let c: Vec3 =
         g.object.positions.iter().copied().sum::<Vec3>() / g.object.positions.len() as f32;
@@ -382,18 +380,12 @@ fn normals_are_unit_and_finite() {
 
 #[test]
 fn degenerate_triangles_give_no_nan() {
-    let dir = TempDir::new("degenerate");
     // a zero-area triangle (collinear), one with a repeated vertex, and a
     // vertex used only by degenerate triangles
-    dir.write(
+    let s = mesh_scene(
         "d.obj",
         "v 0 0 0\nv 1 0 0\nv 0 0 -1\nv 2 0 0\nv 0.5 1 0\nf 1 2 3\nf 1 2 4\nf 1 1 5\nf 4 4 4\n",
     );
-    let s = Scene::from_toml_str(
-        &scene_with_object("mesh = \"d.obj\""),
-        &dir.path().join("x.toml"),
-    )
-    .unwrap();
     let g = s.geometry_at(0.0);
     assert_unit_normals(&g.object, "degenerate");
     let normals = animation::vertex_normals(&[Vec3::ZERO; 3], &[0, 1, 2]);
@@ -591,10 +583,7 @@ fn missing_files() {
     assert!(e.contains("nope.toml: file not found"), "{e}");
 
     let scene = dir.path().join("x.toml");
-    let e = err_of(Scene::from_toml_str(
-        &scene_with_object("mesh = \"meshes/bunny.obj\""),
-        &scene,
-    ));
+    let e = err_of(load_with_object(&dir, "mesh = \"meshes/bunny.obj\""));
     let abs = std::path::absolute(dir.path().join("meshes/bunny.obj")).unwrap();
     assert_eq!(
         e,
@@ -604,10 +593,7 @@ fn missing_files() {
             abs.display()
         )
     );
-    let e = err_of(Scene::from_toml_str(
-        &scene_with_object("animation = \"animals/none\""),
-        &scene,
-    ));
+    let e = err_of(load_with_object(&dir, "animation = \"animals/none\""));
     assert!(
         e.contains("object.animation: file not found:") && e.contains("animals/none"),
         "{e}"
@@ -628,10 +614,7 @@ fn obj_error(name: &str, content: &[u8]) -> String {
     let dir = TempDir::new(name);
     let p = dir.write(&format!("{name}.obj"), content);
     let scene = dir.path().join("x.toml");
-    let e = err_of(Scene::from_toml_str(
-        &scene_with_object(&format!("mesh = \"{name}.obj\"")),
-        &scene,
-    ));
+    let e = err_of(load_with_object(&dir, &format!("mesh = \"{name}.obj\"")));
     assert!(
         e.starts_with(&format!(
             "{}: object.mesh: {}",
@@ -643,96 +626,112 @@ fn obj_error(name: &str, content: &[u8]) -> String {
     e
 }
 
+/// Each `(name, content, needle)`: a scene with the mesh `name`.obj of
+/// `content` fails with an error (see [`obj_error`]) containing `needle`.
+fn assert_obj_errors(cases: &[(&str, &[u8], &str)]) {
+    for (name, content, needle) in cases {
+        let e = obj_error(name, content);
+        assert!(e.contains(needle), "{e}");
+    }
+}
+
 #[test]
 fn malformed_objs() {
-    let e = obj_error(
-        "garbage",
-        &[0x7f, b'E', b'L', b'F', 0, 0xff, 0xfe, 0x01, b'\n', 0x9c],
-    );
-    assert!(e.contains("not a text OBJ file"), "{e}");
-    let e = obj_error("latin1", b"v 0 0 0\n# caf\xe9\n");
-    assert!(
-        e.contains("latin1.obj:2: not a text OBJ file (invalid UTF-8)"),
-        "{e}"
-    );
-    let e = obj_error("truncated", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nv 1 1");
-    assert!(
-        e.contains("truncated.obj:5: vertex needs 3 coordinates"),
-        "{e}"
-    );
-    let e = obj_error("words", b"v 0 0 0\nv 1 0 0\nv zero 1 0\nf 1 2 3\n");
-    assert!(
-        e.contains("words.obj:3: vertex coordinate 'zero' is not a number"),
-        "{e}"
-    );
-    let e = obj_error("badface", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n");
-    assert!(
-        e.contains("badface.obj:4: malformed face vertex 'x'"),
-        "{e}"
-    );
+    assert_obj_errors(&[
+        (
+            "garbage",
+            &[0x7f, b'E', b'L', b'F', 0, 0xff, 0xfe, 0x01, b'\n', 0x9c],
+            "not a text OBJ file",
+        ),
+        (
+            "latin1",
+            b"v 0 0 0\n# caf\xe9\n",
+            "latin1.obj:2: not a text OBJ file (invalid UTF-8)",
+        ),
+        (
+            "truncated",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nv 1 1",
+            "truncated.obj:5: vertex needs 3 coordinates",
+        ),
+        (
+            "words",
+            b"v 0 0 0\nv 1 0 0\nv zero 1 0\nf 1 2 3\n",
+            "words.obj:3: vertex coordinate 'zero' is not a number",
+        ),
+        (
+            "badface",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n",
+            "badface.obj:4: malformed face vertex 'x'",
+        ),
+    ]);
 }
 
 #[test]
 fn empty_mesh() {
-    let e = obj_error("empty", b"# only vertices\nv 0 0 0\nv 1 0 0\nv 0 1 0\n");
-    assert!(e.contains("empty mesh"), "{e}");
-    let e = obj_error("nothing", b"");
-    assert!(e.contains("empty mesh"), "{e}");
+    assert_obj_errors(&[
+        (
+            "empty",
+            b"# only vertices\nv 0 0 0\nv 1 0 0\nv 0 1 0\n",
+            "empty mesh",
+        ),
+        ("nothing", b"", "empty mesh"),
+    ]);
 }
 
 #[test]
 fn non_finite_coordinates() {
-    let e = obj_error("nan", b"v 0 0 0\nv 1 NaN 0\nv 0 1 0\nf 1 2 3\n");
-    assert!(
-        e.contains("nan.obj:2: non-finite vertex coordinate 'NaN'"),
-        "{e}"
-    );
-    let e = obj_error("inf", b"v 0 0 0\nv 1 0 0\nv 0 1 -inf\nf 1 2 3\n");
-    assert!(e.contains("inf.obj:3: non-finite"), "{e}");
+    assert_obj_errors(&[
+        (
+            "nan",
+            b"v 0 0 0\nv 1 NaN 0\nv 0 1 0\nf 1 2 3\n",
+            "nan.obj:2: non-finite vertex coordinate 'NaN'",
+        ),
+        (
+            "inf",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 -inf\nf 1 2 3\n",
+            "inf.obj:3: non-finite",
+        ),
+    ]);
 }
 
 #[test]
 fn face_index_out_of_range() {
-    let e = obj_error("range", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 4\n");
-    assert!(
-        e.contains("range.obj:5: face vertex index 4 out of range"),
-        "{e}"
-    );
-    let e = obj_error("zero", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n");
-    assert!(
-        e.contains("zero.obj:4: face vertex index 0 out of range"),
-        "{e}"
-    );
-    let e = obj_error("negative", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf -1 -2 -4\n");
-    assert!(
-        e.contains("negative.obj:4: face vertex index -4 out of range"),
-        "{e}"
-    );
-    // a face that refers to a vertex defined only later is out of range too
-    let e = obj_error("forward", b"v 0 0 0\nv 1 0 0\nf 1 2 3\nv 0 1 0\n");
-    assert!(e.contains("forward.obj:3:"), "{e}");
-    let e = obj_error(
-        "texcoord",
-        b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/0 2/1 3/1\n",
-    );
-    assert!(
-        e.contains("texcoord.obj:5: face texture coordinate index 0"),
-        "{e}"
-    );
+    assert_obj_errors(&[
+        (
+            "range",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 4\n",
+            "range.obj:5: face vertex index 4 out of range",
+        ),
+        (
+            "zero",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n",
+            "zero.obj:4: face vertex index 0 out of range",
+        ),
+        (
+            "negative",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf -1 -2 -4\n",
+            "negative.obj:4: face vertex index -4 out of range",
+        ),
+        // a face that refers to a vertex defined only later is out of range too
+        (
+            "forward",
+            b"v 0 0 0\nv 1 0 0\nf 1 2 3\nv 0 1 0\n",
+            "forward.obj:3:",
+        ),
+        (
+            "texcoord",
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/0 2/1 3/1\n",
+            "texcoord.obj:5: face texture coordinate index 0",
+        ),
+    ]);
 }
 
 #[test]
 fn multiple_objects_are_merged() {
-    let dir = TempDir::new("merge");
-    dir.write(
+    let s = mesh_scene(
         "two.obj",
         "o a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\no b\nusemtl red\nv 0 0 1\nv 1 0 1\nv 0 1 1\nf 4 5 6\ng c\nf 1 2 4\n",
     );
-    let s = Scene::from_toml_str(
-        &scene_with_object("mesh = \"two.obj\""),
-        &dir.path().join("x.toml"),
-    )
-    .unwrap();
     assert_eq!(s.indices.len(), 9);
     assert_eq!(s.keyframes[0].len(), 6);
 }
@@ -740,51 +739,43 @@ fn multiple_objects_are_merged() {
 #[test]
 fn keyframe_sequence_errors() {
     let dir = TempDir::new("sequence");
-    let scene = dir.path().join("x.toml");
-    let load = |folder: &str| {
-        err_of(Scene::from_toml_str(
-            &scene_with_object(&format!("animation = \"{folder}\"")),
-            &scene,
-        ))
+    // The error of the animation `folder`, which must contain `needle`.
+    let expect = |folder: &str, needle: &str| {
+        let e = err_of(load_with_object(&dir, &format!("animation = \"{folder}\"")));
+        assert!(e.contains(needle), "{e}");
     };
 
     // different vertex count in frame_001
     dir.write("mismatch/frame_000.obj", TETRA);
     dir.write("mismatch/frame_001.obj", format!("{TETRA}v 5 5 5\n"));
     dir.write("mismatch/frame_002.obj", TETRA);
-    let e = load("mismatch");
-    assert!(
-        e.contains("mismatch/frame_001.obj: 5 vertices, but frame_000.obj has 4"),
-        "{e}"
+    expect(
+        "mismatch",
+        "mismatch/frame_001.obj: 5 vertices, but frame_000.obj has 4",
     );
 
     // same vertices, different faces
     dir.write("faces/frame_000.obj", TETRA);
     dir.write("faces/frame_001.obj", TETRA.replace("f 2 3 4", "f 2 4 3"));
-    let e = load("faces");
-    assert!(e.contains("faces/frame_001.obj: faces differ"), "{e}");
+    expect("faces", "faces/frame_001.obj: faces differ");
 
     // a gap
     dir.write("gap/frame_000.obj", TETRA);
     dir.write("gap/frame_002.obj", TETRA);
-    let e = load("gap");
-    assert!(e.contains("gap: missing keyframe frame_001.obj"), "{e}");
+    expect("gap", "gap: missing keyframe frame_001.obj");
 
     // no frame_000
     dir.write("late/frame_001.obj", TETRA);
-    let e = load("late");
-    assert!(e.contains("late: missing keyframe frame_000.obj"), "{e}");
+    expect("late", "late: missing keyframe frame_000.obj");
 
     // no frames at all
     dir.write("none/readme.txt", "nothing here");
-    let e = load("none");
-    assert!(e.contains("none: no keyframes"), "{e}");
+    expect("none", "none: no keyframes");
 
     // a bad frame names that frame
     dir.write("bad/frame_000.obj", TETRA);
     dir.write("bad/frame_001.obj", TETRA.replace("v 0 1 0", "v 0 nan 0"));
-    let e = load("bad");
-    assert!(e.contains("bad/frame_001.obj:3: non-finite"), "{e}");
+    expect("bad", "bad/frame_001.obj:3: non-finite");
 }
 
 fn toml_error(text: &str) -> String {

@@ -25,6 +25,20 @@ float grid_distance2(vec3 a, vec3 b) {
     return d2;
 }
 
+// Runs BODY for every entry of the bucket of cell C: J the point index of
+// POINTS (CloudPoint[]), P its position. The bucket may hold other cells'
+// points too (BODY checks). GP: GridParams; STARTS, ENTRIES: the grid.
+#define GRID_FOR_EACH_IN_BUCKET(GP, STARTS, ENTRIES, POINTS, C, J, P, BODY)         \
+    {                                                                               \
+        uint grid_b_ = grid_bucket((C), (GP).bucket_mask);                          \
+        uint grid_end_ = STARTS[grid_b_ + 1u];                                      \
+        for (uint grid_e_ = STARTS[grid_b_]; grid_e_ < grid_end_; ++grid_e_) {      \
+            uint J = ENTRIES[grid_e_];                                              \
+            vec3 P = POINTS[J].position.xyz;                                        \
+            BODY                                                                    \
+        }                                                                           \
+    }
+
 // Runs BODY for every point J of POINTS (CloudPoint[]) with squared
 // distance D2 < RADIUS² from Q. GP: GridParams; STARTS, ENTRIES: the grid.
 #define GRID_FOR_EACH(GP, STARTS, ENTRIES, POINTS, Q, RADIUS, J, D2, BODY)          \
@@ -36,15 +50,11 @@ float grid_distance2(vec3 a, vec3 b) {
         for (int grid_y_ = grid_lo_.y; grid_y_ <= grid_hi_.y; ++grid_y_)            \
         for (int grid_x_ = grid_lo_.x; grid_x_ <= grid_hi_.x; ++grid_x_) {          \
             ivec3 grid_c_ = ivec3(grid_x_, grid_y_, grid_z_);                       \
-            uint grid_b_ = grid_bucket(grid_c_, (GP).bucket_mask);                  \
-            uint grid_end_ = STARTS[grid_b_ + 1u];                                  \
-            for (uint grid_e_ = STARTS[grid_b_]; grid_e_ < grid_end_; ++grid_e_) {  \
-                uint J = ENTRIES[grid_e_];                                          \
-                vec3 grid_p_ = POINTS[J].position.xyz;                              \
+            GRID_FOR_EACH_IN_BUCKET(GP, STARTS, ENTRIES, POINTS, grid_c_, J, grid_p_, { \
                 if (grid_cell(grid_p_, (GP).inv_cell) != grid_c_) continue;         \
                 float D2 = grid_distance2(grid_p_, (Q));                            \
                 if (D2 < grid_r2_) { BODY }                                         \
-            }                                                                       \
+            })                                                                      \
         }                                                                           \
     }
 

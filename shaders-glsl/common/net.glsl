@@ -104,14 +104,10 @@ bool net_searchable(vec3 q, GridParams gp) {
                     float net_dx_ = max(max(float(net_x_) - net_q_.x, net_q_.x - float(net_x_ + 1)), 0.0); \
                     if (net_dx_ * net_dx_ + net_dyz_ > net_rc2_) continue;                 \
                     ivec3 net_c_ = ivec3(net_x_, net_y_, net_z_);                          \
-                    uint net_b_ = grid_bucket(net_c_, (GP).bucket_mask);                   \
-                    uint net_end_ = STARTS[net_b_ + 1u];                                   \
-                    for (uint net_e_ = STARTS[net_b_]; net_e_ < net_end_; ++net_e_) {      \
-                        uint J = ENTRIES[net_e_];                                          \
-                        vec3 net_p_ = POINTS[J].position.xyz;                              \
+                    GRID_FOR_EACH_IN_BUCKET(GP, STARTS, ENTRIES, POINTS, net_c_, J, net_p_, { \
                         float D2 = grid_distance2(net_p_, (Q));                            \
                         if (D2 < net_r2_ && grid_cell(net_p_, (GP).inv_cell) == net_c_) { BODY } \
-                    }                                                                      \
+                    })                                                                     \
                 }                                                                          \
             }                                                                              \
         }                                                                                  \

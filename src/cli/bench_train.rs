@@ -89,12 +89,7 @@ pub fn run_bench_train(a: BenchTrainArgs) -> anyhow::Result<()> {
         if !s.loss.is_finite() {
             bail!("the loss is {} at step {k}", s.loss);
         }
-        total.queries += s.queries;
-        total.pairs += s.pairs;
-        total.prepare += s.prepare;
-        total.forward += s.forward;
-        total.backward += s.backward;
-        total.update += s.update;
+        total.add(&s);
         bar.inc(1);
     }
     let wall = start.elapsed().as_secs_f64();

@@ -338,12 +338,11 @@ pub(crate) fn masked_test(reference: &ImageRgb, test: &ImageRgb, mask: &Mask) ->
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::eval::test_util::{add_noise, noise, textured};
+    use crate::eval::test_util::{noise_sweep, textured, textured_full};
 
     #[test]
     fn identical_images_have_zero_error() {
-        let a = textured(40, 30);
-        let mask = Mask::full(40, 30).unwrap();
+        let (a, mask) = textured_full(40, 30);
         assert_eq!(flip(&a, &a, &mask, FLIP_DEFAULT_PPD).unwrap(), 0.0);
         assert!(flip_map(&a, &a, FLIP_DEFAULT_PPD)
             .unwrap()
@@ -382,16 +381,16 @@ mod tests {
 
     #[test]
     fn error_grows_with_noise() {
-        let a = textured(48, 40);
-        let n = noise(48, 40, 3);
-        let mask = Mask::full(48, 40).unwrap();
-        let mut last = 0.0;
-        for amp in [0.01, 0.03, 0.08, 0.15, 0.3] {
-            let e = flip(&a, &add_noise(&a, &n, amp), &mask, FLIP_DEFAULT_PPD).unwrap();
-            assert!(e > last, "amp {amp}: {e} <= {last}");
-            assert!(e < 1.0);
-            last = e;
-        }
+        let amps = [0.01, 0.03, 0.08, 0.15, 0.3];
+        let e = noise_sweep(48, 40, 3, &amps, |a, b, m| {
+            flip(a, b, m, FLIP_DEFAULT_PPD).unwrap()
+        });
+        // Up from 0 at every amplitude, and below 1.
+        assert!(
+            e[0] > 0.0 && e.windows(2).all(|w| w[0] < w[1]),
+            "{amps:?}: {e:?}"
+        );
+        assert!(e.iter().all(|&v| v < 1.0), "{e:?}");
     }
 
     #[test]
@@ -477,8 +476,7 @@ mod tests {
 
     #[test]
     fn bad_inputs_are_errors() {
-        let a = textured(8, 8);
-        let mask = Mask::full(8, 8).unwrap();
+        let (a, mask) = textured_full(8, 8);
         assert!(flip(&a, &a, &mask, 0.0).is_err());
         assert!(flip(&a, &a, &mask, f64::NAN).is_err());
         assert!(flip(&a, &textured(8, 7), &mask, 67.0).is_err());

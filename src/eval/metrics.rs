@@ -263,12 +263,11 @@ pub fn flicker(frames: &[ImageRgb], masks: &[Mask]) -> Result<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::eval::test_util::{add_noise, noise, textured};
+    use crate::eval::test_util::{add_noise, noise, noise_sweep, textured, textured_full};
 
     #[test]
     fn relative_bias_is_the_ratio_of_mean_luminances() {
-        let a = textured(32, 24);
-        let mask = Mask::full(32, 24).unwrap();
+        let (a, mask) = textured_full(32, 24);
         let brighter = ImageRgb {
             data: a.data.iter().map(|v| v * 1.1).collect(),
             ..a.clone()
@@ -344,17 +343,19 @@ mod tests {
 
     #[test]
     fn ssim_decreases_with_noise() {
-        let a = textured(48, 40);
-        let n = noise(48, 40, 11);
-        let mask = Mask::full(48, 40).unwrap();
-        let mut last = 1.0;
-        for amp in [0.005, 0.02, 0.05, 0.1, 0.2] {
-            let s = ssim(&a, &add_noise(&a, &n, amp), &mask).unwrap();
-            assert!(s < last, "amp {amp}: {s} >= {last}");
-            let d = dssim(&a, &add_noise(&a, &n, amp), &mask).unwrap();
+        let amps = [0.005, 0.02, 0.05, 0.1, 0.2];
+        let s = noise_sweep(48, 40, 11, &amps, |a, b, m| {
+            let s = ssim(a, b, m).unwrap();
+            let d = dssim(a, b, m).unwrap();
             assert!((d - (1.0 - s) / 2.0).abs() < 1e-15);
-            last = s;
-        }
+            s
+        });
+        // Down from 1 at every amplitude, and well above 0.
+        assert!(
+            s[0] < 1.0 && s.windows(2).all(|w| w[1] < w[0]),
+            "{amps:?}: {s:?}"
+        );
+        let last = s[s.len() - 1];
         assert!(last > 0.0 && last < 0.9, "{last}");
     }
 

@@ -302,6 +302,27 @@ pub(crate) mod test_util {
         (0..w * h * 3).map(|_| r.next_f32() * 2.0 - 1.0).collect()
     }
 
+    /// [`textured`] and a mask over all of it.
+    pub fn textured_full(w: u32, h: u32) -> (ImageRgb, Mask) {
+        (textured(w, h), Mask::full(w, h).unwrap())
+    }
+
+    /// `metric(image, noisy image, mask)` of [`textured_full`] with
+    /// [`noise`] (`seed`) added at each amplitude of `amps`, in order.
+    pub fn noise_sweep(
+        w: u32,
+        h: u32,
+        seed: u64,
+        amps: &[f32],
+        mut metric: impl FnMut(&ImageRgb, &ImageRgb, &Mask) -> f64,
+    ) -> Vec<f64> {
+        let (a, mask) = textured_full(w, h);
+        let n = noise(w, h, seed);
+        amps.iter()
+            .map(|&amp| metric(&a, &add_noise(&a, &n, amp), &mask))
+            .collect()
+    }
+
     pub fn add_noise(img: &ImageRgb, noise: &[f32], amp: f32) -> ImageRgb {
         let data = img
             .data

@@ -9,15 +9,7 @@ pub fn one_shot<R>(
     record: impl FnOnce(vk::CommandBuffer) -> GpuResult<R>,
 ) -> GpuResult<R> {
     let device = &ctx.device;
-    let cmd = unsafe {
-        device.allocate_command_buffers(
-            &vk::CommandBufferAllocateInfo::default()
-                .command_pool(ctx.command_pool)
-                .level(vk::CommandBufferLevel::PRIMARY)
-                .command_buffer_count(1),
-        )
-    }
-    .vk("vkAllocateCommandBuffers")?[0];
+    let cmd = allocate_command_buffer(ctx)?;
     let result = (|| {
         unsafe {
             device.begin_command_buffer(
@@ -43,6 +35,20 @@ pub fn one_shot<R>(
     })();
     unsafe { device.free_command_buffers(ctx.command_pool, &[cmd]) };
     result
+}
+
+/// One primary command buffer from the context's pool.
+pub fn allocate_command_buffer(ctx: &Context) -> GpuResult<vk::CommandBuffer> {
+    let cmd = unsafe {
+        ctx.device.allocate_command_buffers(
+            &vk::CommandBufferAllocateInfo::default()
+                .command_pool(ctx.command_pool)
+                .level(vk::CommandBufferLevel::PRIMARY)
+                .command_buffer_count(1),
+        )
+    }
+    .vk("vkAllocateCommandBuffers")?;
+    Ok(cmd[0])
 }
 
 /// One image layout transition with explicit stages and accesses (sync2).
@@ -93,20 +99,48 @@ pub fn pipeline_barrier(
     unsafe { device.cmd_pipeline_barrier2(cmd, &dep) };
 }
 
-/// A global memory barrier (buffer writes -> reads between passes).
+/// The stages of one side of a memory dependency and the accesses at them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SyncScope {
+    pub stage: vk::PipelineStageFlags2,
+    pub access: vk::AccessFlags2,
+}
+
+// The scopes the one-off barriers of several passes share.
+impl SyncScope {
+    /// Copies, fills and clears.
+    pub const TRANSFER_WRITE: SyncScope = SyncScope {
+        stage: vk::PipelineStageFlags2::TRANSFER,
+        access: vk::AccessFlags2::TRANSFER_WRITE,
+    };
+    /// Host reads of mapped memory (after the fence).
+    pub const HOST_READ: SyncScope = SyncScope {
+        stage: vk::PipelineStageFlags2::HOST,
+        access: vk::AccessFlags2::HOST_READ,
+    };
+    /// Storage writes of compute shaders.
+    pub const COMPUTE_WRITE: SyncScope = SyncScope {
+        stage: vk::PipelineStageFlags2::COMPUTE_SHADER,
+        access: vk::AccessFlags2::SHADER_STORAGE_WRITE,
+    };
+    /// Storage reads and writes of compute shaders.
+    pub const COMPUTE_READ_WRITE: SyncScope = SyncScope {
+        stage: vk::PipelineStageFlags2::COMPUTE_SHADER,
+        // `|` is not const for ash's flags.
+        access: vk::AccessFlags2::from_raw(
+            vk::AccessFlags2::SHADER_STORAGE_READ.as_raw()
+                | vk::AccessFlags2::SHADER_STORAGE_WRITE.as_raw(),
+        ),
+    };
+}
+
 /// Makes this command buffer's transfer writes visible to the host (a
 /// readback mapped after the fence).
 pub fn host_read_barrier(device: &ash::Device, cmd: vk::CommandBuffer) {
-    memory_barrier(
-        device,
-        cmd,
-        vk::PipelineStageFlags2::TRANSFER,
-        vk::AccessFlags2::TRANSFER_WRITE,
-        vk::PipelineStageFlags2::HOST,
-        vk::AccessFlags2::HOST_READ,
-    );
+    scope_barrier(device, cmd, SyncScope::TRANSFER_WRITE, SyncScope::HOST_READ);
 }
 
+/// A global memory barrier (buffer writes -> reads between passes).
 pub fn memory_barrier(
     device: &ash::Device,
     cmd: vk::CommandBuffer,
@@ -123,6 +157,11 @@ pub fn memory_barrier(
     pipeline_barrier(device, cmd, Some(barrier), &[]);
 }
 
+/// [`memory_barrier`] from the scope `src` to the scope `dst`.
+pub fn scope_barrier(device: &ash::Device, cmd: vk::CommandBuffer, src: SyncScope, dst: SyncScope) {
+    memory_barrier(device, cmd, src.stage, src.access, dst.stage, dst.access);
+}
+
 /// Mip 0, layer 0 of a colour image.
 pub fn color_range() -> vk::ImageSubresourceRange {
     vk::ImageSubresourceRange {
@@ -137,13 +176,11 @@ pub fn color_range() -> vk::ImageSubresourceRange {
 /// Compute writes before the next dispatch's reads and writes (between the
 /// dispatches of one pass).
 pub fn compute_barrier(device: &ash::Device, cmd: vk::CommandBuffer) {
-    memory_barrier(
+    scope_barrier(
         device,
         cmd,
-        vk::PipelineStageFlags2::COMPUTE_SHADER,
-        vk::AccessFlags2::SHADER_STORAGE_WRITE,
-        vk::PipelineStageFlags2::COMPUTE_SHADER,
-        vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::SHADER_STORAGE_WRITE,
+        SyncScope::COMPUTE_WRITE,
+        SyncScope::COMPUTE_READ_WRITE,
     );
 }
 

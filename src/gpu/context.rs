@@ -370,30 +370,10 @@ impl Context {
         }
     }
 
-    /// Creates compute pipelines through the context's cache, or only
-    /// counts them (null handles) while `skip_compile` is on.
-    pub fn create_compute_pipeline(
-        &self,
-        info: &vk::ComputePipelineCreateInfo<'_>,
-    ) -> Result<vk::Pipeline, vk::Result> {
-        self.counted_pipeline(|d, cache| unsafe {
-            d.create_compute_pipelines(cache, std::slice::from_ref(info), None)
-        })
-    }
-
-    /// [`Context::create_compute_pipeline`] for a graphics pipeline.
-    pub fn create_graphics_pipeline(
-        &self,
-        info: &vk::GraphicsPipelineCreateInfo<'_>,
-    ) -> Result<vk::Pipeline, vk::Result> {
-        self.counted_pipeline(|d, cache| unsafe {
-            d.create_graphics_pipelines(cache, std::slice::from_ref(info), None)
-        })
-    }
-
-    /// Counts a pipeline and creates it with `create` through the cache,
-    /// unless `skip_compile` is on (a null handle then).
-    fn counted_pipeline(
+    /// Counts a pipeline and creates it with `create` (given the device
+    /// and the context's pipeline cache), unless `skip_compile` is on (a
+    /// null handle then).
+    pub fn create_pipeline(
         &self,
         create: impl FnOnce(
             &ash::Device,

@@ -7,6 +7,7 @@ mod budget;
 mod commands;
 mod context;
 mod debug;
+mod kernel;
 pub mod layout;
 mod memory;
 mod pipeline;
@@ -17,6 +18,7 @@ pub use budget::{format_bytes, parse_size, MemoryBudget, LIMIT_VAR as MEMORY_LIM
 pub use commands::*;
 pub use context::*;
 pub use debug::{validation_error_count, validation_messages};
+pub use kernel::{Bind, ComputeKernel};
 pub use layout::{spec_words, Layout, PushConstantBlock, SpecConstantBlock};
 pub use memory::*;
 pub use pipeline::*;

@@ -125,6 +125,13 @@ impl DescriptorWriter {
         self
     }
 
+    /// [`Self::buffer`] for each (binding, buffer), all storage buffers.
+    pub fn storage_buffers(self, buffers: &[(u32, &super::Buffer)]) -> Self {
+        buffers.iter().fold(self, |writer, &(binding, buffer)| {
+            writer.buffer(binding, vk::DescriptorType::STORAGE_BUFFER, buffer)
+        })
+    }
+
     /// [`Self::buffer`] by handle (the whole buffer).
     pub fn raw_buffer(mut self, binding: u32, ty: vk::DescriptorType, buffer: vk::Buffer) -> Self {
         self.buffers.push((
@@ -294,7 +301,9 @@ impl ComputePipeline {
         let info = vk::ComputePipelineCreateInfo::default()
             .stage(stage)
             .layout(layout);
-        let result = ctx.create_compute_pipeline(&info);
+        let result = ctx.create_pipeline(|d, cache| unsafe {
+            d.create_compute_pipelines(cache, std::slice::from_ref(&info), None)
+        });
         unsafe { ctx.device.destroy_shader_module(module, None) };
         let pipeline = match result.vk("vkCreateComputePipelines") {
             Ok(p) => p,
@@ -558,7 +567,9 @@ impl GraphicsPipeline {
             .dynamic_state(&dynamic)
             .layout(layout)
             .push_next(&mut rendering);
-        let result = ctx.create_graphics_pipeline(&info);
+        let result = ctx.create_pipeline(|d, cache| unsafe {
+            d.create_graphics_pipelines(cache, std::slice::from_ref(&info), None)
+        });
         unsafe {
             ctx.device.destroy_shader_module(vert, None);
             if let Some(frag) = frag {

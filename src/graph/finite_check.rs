@@ -7,8 +7,8 @@
 
 use super::{Access, Contents, DeclaredChecks, Pass, PassIo, Scopes};
 use crate::gpu::{
-    memory_barrier, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuError,
-    GpuResult,
+    scope_barrier, Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuError,
+    GpuResult, SyncScope,
 };
 use crate::shaders;
 use ash::vk;
@@ -298,13 +298,11 @@ impl Pass<DeclaredChecks> for FiniteCheckPass {
             );
         }
         // The copies and the cleared counters before the reduction.
-        memory_barrier(
+        scope_barrier(
             device,
             cmd,
-            vk::PipelineStageFlags2::TRANSFER,
-            vk::AccessFlags2::TRANSFER_WRITE,
-            vk::PipelineStageFlags2::COMPUTE_SHADER,
-            vk::AccessFlags2::SHADER_STORAGE_READ | vk::AccessFlags2::SHADER_STORAGE_WRITE,
+            SyncScope::TRANSFER_WRITE,
+            SyncScope::COMPUTE_READ_WRITE,
         );
         for (slot_index, (slot, &set)) in self.slots.iter().zip(&self.sets).enumerate() {
             let (set_index, n) = match slot.items {

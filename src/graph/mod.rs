@@ -289,6 +289,37 @@ pub trait Pass<A: ?Sized = ()> {
     }
 }
 
+/// A pass that is never timed (readbacks, presentation: not part of the
+/// frame's cost) and has one name; it is a [`Pass`] through the impl below.
+pub trait UntimedPass<A: ?Sized = ()> {
+    /// [`Pass::name`].
+    const NAME: &'static str;
+
+    /// [`Pass::io`].
+    fn io(&self, args: &A, io: &mut PassIo);
+
+    /// [`Pass::record`] (no timer scopes to open).
+    fn record(&mut self, cmd: vk::CommandBuffer, args: &A);
+}
+
+impl<A: ?Sized, T: UntimedPass<A>> Pass<A> for T {
+    fn name(&self, _: &A) -> &'static str {
+        T::NAME
+    }
+
+    fn io(&self, args: &A, io: &mut PassIo) {
+        UntimedPass::io(self, args, io);
+    }
+
+    fn record(&mut self, cmd: vk::CommandBuffer, args: &A, _: &mut Scopes<'_>) {
+        UntimedPass::record(self, cmd, args);
+    }
+
+    fn timed(&self, _: &A) -> bool {
+        false
+    }
+}
+
 #[derive(Default, Clone, Copy)]
 struct State {
     /// The last write's stages and accesses, until a barrier has made it
@@ -620,99 +651,80 @@ mod tests {
     use super::*;
     use ash::vk::Handle;
 
-    fn buffer(n: u64) -> vk::Buffer {
-        vk::Buffer::from_raw(n)
+    /// A use of the buffer with handle `n`.
+    fn buffer(n: u64, access: Access) -> Use {
+        Use::buffer(vk::Buffer::from_raw(n), access)
     }
 
-    fn image(n: u64) -> vk::Image {
-        vk::Image::from_raw(n)
+    /// A use of the image with handle `n`.
+    fn image(n: u64, access: Access, layout: vk::ImageLayout, contents: Contents) -> Use {
+        Use::image(vk::Image::from_raw(n), access, layout, contents)
+    }
+
+    /// The global memory barrier that `u` needs (there must be one).
+    fn memory_before(t: &mut Tracker, u: Use) -> Dependency {
+        let b = t.plan(&[u]).expect("a barrier");
+        b.memory.expect("a global memory barrier")
     }
 
     #[test]
     fn read_after_write_waits_for_the_write_once() {
         let mut t = Tracker::default();
-        assert!(t
-            .plan(&[Use::buffer(buffer(1), Access::ComputeWrite)])
-            .is_none());
-        let b = t
-            .plan(&[Use::buffer(buffer(1), Access::ComputeRead)])
-            .expect("a read after a write needs a barrier");
-        let m = b.memory.unwrap();
+        assert!(t.plan(&[buffer(1, Access::ComputeWrite)]).is_none());
+        // A read after a write needs a barrier.
+        let m = memory_before(&mut t, buffer(1, Access::ComputeRead));
         assert_eq!(m.src_stage, vk::PipelineStageFlags2::COMPUTE_SHADER);
         assert_eq!(m.src_access, vk::AccessFlags2::SHADER_STORAGE_WRITE);
         assert_eq!(m.dst_access, vk::AccessFlags2::SHADER_STORAGE_READ);
         // Already visible to compute reads: a second reader needs nothing.
-        assert!(t
-            .plan(&[Use::buffer(buffer(1), Access::ComputeRead)])
-            .is_none());
+        assert!(t.plan(&[buffer(1, Access::ComputeRead)]).is_none());
         // A reader at another stage does.
-        let b = t
-            .plan(&[Use::buffer(buffer(1), Access::TransferRead)])
-            .unwrap();
-        assert_eq!(
-            b.memory.unwrap().dst_stage,
-            vk::PipelineStageFlags2::TRANSFER
-        );
+        let m = memory_before(&mut t, buffer(1, Access::TransferRead));
+        assert_eq!(m.dst_stage, vk::PipelineStageFlags2::TRANSFER);
     }
 
     #[test]
     fn reads_need_no_barrier_between_them() {
         let mut t = Tracker::default();
         for access in [Access::ComputeRead, Access::Indirect, Access::TransferRead] {
-            assert!(t.plan(&[Use::buffer(buffer(1), access)]).is_none());
+            assert!(t.plan(&[buffer(1, access)]).is_none());
         }
     }
 
     #[test]
     fn a_write_waits_for_earlier_reads_and_writes() {
         let mut t = Tracker::default();
-        t.plan(&[Use::buffer(buffer(1), Access::Indirect)]);
-        let war = t
-            .plan(&[Use::buffer(buffer(1), Access::TransferWrite)])
-            .unwrap();
-        let m = war.memory.unwrap();
+        t.plan(&[buffer(1, Access::Indirect)]);
+        let m = memory_before(&mut t, buffer(1, Access::TransferWrite));
         assert_eq!(m.src_stage, vk::PipelineStageFlags2::DRAW_INDIRECT);
         assert!(m.src_access.is_empty(), "an execution dependency only");
-        let waw = t
-            .plan(&[Use::buffer(buffer(1), Access::ComputeWrite)])
-            .unwrap();
-        assert_eq!(
-            waw.memory.unwrap().src_access,
-            vk::AccessFlags2::TRANSFER_WRITE
-        );
+        let m = memory_before(&mut t, buffer(1, Access::ComputeWrite));
+        assert_eq!(m.src_access, vk::AccessFlags2::TRANSFER_WRITE);
     }
 
     #[test]
     fn one_global_barrier_covers_every_resource_written_before_it() {
         let mut t = Tracker::default();
         t.plan(&[
-            Use::buffer(buffer(1), Access::ComputeWrite),
-            Use::buffer(buffer(2), Access::ComputeWrite),
+            buffer(1, Access::ComputeWrite),
+            buffer(2, Access::ComputeWrite),
         ]);
-        assert!(t
-            .plan(&[Use::buffer(buffer(1), Access::ComputeRead)])
-            .is_some());
+        assert!(t.plan(&[buffer(1, Access::ComputeRead)]).is_some());
         // The barrier before the read of 1 made 2 visible too.
-        assert!(t
-            .plan(&[Use::buffer(buffer(2), Access::ComputeRead)])
-            .is_none());
+        assert!(t.plan(&[buffer(2, Access::ComputeRead)]).is_none());
     }
 
     #[test]
     fn a_pass_that_reads_and_writes_a_buffer_does_not_wait_for_itself() {
         let mut t = Tracker::default();
         let uses = [
-            Use::buffer(buffer(1), Access::TransferWrite),
-            Use::buffer(buffer(1), Access::ComputeWrite),
-            Use::buffer(buffer(1), Access::Indirect),
+            buffer(1, Access::TransferWrite),
+            buffer(1, Access::ComputeWrite),
+            buffer(1, Access::Indirect),
         ];
         assert!(t.plan(&uses).is_none());
         // Its writes at both stages are what the next reader waits for.
-        let m = t
-            .plan(&[Use::buffer(buffer(1), Access::ComputeRead)])
-            .unwrap()
-            .memory
-            .unwrap();
+        let m = memory_before(&mut t, buffer(1, Access::ComputeRead));
         assert_eq!(
             m.src_stage,
             vk::PipelineStageFlags2::TRANSFER | vk::PipelineStageFlags2::COMPUTE_SHADER
@@ -726,8 +738,8 @@ mod tests {
         let mut t = Tracker::default();
         // A discarded image starts from UNDEFINED ...
         let b = t
-            .plan(&[Use::image(
-                image(1),
+            .plan(&[image(
+                1,
                 Access::ColorAttachment,
                 attachment,
                 Contents::Discard,
@@ -746,21 +758,11 @@ mod tests {
         assert!(b.memory.is_none());
         // ... a kept one is assumed to rest in its layout.
         assert!(t
-            .plan(&[Use::image(
-                image(2),
-                Access::ComputeRead,
-                general,
-                Contents::Keep
-            )])
+            .plan(&[image(2, Access::ComputeRead, general, Contents::Keep)])
             .is_none());
         // A change of layout carries the dependency on the write.
         let b = t
-            .plan(&[Use::image(
-                image(1),
-                Access::ComputeRead,
-                general,
-                Contents::Keep,
-            )])
+            .plan(&[image(1, Access::ComputeRead, general, Contents::Keep)])
             .unwrap();
         let tr = b.images[0];
         assert_eq!((tr.old, tr.new), (attachment, general));
@@ -773,21 +775,16 @@ mod tests {
         assert!(b.memory.is_none(), "the transition carries it");
         // The same layout again: a plain read, no transition.
         assert!(t
-            .plan(&[Use::image(
-                image(1),
-                Access::ComputeRead,
-                general,
-                Contents::Keep
-            )])
+            .plan(&[image(1, Access::ComputeRead, general, Contents::Keep)])
             .is_none());
     }
 
     #[test]
     fn the_writes_so_far_cover_every_written_stage() {
         let mut t = Tracker::default();
-        t.plan(&[Use::buffer(buffer(1), Access::TransferWrite)]);
-        t.plan(&[Use::image(
-            image(1),
+        t.plan(&[buffer(1, Access::TransferWrite)]);
+        t.plan(&[image(
+            1,
             Access::ComputeWrite,
             vk::ImageLayout::GENERAL,
             Contents::Discard,

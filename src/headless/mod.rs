@@ -7,7 +7,7 @@ pub mod bench;
 pub mod timings;
 
 use crate::gpu::{one_shot, Buffer, Context, GpuResult, Image, PassTime};
-use crate::graph::{Access, Pass, PassIo, Scopes};
+use crate::graph::{Access, PassIo, UntimedPass};
 use crate::render::{FrameImages, RenderSettings, Renderer};
 use crate::scene::{Camera, Scene};
 use anyhow::Context as _;
@@ -202,10 +202,9 @@ impl FrameReadback<'_> {
     }
 }
 
-impl Pass<FrameImages<'_>> for FrameReadback<'_> {
-    fn name(&self, _: &FrameImages<'_>) -> &'static str {
-        "frame readback"
-    }
+/// Not timed: the readback is not part of the frame's cost.
+impl UntimedPass<FrameImages<'_>> for FrameReadback<'_> {
+    const NAME: &'static str = "frame readback";
 
     fn io(&self, f: &FrameImages<'_>, io: &mut PassIo) {
         for (image, buffer) in self.copies(f) {
@@ -214,12 +213,7 @@ impl Pass<FrameImages<'_>> for FrameReadback<'_> {
         }
     }
 
-    /// Not timed: the readback is not part of the frame's cost.
-    fn timed(&self, _: &FrameImages<'_>) -> bool {
-        false
-    }
-
-    fn record(&mut self, cmd: vk::CommandBuffer, f: &FrameImages<'_>, _: &mut Scopes<'_>) {
+    fn record(&mut self, cmd: vk::CommandBuffer, f: &FrameImages<'_>) {
         for (image, buffer) in self.copies(f) {
             cmd_copy_image(self.device, cmd, image, buffer);
         }
@@ -241,30 +235,11 @@ pub fn cmd_copy_image(
     image: &Image,
     buffer: &Buffer,
 ) {
-    let region = vk::BufferImageCopy {
-        buffer_offset: 0,
-        buffer_row_length: 0,
-        buffer_image_height: 0,
-        image_subresource: vk::ImageSubresourceLayers {
-            aspect_mask: image.aspect(),
-            mip_level: 0,
-            base_array_layer: 0,
-            layer_count: 1,
-        },
-        image_offset: vk::Offset3D::default(),
-        image_extent: vk::Extent3D {
-            width: image.extent.width,
-            height: image.extent.height,
-            depth: 1,
-        },
-    };
-    unsafe {
-        device.cmd_copy_image_to_buffer(
-            cmd,
-            image.image,
-            vk::ImageLayout::GENERAL,
-            buffer.buffer,
-            &[region],
-        );
-    }
+    crate::gpu::cmd_copy_image_to_buffer(
+        device,
+        cmd,
+        (image.image, image.aspect(), vk::ImageLayout::GENERAL),
+        image.extent,
+        buffer.buffer,
+    );
 }

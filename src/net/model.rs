@@ -336,33 +336,44 @@ impl Encoder {
         let c = &g.convs;
         let c0 = lrelu(&self.conv0.forward_with(x0, &c[0], train)?)?;
         let e0 = self.d0.forward(&c0, train)?; // L0, 16
-        let p1 = lrelu(&self.pool01.forward_with(&e0, &c[1], train)?)?;
-        let c1 = lrelu(
-            &self
-                .conv1
-                .forward_with(&self.d1.forward(&p1, train)?, &c[2], train)?,
-        )?;
+        let (p1, c1) = down(&self.pool01, &self.d1, &self.conv1, &e0, &c[1..3], train)?;
         let e1 = Tensor::cat(&[&p1, &c1], 1)?; // L1, 32
-        let p2 = lrelu(&self.pool12.forward_with(&e1, &c[3], train)?)?;
-        let c2 = lrelu(
-            &self
-                .conv2
-                .forward_with(&self.d2.forward(&p2, train)?, &c[4], train)?,
-        )?;
+        let (p2, c2) = down(&self.pool12, &self.d2, &self.conv2, &e1, &c[3..5], train)?;
         let e2 = Tensor::cat(&[&p2, &c2], 1)?; // L2, 64
-        let p3 = lrelu(&self.pool23.forward_with(&e2, &c[5], train)?)?;
-        let e3 = lrelu(
-            &self
-                .conv3
-                .forward_with(&self.d3.forward(&p3, train)?, &c[6], train)?,
-        )?; // L3, 64
-        let u2 = lrelu(&self.up32.forward_with(&e3, &c[7], train)?)?;
-        let m2 = self.m2.forward(&Tensor::cat(&[&u2, &e2], 1)?, train)?; // L2, 32
-        let u1 = lrelu(&self.up21.forward_with(&m2, &c[8], train)?)?;
-        let m1 = self.m1.forward(&Tensor::cat(&[&u1, &e1], 1)?, train)?; // L1, 16
-        let u0 = lrelu(&self.up10.forward_with(&m1, &c[9], train)?)?;
-        self.m0.forward(&Tensor::cat(&[&u0, &e0], 1)?, train) // L0, latent
+        let (_, e3) = down(&self.pool23, &self.d3, &self.conv3, &e2, &c[5..7], train)?; // L3, 64
+        let m2 = up(&self.up32, &self.m2, &e3, &e2, &c[7], train)?; // L2, 32
+        let m1 = up(&self.up21, &self.m1, &m2, &e1, &c[8], train)?; // L1, 16
+        up(&self.up10, &self.m0, &m1, &e0, &c[9], train) // L0, latent
     }
+}
+
+/// One level down f3D's encoder: the pooled `x` and the convolution of its
+/// 1x1 layer (`pairs`: the pooling's, then the convolution's).
+fn down(
+    pool: &McConv,
+    d: &Dense,
+    conv: &McConv,
+    x: &Tensor,
+    pairs: &[Pairs],
+    train: bool,
+) -> Result<(Tensor, Tensor)> {
+    let p = lrelu(&pool.forward_with(x, &pairs[0], train)?)?;
+    let c = lrelu(&conv.forward_with(&d.forward(&p, train)?, &pairs[1], train)?)?;
+    Ok((p, c))
+}
+
+/// One level up f3D's decoder: `x` carried up, joined with the level's
+/// encoder features `skip`, through the 1x1 layer `d`.
+fn up(
+    conv: &McConv,
+    d: &Dense,
+    x: &Tensor,
+    skip: &Tensor,
+    pairs: &Pairs,
+    train: bool,
+) -> Result<Tensor> {
+    let u = lrelu(&conv.forward_with(x, pairs, train)?)?;
+    d.forward(&Tensor::cat(&[&u, skip], 1)?, train)
 }
 
 impl Encoder {
@@ -444,6 +455,14 @@ impl Network {
     /// Batch norms that follow a convolution (exported as a per-channel affine).
     pub fn standalone_batch_norms(&self) -> Vec<&BatchNorm> {
         self.gather_bn.iter().collect()
+    }
+
+    /// Every batch norm: the 1x1 layers' then the standalone ones (the
+    /// layers whose running statistics a checkpoint keeps).
+    pub fn batch_norms(&self) -> Vec<&BatchNorm> {
+        let mut v: Vec<&BatchNorm> = self.denses().into_iter().map(|d| &d.bn).collect();
+        v.extend(self.standalone_batch_norms());
+        v
     }
 
     pub fn new(config: NetConfig, p: &mut Params) -> Result<Network> {

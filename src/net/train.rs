@@ -63,6 +63,11 @@ pub struct StepTimes {
     pub update: f64,
 }
 
+crate::util::fields::add_fields!(
+    /// Adds `other`'s counts and times (not its loss): totals over steps.
+    pub fn add for StepTimes { queries, pairs, prepare, forward, backward, update }
+);
+
 pub struct Trainer {
     pub net: Network,
     pub params: Params,

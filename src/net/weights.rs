@@ -12,6 +12,7 @@ use crate::util::tensorfile::{read_tensors, write_tensors, NamedTensor, TensorMa
 use anyhow::{anyhow, bail, Context as _};
 use candle_core::{DType, Device, Tensor};
 use std::borrow::Cow;
+use std::cell::Cell;
 use std::collections::{BTreeMap, HashSet};
 use std::path::Path;
 
@@ -20,6 +21,15 @@ fn tensor_data(t: &Tensor) -> anyhow::Result<NamedTensor> {
         t.dims().to_vec(),
         t.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?,
     ))
+}
+
+/// Every parameter but those named in `skip`, as the file stores them.
+fn param_tensors(params: &Params, skip: &HashSet<String>) -> anyhow::Result<TensorMap> {
+    params
+        .named()
+        .filter(|(name, _)| !skip.contains(*name))
+        .map(|(name, var)| Ok((name.to_string(), tensor_data(var.as_tensor())?)))
+        .collect()
 }
 
 /// Names of parameters that do not go into the file (the folded batch norms;
@@ -39,32 +49,59 @@ fn folded_away(net: &Network) -> HashSet<String> {
 /// Folds the batch norms into the weights in place (the network is then in
 /// inference form).
 pub fn fold(net: &Network, params: &Params) -> anyhow::Result<()> {
-    let set = |name: String, value: &Tensor| -> anyhow::Result<()> {
+    for d in net.folding_denses() {
+        fold_layer(params, &d.folded, &d.name, ["w", "b"], || d.folded())?;
+    }
+    for bn in net.folding_batch_norms() {
+        fold_layer(params, &bn.folded, &bn.name, ["gamma", "beta"], || {
+            bn.inference_affine()
+        })?;
+    }
+    Ok(())
+}
+
+/// Sets the parameters `{name}.{suffix}` of one layer to the pair `folded`
+/// gives, unless the layer is folded already; marks it folded.
+fn fold_layer(
+    params: &Params,
+    done: &Cell<bool>,
+    name: &str,
+    suffixes: [&str; 2],
+    folded: impl FnOnce() -> candle_core::Result<(Tensor, Tensor)>,
+) -> anyhow::Result<()> {
+    if done.get() {
+        return Ok(());
+    }
+    let (a, b) = folded()?;
+    for (suffix, value) in suffixes.into_iter().zip([a, b]) {
+        let name = format!("{name}.{suffix}");
         params
             .get(&name)
             .with_context(|| format!("no parameter {name} to fold into"))?
-            .set(value)?;
-        Ok(())
-    };
-    for d in net.folding_denses() {
-        if d.folded.get() {
-            continue;
-        }
-        let (w, b) = d.folded()?;
-        set(format!("{}.w", d.name), &w)?;
-        set(format!("{}.b", d.name), &b)?;
-        d.folded.set(true);
+            .set(&value)?;
     }
-    for bn in net.folding_batch_norms() {
-        if bn.folded.get() {
-            continue;
-        }
-        let (scale, shift) = bn.inference_affine()?;
-        set(format!("{}.gamma", bn.name), &scale)?;
-        set(format!("{}.beta", bn.name), &shift)?;
-        bn.folded.set(true);
-    }
+    done.set(true);
     Ok(())
+}
+
+/// The file's tensor `name` as an f32 CPU tensor, checked to have `dims`.
+fn stored_tensor(
+    tensors: &TensorMap,
+    path: &Path,
+    name: &str,
+    dims: &[usize],
+) -> anyhow::Result<Tensor> {
+    let p = path.display();
+    let t = tensors
+        .get(name)
+        .ok_or_else(|| anyhow!("{p}: tensor '{name}' missing"))?;
+    if t.shape != dims {
+        bail!(
+            "{p}: tensor '{name}' has shape {:?}, expected {dims:?}",
+            t.shape
+        );
+    }
+    Ok(Tensor::from_vec(t.data.clone(), dims, &Device::Cpu)?)
 }
 
 /// Folds and writes `net`; `extra` (training data, command, losses) is added
@@ -76,13 +113,7 @@ pub fn export(
     extra: &BTreeMap<String, String>,
 ) -> anyhow::Result<()> {
     fold(net, params)?;
-    let skip = folded_away(net);
-    let mut tensors = TensorMap::new();
-    for (name, var) in params.named() {
-        if !skip.contains(name) {
-            tensors.insert(name.to_string(), tensor_data(var.as_tensor())?);
-        }
-    }
+    let tensors = param_tensors(params, &folded_away(net))?;
     let mut meta = config_metadata(&net.config);
     meta.extend(extra.iter().map(|(k, v)| (k.clone(), v.clone())));
     write_tensors(path, &tensors, &meta)
@@ -98,13 +129,7 @@ pub struct LoadedWeights {
 impl weights_file::WeightsSource for LoadedWeights {
     /// The tensors as [`export`] would write them (batch norms folded away).
     fn weights_file(&self) -> Cow<'_, weights_file::WeightsFile> {
-        let skip = folded_away(&self.net);
-        let tensors = self
-            .params
-            .named()
-            .filter(|(name, _)| !skip.contains(*name))
-            .map(|(name, var)| Ok((name.to_string(), tensor_data(var.as_tensor())?)))
-            .collect::<anyhow::Result<TensorMap>>()
+        let tensors = param_tensors(&self.params, &folded_away(&self.net))
             .expect("an f32 copy of a CPU tensor");
         Cow::Owned(weights_file::WeightsFile {
             source: format!(
@@ -138,17 +163,12 @@ pub fn load(path: &Path, expect: Option<(Effect, Variant)>) -> anyhow::Result<Lo
         if skip.contains(name) {
             continue;
         }
-        let t = tensors
-            .get(name)
-            .ok_or_else(|| anyhow!("{p}: tensor '{name}' missing"))?;
-        let want = var.as_tensor().dims().to_vec();
-        if t.shape != want {
-            bail!(
-                "{p}: tensor '{name}' has shape {:?}, expected {want:?}",
-                t.shape
-            );
-        }
-        var.set(&Tensor::from_vec(t.data.clone(), want, &Device::Cpu)?)?;
+        var.set(&stored_tensor(
+            &tensors,
+            path,
+            name,
+            var.as_tensor().dims(),
+        )?)?;
         used.insert(name.to_string());
     }
     if let Some(extra) = tensors.keys().find(|k| !used.contains(*k)) {
@@ -170,16 +190,8 @@ pub fn save_checkpoint(
     path: &Path,
     extra: &BTreeMap<String, String>,
 ) -> anyhow::Result<()> {
-    let mut tensors = TensorMap::new();
-    for (name, var) in params.named() {
-        tensors.insert(name.to_string(), tensor_data(var.as_tensor())?);
-    }
-    let bns = net
-        .denses()
-        .into_iter()
-        .map(|d| &d.bn)
-        .chain(net.standalone_batch_norms());
-    for bn in bns {
+    let mut tensors = param_tensors(params, &HashSet::new())?;
+    for bn in net.batch_norms() {
         tensors.insert(
             format!("{}.running_mean", bn.name),
             tensor_data(&bn.running_mean.borrow())?,
@@ -230,29 +242,12 @@ pub fn load_checkpoint(
         }
     }
     let set = |name: &str, dims: &[usize]| -> anyhow::Result<Tensor> {
-        let t = tensors
-            .get(name)
-            .ok_or_else(|| anyhow!("{p}: tensor '{name}' missing"))?;
-        if t.shape != dims {
-            bail!(
-                "{p}: tensor '{name}' has shape {:?}, expected {dims:?}",
-                t.shape
-            );
-        }
-        Ok(
-            Tensor::from_vec(t.data.clone(), dims.to_vec(), &Device::Cpu)?
-                .to_dtype(params.dtype)?,
-        )
+        Ok(stored_tensor(&tensors, path, name, dims)?.to_dtype(params.dtype)?)
     };
     for (name, var) in params.named() {
         var.set(&set(name, var.as_tensor().dims())?)?;
     }
-    let bns = net
-        .denses()
-        .into_iter()
-        .map(|d| &d.bn)
-        .chain(net.standalone_batch_norms());
-    for bn in bns {
+    for bn in net.batch_norms() {
         let dims = bn.running_mean.borrow().dims().to_vec();
         *bn.running_mean.borrow_mut() = set(&format!("{}.running_mean", bn.name), &dims)?;
         *bn.running_var.borrow_mut() = set(&format!("{}.running_var", bn.name), &dims)?;

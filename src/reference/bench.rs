@@ -9,7 +9,9 @@ use std::time::Instant;
 use glam::{Vec2, Vec3};
 
 use super::sampling::{item_seed, Rng};
-use super::{ReferenceError, SamplerKind, SurfacePoint, TraceLight, TraceParams, TraceScene};
+use super::{
+    ReferenceError, SamplerKind, SurfacePoint, TraceLight, TraceParams, TraceScene, TraceStats,
+};
 use crate::scene::{FrameGeometry, Ground, Material, Scene, TriMesh};
 
 /// What to measure.
@@ -239,33 +241,10 @@ fn throughput(
     let trace = TraceScene::new(geometry, material, ground, light)?;
     let build_ms = t0.elapsed().as_secs_f64() * 1e3;
     let points = sample_points(&geometry.object, opts.points, opts.seed);
-    // Each measurement runs REPEATS times (same work); the median time counts.
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     let params = TraceParams::new(opts.ao_spp, opts.seed);
-    let mut times = Vec::new();
-    let mut ao = super::TraceStats::default();
-    for _ in 0..REPEATS {
-        trace.reset_stats();
-        let t0 = Instant::now();
-        trace.ao(&points, ao_radius, &params)?;
-        times.push(t0.elapsed().as_secs_f64());
-        ao = trace.stats();
-    }
-    let ao_seconds = median(times);
+    let (ao_seconds, ao) = timed(&trace, || trace.ao(&points, ao_radius, &params).map(drop))?;
     let params = TraceParams::new(opts.gi_spp, opts.seed);
-    let mut times = Vec::new();
-    let mut gi = super::TraceStats::default();
-    for _ in 0..REPEATS {
-        trace.reset_stats();
-        let t0 = Instant::now();
-        trace.indirect(&points, &params)?;
-        times.push(t0.elapsed().as_secs_f64());
-        gi = trace.stats();
-    }
-    let gi_seconds = median(times);
+    let (gi_seconds, gi) = timed(&trace, || trace.indirect(&points, &params).map(drop))?;
     Ok((
         SceneThroughput {
             name: name.to_string(),
@@ -280,6 +259,25 @@ fn throughput(
         trace,
         points,
     ))
+}
+
+/// Runs `work` REPEATS times (the same work each time): the median time in
+/// seconds and the tracer's counters of one run.
+fn timed(
+    trace: &TraceScene,
+    mut work: impl FnMut() -> Result<(), ReferenceError>,
+) -> Result<(f64, TraceStats), ReferenceError> {
+    let mut times = Vec::new();
+    let mut stats = TraceStats::default();
+    for _ in 0..REPEATS {
+        trace.reset_stats();
+        let t0 = Instant::now();
+        work()?;
+        times.push(t0.elapsed().as_secs_f64());
+        stats = trace.stats();
+    }
+    times.sort_by(f64::total_cmp);
+    Ok((times[times.len() / 2], stats))
 }
 
 /// Mean over points of the variance over `reps` seeds, for one estimator.
@@ -402,6 +400,62 @@ pub fn bench_trace(
     })
 }
 
+/// A markdown table's column: its header and how it shows a row.
+type Column<T> = (&'static str, fn(&T) -> String);
+
+impl SceneThroughput {
+    const COLUMNS: [Column<Self>; 6] = [
+        ("scene", |t| t.name.clone()),
+        ("triangles", |t| t.triangles.to_string()),
+        ("BVH build", |t| format!("{:.0} ms", t.build_ms)),
+        ("AO rays/s", |t| ray_rate(t.ao_rays, t.ao_seconds)),
+        ("GI paths/s", |t| {
+            format!("{:.3} M", t.gi_paths as f64 / t.gi_seconds / 1e6)
+        }),
+        ("GI rays/s", |t| ray_rate(t.gi_rays, t.gi_seconds)),
+    ];
+}
+
+impl VarianceRow {
+    const COLUMNS: [Column<Self>; 8] = [
+        ("effect", |r| r.effect.to_string()),
+        ("spp", |r| r.spp.to_string()),
+        ("mean", |r| format!("{:.4}", r.mean)),
+        ("var random", |r| format!("{:.3e}", r.random)),
+        ("var sobol", |r| format!("{:.3e}", r.sobol)),
+        ("random/sobol", |r| {
+            format!("{:.2}", r.random / r.sobol.max(1e-30))
+        }),
+        ("spp*var random", |r| {
+            format!("{:.3e}", r.random * r.spp as f64)
+        }),
+        ("spp*var sobol", |r| {
+            format!("{:.3e}", r.sobol * r.spp as f64)
+        }),
+    ];
+}
+
+/// Appends a markdown table: the header, its rule and a row per item; each
+/// column is its header and how it shows an item.
+fn markdown_table<T>(s: &mut String, columns: &[Column<T>], items: &[T]) {
+    let line = |cells: Vec<String>| format!("| {} |\n", cells.join(" | "));
+    s.push_str(&line(columns.iter().map(|(h, _)| h.to_string()).collect()));
+    s.push_str(&format!("|{}\n", "---|".repeat(columns.len())));
+    for item in items {
+        s.push_str(&line(columns.iter().map(|(_, cell)| cell(item)).collect()));
+    }
+}
+
+/// Millions of rays per second, with the count and the time behind it.
+fn ray_rate(rays: u64, seconds: f64) -> String {
+    format!(
+        "{:.2} M ({} rays, {:.2} s)",
+        rays as f64 / seconds / 1e6,
+        rays,
+        seconds
+    )
+}
+
 impl std::fmt::Display for TraceBench {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let mut s = String::new();
@@ -410,52 +464,14 @@ impl std::fmt::Display for TraceBench {
             "CPU path tracer: {} cores available, {} rayon threads",
             self.cores, self.threads
         );
-        let _ = writeln!(
-            s,
-            "| scene | triangles | BVH build | AO rays/s | GI paths/s | GI rays/s |"
-        );
-        let _ = writeln!(s, "|---|---|---|---|---|---|");
-        for t in &self.scenes {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {:.0} ms | {:.2} M ({} rays, {:.2} s) | {:.3} M | {:.2} M ({} rays, {:.2} s) |",
-                t.name,
-                t.triangles,
-                t.build_ms,
-                t.ao_rays as f64 / t.ao_seconds / 1e6,
-                t.ao_rays,
-                t.ao_seconds,
-                t.gi_paths as f64 / t.gi_seconds / 1e6,
-                t.gi_rays as f64 / t.gi_seconds / 1e6,
-                t.gi_rays,
-                t.gi_seconds,
-            );
-        }
+        markdown_table(&mut s, &SceneThroughput::COLUMNS, &self.scenes);
         if !self.variance.is_empty() {
             let _ = writeln!(
                 s,
                 "\nVariance of the estimate per point (mean over {} points, {} seeds each; GI: luminance of E_indirect):",
                 self.variance_points, self.variance_reps
             );
-            let _ = writeln!(
-                s,
-                "| effect | spp | mean | var random | var sobol | random/sobol | spp*var random | spp*var sobol |"
-            );
-            let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
-            for r in &self.variance {
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | {:.4} | {:.3e} | {:.3e} | {:.2} | {:.3e} | {:.3e} |",
-                    r.effect,
-                    r.spp,
-                    r.mean,
-                    r.random,
-                    r.sobol,
-                    r.random / r.sobol.max(1e-30),
-                    r.random * r.spp as f64,
-                    r.sobol * r.spp as f64
-                );
-            }
+            markdown_table(&mut s, &VarianceRow::COLUMNS, &self.variance);
         }
         f.write_str(&s)
     }

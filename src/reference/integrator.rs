@@ -45,9 +45,34 @@ fn into_hemisphere(d: Vec3, n: Vec3) -> Vec3 {
     }
 }
 
-fn item_rng(params: &TraceParams, index: u64, tag: u64) -> (Rng, Sampler2D) {
-    let s = item_seed(params.seed, index, tag);
-    (Rng::from_seed(s), Sampler2D::new(params.sampler, s))
+/// One point or pixel of a query: the query's parameters and the item's
+/// index, which with an estimator's tag keys the item's random stream.
+#[derive(Clone, Copy)]
+pub(crate) struct Item<'a> {
+    params: &'a TraceParams<'a>,
+    index: u64,
+}
+
+impl<'a> TraceParams<'a> {
+    /// Item `index` (point or pixel) of this query.
+    pub(crate) fn item(&'a self, index: u64) -> Item<'a> {
+        Item {
+            params: self,
+            index,
+        }
+    }
+}
+
+impl Item<'_> {
+    /// The item's generator and 2D sampler for the estimator `tag`.
+    fn stream(&self, tag: u64) -> (Rng, Sampler2D) {
+        let s = item_seed(self.params.seed, self.index, tag);
+        (Rng::from_seed(s), Sampler2D::new(self.params.sampler, s))
+    }
+
+    fn spp(&self) -> u32 {
+        self.params.spp
+    }
 }
 
 impl TraceScene {
@@ -87,24 +112,17 @@ impl TraceScene {
 
     // ---------------------------------------------------------------- AO
 
-    pub(crate) fn ao_at(
-        &self,
-        s: &Surf,
-        radius: f32,
-        params: &TraceParams,
-        index: u64,
-        c: &mut TraceStats,
-    ) -> f32 {
-        let (mut rng, sampler) = item_rng(params, index, TAG_AO);
+    pub(crate) fn ao_at(&self, s: &Surf, radius: f32, item: Item, c: &mut TraceStats) -> f32 {
+        let (mut rng, sampler) = item.stream(TAG_AO);
         let mut open = 0u32;
-        for k in 0..params.spp {
+        for k in 0..item.spp() {
             let d = cosine_hemisphere(s.ns, sampler.get(k, &mut rng));
             c.shadow_rays += 1;
             if !self.accel.occluded(self.offset(s, d), d, radius) {
                 open += 1;
             }
         }
-        open as f32 / params.spp as f32
+        open as f32 / item.spp() as f32
     }
 
     // ------------------------------------------------------ direct light
@@ -210,19 +228,13 @@ impl TraceScene {
         l * (cos * self.transmit(cos, fresnel) / pdf)
     }
 
-    pub(crate) fn direct_at(
-        &self,
-        s: &Surf,
-        params: &TraceParams,
-        index: u64,
-        c: &mut TraceStats,
-    ) -> Vec3 {
-        let (mut rng, sampler) = item_rng(params, index, TAG_DIRECT);
+    pub(crate) fn direct_at(&self, s: &Surf, item: Item, c: &mut TraceStats) -> Vec3 {
+        let (mut rng, sampler) = item.stream(TAG_DIRECT);
         match &self.light {
             TraceLight::Env(env) => {
                 // Deterministic mixture: ceil(n/2) map samples, floor(n/2)
                 // cosine samples, balance heuristic (multi-sample MIS).
-                let n = params.spp;
+                let n = item.spp();
                 let (n_env, n_cos) = (n.div_ceil(2), n / 2);
                 let mut sum = Vec3::ZERO;
                 for k in 0..n {
@@ -249,19 +261,13 @@ impl TraceScene {
     /// E_indirect at `s`: `pi * L_i(w)` for cosine-distributed `w`, where
     /// `L_i` is the radiance leaving the first hit (reflected or through
     /// the medium); escaping rays give 0.
-    pub(crate) fn indirect_at(
-        &self,
-        s: &Surf,
-        params: &TraceParams,
-        index: u64,
-        c: &mut TraceStats,
-    ) -> Vec3 {
-        let (mut rng, sampler) = item_rng(params, index, TAG_INDIRECT);
+    pub(crate) fn indirect_at(&self, s: &Surf, item: Item, c: &mut TraceStats) -> Vec3 {
+        let (mut rng, sampler) = item.stream(TAG_INDIRECT);
         let mut sum = Vec3::ZERO;
         // On the medium's boundary a direction may not enter the medium
         // (light does so only through the walk's transmission).
         let boundary = s.part == Part::Object && self.medium.is_some();
-        for k in 0..params.spp {
+        for k in 0..item.spp() {
             let mut d = cosine_hemisphere(s.ns, sampler.get(k, &mut rng));
             if boundary {
                 d = into_hemisphere(d, s.ng);
@@ -270,41 +276,38 @@ impl TraceScene {
                 sum += self.path(hit, None, &mut rng, c);
             }
         }
-        sum * (PI / params.spp as f32)
+        sum * (PI / item.spp() as f32)
     }
 
     /// L_sss at an object point: the mean of `spp` paths that start with a
     /// walk into the medium at `s`.
-    pub(crate) fn sss_at(
-        &self,
-        s: &Surf,
-        params: &TraceParams,
-        index: u64,
-        c: &mut TraceStats,
-    ) -> Vec3 {
-        let (mut rng, _) = item_rng(params, index, TAG_SSS);
-        let mut sum = Vec3::ZERO;
-        for _ in 0..params.spp {
-            sum += self.path(*s, None, &mut rng, c);
-        }
-        sum / params.spp as f32
+    pub(crate) fn sss_at(&self, s: &Surf, item: Item, c: &mut TraceStats) -> Vec3 {
+        self.path_mean(s, item, TAG_SSS, false, c)
     }
 
     /// Outgoing radiance of a camera-visible point (the radiance image).
-    pub(crate) fn radiance_at(
+    pub(crate) fn radiance_at(&self, s: &Surf, item: Item, c: &mut TraceStats) -> Vec3 {
+        self.path_mean(s, item, TAG_RADIANCE, true, c)
+    }
+
+    /// The mean of `spp` paths leaving `s`, on the item's stream `tag`;
+    /// with `sampled_first` each path's first direction comes from the
+    /// item's 2D sampler.
+    fn path_mean(
         &self,
         s: &Surf,
-        params: &TraceParams,
-        index: u64,
+        item: Item,
+        tag: u64,
+        sampled_first: bool,
         c: &mut TraceStats,
     ) -> Vec3 {
-        let (mut rng, sampler) = item_rng(params, index, TAG_RADIANCE);
+        let (mut rng, sampler) = item.stream(tag);
         let mut sum = Vec3::ZERO;
-        for k in 0..params.spp {
-            let u = sampler.get(k, &mut rng);
-            sum += self.path(*s, Some(u), &mut rng, c);
+        for k in 0..item.spp() {
+            let first = sampled_first.then(|| sampler.get(k, &mut rng));
+            sum += self.path(*s, first, &mut rng, c);
         }
-        sum / params.spp as f32
+        sum / item.spp() as f32
     }
 
     /// The radiance leaving `s` towards where it was seen from, excluding

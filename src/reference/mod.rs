@@ -188,17 +188,9 @@ pub struct TraceStats {
     pub truncated_walks: u64,
 }
 
-impl TraceStats {
-    fn add(&mut self, o: &TraceStats) {
-        self.rays += o.rays;
-        self.shadow_rays += o.shadow_rays;
-        self.truncated_paths += o.truncated_paths;
-        self.walks += o.walks;
-        self.walks_exited += o.walks_exited;
-        self.hole_escapes += o.hole_escapes;
-        self.truncated_walks += o.truncated_walks;
-    }
-}
+crate::util::fields::add_fields!(fn add for TraceStats {
+    rays, shadow_rays, truncated_paths, walks, walks_exited, hole_escapes, truncated_walks,
+});
 
 impl std::fmt::Display for TraceStats {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -350,9 +342,7 @@ impl TraceScene {
         if !(radius.is_finite() && radius > 0.0) {
             return Err(ReferenceError::BadRadius(radius));
         }
-        self.per_point(points, params, |s, i, c| {
-            self.ao_at(s, radius, params, i, c)
-        })
+        self.per_point(points, params, |s, item, c| self.ao_at(s, radius, item, c))
     }
 
     /// Direct irradiance E_direct (W/m^2, RGB) at each point.
@@ -361,7 +351,7 @@ impl TraceScene {
         points: &[SurfacePoint],
         params: &TraceParams,
     ) -> Result<Vec<Vec3>, ReferenceError> {
-        self.per_point(points, params, |s, i, c| self.direct_at(s, params, i, c))
+        self.per_point(points, params, |s, item, c| self.direct_at(s, item, c))
     }
 
     /// Indirect irradiance E_indirect (W/m^2, RGB) at each point: the GI label.
@@ -371,7 +361,7 @@ impl TraceScene {
         params: &TraceParams,
     ) -> Result<Vec<Vec3>, ReferenceError> {
         self.check_effect(Effect::Gi)?;
-        self.per_point(points, params, |s, i, c| self.indirect_at(s, params, i, c))
+        self.per_point(points, params, |s, item, c| self.indirect_at(s, item, c))
     }
 
     /// SSS radiance L_sss (W/(m^2 sr), RGB) leaving each point: the SSS
@@ -382,24 +372,26 @@ impl TraceScene {
         params: &TraceParams,
     ) -> Result<Vec<Vec3>, ReferenceError> {
         self.check_effect(Effect::Sss)?;
-        self.per_point(points, params, |s, i, c| {
+        self.per_point(points, params, |s, item, c| {
             if s.part == Part::Object {
-                self.sss_at(s, params, i, c)
+                self.sss_at(s, item, c)
             } else {
                 Vec3::ZERO
             }
         })
     }
 
-    /// `f(surface, index, stats)` at each point, in parallel.
+    /// `f(surface, item, stats)` at each point, in parallel.
     fn per_point<T: Send + Copy + Default>(
         &self,
         points: &[SurfacePoint],
         params: &TraceParams,
-        f: impl Fn(&integrator::Surf, u64, &mut TraceStats) -> T + Sync,
+        f: impl Fn(&integrator::Surf, integrator::Item, &mut TraceStats) -> T + Sync,
     ) -> Result<Vec<T>, ReferenceError> {
         let surfs = self.point_surfaces(points)?;
-        self.par_map(surfs.len(), params, |i, c| f(&surfs[i], i as u64, c))
+        self.par_map(surfs.len(), params, |i, c| {
+            f(&surfs[i], params.item(i as u64), c)
+        })
     }
 
     fn point_surfaces(

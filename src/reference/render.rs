@@ -125,13 +125,13 @@ pub fn render_image(
         let Some(s) = trace.trace(o, d, c) else {
             return Vec3::ZERO;
         };
-        let i = i as u64;
+        let item = params.item(i as u64);
         match settings.effect {
-            Effect::Ao => Vec3::splat(trace.ao_at(&s, settings.ao_radius, &params, i, c)),
-            Effect::Gi => trace.indirect_at(&s, &params, i, c),
-            Effect::Sss if s.part == super::Part::Object => trace.sss_at(&s, &params, i, c),
+            Effect::Ao => Vec3::splat(trace.ao_at(&s, settings.ao_radius, item, c)),
+            Effect::Gi => trace.indirect_at(&s, item, c),
+            Effect::Sss if s.part == super::Part::Object => trace.sss_at(&s, item, c),
             Effect::Sss => Vec3::ZERO,
-            Effect::Radiance => trace.radiance_at(&s, &params, i, c),
+            Effect::Radiance => trace.radiance_at(&s, item, c),
         }
     })?;
     Ok(Image {

@@ -5,8 +5,8 @@
 use super::gbuffer::GBuffer;
 use super::shadow_map::{declare_sampled, ShadowMapPass};
 use crate::gpu::{
-    memory_barrier, one_shot, transition, Buffer, ComputePipeline, Context, DescriptorSets,
-    DescriptorWriter, GpuResult, Image, ImageDesc, Transition,
+    memory_barrier, one_shot, transition, Bind, Buffer, ComputeKernel, Context, GpuResult, Image,
+    ImageDesc, Transition,
 };
 use crate::graph::{Access, Contents, Pass, PassIo, Scopes};
 use crate::shaders;
@@ -76,9 +76,7 @@ pub fn new_effect_image(
 
 pub struct CompositePass {
     ctx: Arc<Context>,
-    pipeline: ComputePipeline,
-    _sets: DescriptorSets,
-    set: vk::DescriptorSet,
+    kernel: ComputeKernel,
     pub hdr: Image,
     pub ldr: Image,
     /// The learned effect, written by the network's gather (rgb in the
@@ -95,24 +93,6 @@ impl CompositePass {
         gbuffer: &GBuffer,
         shadow: &ShadowMapPass,
     ) -> GpuResult<CompositePass> {
-        let c = vk::ShaderStageFlags::COMPUTE;
-        use vk::DescriptorType as T;
-        let sets = DescriptorSets::new(
-            ctx,
-            Self::NAME,
-            &[
-                (0, T::UNIFORM_BUFFER, c),
-                (1, T::STORAGE_IMAGE, c),
-                (2, T::STORAGE_IMAGE, c),
-                (3, T::STORAGE_IMAGE, c),
-                (4, T::COMBINED_IMAGE_SAMPLER, c),
-                (5, T::STORAGE_IMAGE, c),
-                (6, T::STORAGE_IMAGE, c),
-                (7, T::STORAGE_IMAGE, c),
-                (8, T::STORAGE_IMAGE, c),
-            ],
-            1,
-        )?;
         let extent = gbuffer.position.extent;
         let output = |name, format| {
             Image::new(
@@ -130,31 +110,33 @@ impl CompositePass {
         let effect = new_effect_image(ctx, "effect buffer", extent)?;
         let hdr = output("composite radiance (hdr)", HDR_FORMAT)?;
         let ldr = output("composite display (ldr)", LDR_FORMAT)?;
-        let set = sets.allocate()?;
-        DescriptorWriter::default()
-            .buffer(0, T::UNIFORM_BUFFER, uniforms)
-            .storage_image(1, gbuffer.position.view)
-            .storage_image(2, gbuffer.normal.view)
-            .storage_image(3, gbuffer.albedo.view)
-            .sampled_image(
-                4,
-                shadow.depth.view,
-                shadow.sampler.sampler,
-                vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
-            )
-            .storage_image(5, hdr.view)
-            .storage_image(6, ldr.view)
-            .storage_image(7, effect.view)
-            // No comparison yet: the shader never reads it (shading.z).
-            .storage_image(8, effect.view)
-            .write(ctx, set);
-        let pipeline =
-            ComputePipeline::new(ctx, Self::NAME, shaders::COMPOSITE_COMP, &[sets.layout], 0)?;
+        use Bind::StorageImage;
+        let kernel = ComputeKernel::new(
+            ctx,
+            Self::NAME,
+            shaders::COMPOSITE_COMP,
+            0,
+            &[],
+            &[
+                Bind::Uniform(uniforms),
+                StorageImage(gbuffer.position.view),
+                StorageImage(gbuffer.normal.view),
+                StorageImage(gbuffer.albedo.view),
+                Bind::Sampled {
+                    view: shadow.depth.view,
+                    sampler: shadow.sampler.sampler,
+                    layout: vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
+                },
+                StorageImage(hdr.view),
+                StorageImage(ldr.view),
+                StorageImage(effect.view),
+                // No comparison yet: the shader never reads it (shading.z).
+                StorageImage(effect.view),
+            ],
+        )?;
         Ok(CompositePass {
             ctx: ctx.clone(),
-            pipeline,
-            _sets: sets,
-            set,
+            kernel,
             hdr,
             ldr,
             effect,
@@ -166,9 +148,7 @@ impl CompositePass {
     /// must no longer use the set (the previous frame has retired).
     pub fn bind_compare(&self, image: Option<&Image>) {
         let view = image.map_or(self.effect.view, |i| i.view);
-        DescriptorWriter::default()
-            .storage_image(8, view)
-            .write(&self.ctx, self.set);
+        self.kernel.rebind(&self.ctx, 8, Bind::StorageImage(view));
     }
 }
 
@@ -202,9 +182,8 @@ impl Pass<CompositeArgs<'_>> for CompositePass {
 
     fn record(&mut self, cmd: vk::CommandBuffer, _: &CompositeArgs<'_>, _: &mut Scopes<'_>) {
         let extent = self.hdr.extent;
-        self.pipeline.dispatch(
+        self.kernel.dispatch(
             cmd,
-            self.set,
             &(),
             [extent.width.div_ceil(8), extent.height.div_ceil(8), 1],
         );

@@ -16,12 +16,13 @@ use super::lights::{raster_lights, shadow_views, RasterLight};
 use super::scene_geometry::SceneGeometry;
 use super::screen_space::{ScreenSpacePass, SsArgs, SsQuality};
 use super::shadow_map::{ShadowArgs, ShadowMapPass};
+use super::transfer::CopyPass;
 use super::uniforms::{
     FrameUniforms, ViewMode, EFFECT_AO, EFFECT_GI, EFFECT_OFF, EFFECT_SSS, MAX_LIGHTS,
 };
 use crate::core::Effect;
 use crate::gpu::{Buffer, Context, GpuError, GpuResult, GpuTimer, Image, PassTime};
-use crate::graph::{Access, Contents, FiniteCheckPass, FrameGraph, Pass, PassIo, Scopes};
+use crate::graph::{FiniteCheckPass, FrameGraph, Pass};
 use crate::scene::{Camera, Scene};
 use ash::vk;
 use glam::{UVec4, Vec4};
@@ -639,10 +640,12 @@ impl Renderer {
         );
         if let Some(c) = &mut self.compare {
             if let (true, Some(upload)) = (c.pending, &c.upload) {
-                let mut pass = EffectUpload {
+                // The viewer's live reference on the second side.
+                let mut pass = CopyPass::Upload {
+                    name: "compare: upload",
                     device: &self.ctx.device,
-                    upload,
-                    effect: &c.effect,
+                    src: upload,
+                    dst: &c.effect,
                 };
                 graph.run(cmd, &mut pass, &());
                 c.pending = false;
@@ -750,56 +753,6 @@ fn record_method(
             medium: scene.material.medium.as_ref(),
         };
         graph.run(cmd, ss, &args);
-    }
-}
-
-/// Copies host pixels into an effect buffer (GENERAL layout): the viewer's
-/// live reference on the second side of a split comparison.
-struct EffectUpload<'a> {
-    device: &'a ash::Device,
-    upload: &'a Buffer,
-    effect: &'a Image,
-}
-
-impl Pass for EffectUpload<'_> {
-    fn name(&self, _: &()) -> &'static str {
-        "compare: upload"
-    }
-
-    fn io(&self, _: &(), io: &mut PassIo) {
-        io.image(
-            self.effect,
-            Access::TransferWrite,
-            vk::ImageLayout::GENERAL,
-            Contents::Keep,
-        );
-        io.check_image("effect image", self.effect);
-    }
-
-    fn record(&mut self, cmd: vk::CommandBuffer, _: &(), _: &mut Scopes<'_>) {
-        let region = vk::BufferImageCopy {
-            image_subresource: vk::ImageSubresourceLayers {
-                aspect_mask: vk::ImageAspectFlags::COLOR,
-                mip_level: 0,
-                base_array_layer: 0,
-                layer_count: 1,
-            },
-            image_extent: vk::Extent3D {
-                width: self.effect.extent.width,
-                height: self.effect.extent.height,
-                depth: 1,
-            },
-            ..Default::default()
-        };
-        unsafe {
-            self.device.cmd_copy_buffer_to_image(
-                cmd,
-                self.upload.buffer,
-                self.effect.image,
-                vk::ImageLayout::GENERAL,
-                &[region],
-            )
-        };
     }
 }
 

@@ -13,9 +13,10 @@ use super::point_levels::{SetCounts, POINT_SETS};
 use super::point_light::{LightArgs, PointLightPass};
 use super::scene_geometry::SceneGeometry;
 use super::shadow_map::ShadowMapPass;
+use super::transfer::CopyPass;
 use crate::core::{weights_file, Effect, FarField, NetConfig, Variant};
 use crate::gpu::{Buffer, Context, GpuError, GpuResult, Image};
-use crate::graph::{Access, FrameGraph, Pass, PassIo, Scopes};
+use crate::graph::FrameGraph;
 use crate::scene::Scene;
 use ash::vk;
 use gpu_allocator::MemoryLocation;
@@ -262,10 +263,12 @@ impl LearnedShading {
         };
         self.network.run(graph, cmd, frame, !self.reused);
         let levels = self.hierarchy.levels();
-        let mut readback = CountsReadback {
+        // The point-set counts for the host ([`Self::level_counts`]).
+        let mut readback = CopyPass::Readback {
+            name: "learned shading: counts readback",
             device: &levels.context().device,
-            counts: &levels.counts,
-            readback: &self.counts_readback,
+            src: &levels.counts,
+            dst: &self.counts_readback,
         };
         graph.run(cmd, &mut readback, &());
     }
@@ -318,43 +321,5 @@ impl LearnedShading {
 
     pub fn network(&self) -> &NetworkPass {
         &self.network
-    }
-}
-
-/// Copies the point-set counts for the host ([`LearnedShading::level_counts`]).
-struct CountsReadback<'a> {
-    device: &'a ash::Device,
-    counts: &'a Buffer,
-    readback: &'a Buffer,
-}
-
-impl Pass for CountsReadback<'_> {
-    fn name(&self, _: &()) -> &'static str {
-        "learned shading: counts readback"
-    }
-
-    fn io(&self, _: &(), io: &mut PassIo) {
-        io.buffer(self.counts, Access::TransferRead)
-            .buffer(self.readback, Access::TransferWrite);
-    }
-
-    /// Not timed: a copy of a few bytes for the panel.
-    fn timed(&self, _: &()) -> bool {
-        false
-    }
-
-    fn record(&mut self, cmd: vk::CommandBuffer, _: &(), _: &mut Scopes<'_>) {
-        unsafe {
-            self.device.cmd_copy_buffer(
-                cmd,
-                self.counts.buffer,
-                self.readback.buffer,
-                &[vk::BufferCopy {
-                    src_offset: 0,
-                    dst_offset: 0,
-                    size: self.readback.size,
-                }],
-            )
-        };
     }
 }

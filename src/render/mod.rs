@@ -15,6 +15,7 @@ pub mod point_light;
 pub mod scene_geometry;
 pub mod screen_space;
 pub mod shadow_map;
+pub mod transfer;
 pub mod uniforms;
 
 pub use frame::{FrameImages, OutputPass, RenderSettings, Renderer};

@@ -5,7 +5,7 @@
 use super::point_layouts::{CloudPoint, SurfaceSample, PART_GROUND, PART_OBJECT};
 use super::scene_geometry::SceneGeometry;
 use crate::core::{FarField, NetConfig};
-use crate::gpu::{Buffer, ComputePipeline, Context, DescriptorSets, DescriptorWriter, GpuResult};
+use crate::gpu::{Bind, Buffer, ComputeKernel, Context, GpuResult};
 use crate::graph::{Access, Items, Pass, PassIo, Scopes};
 use crate::points::sample_surface;
 use crate::scene::Scene;
@@ -148,9 +148,7 @@ crate::gpu_struct! {
 }
 
 pub struct PointCloudPass {
-    pipeline: ComputePipeline,
-    _sets: DescriptorSets,
-    set: vk::DescriptorSet,
+    kernel: ComputeKernel,
     _samples: Buffer,
     pub points: Buffer,
     pub count: u32,
@@ -164,14 +162,6 @@ impl PointCloudPass {
         geometry: &SceneGeometry,
         samples: &[SurfaceSample],
     ) -> GpuResult<PointCloudPass> {
-        let s = vk::DescriptorType::STORAGE_BUFFER;
-        let c = vk::ShaderStageFlags::COMPUTE;
-        let sets = DescriptorSets::new(
-            ctx,
-            Self::NAME,
-            &[(0, s, c), (1, s, c), (2, s, c), (3, s, c)],
-            1,
-        )?;
         let samples_buf = Buffer::with_data(
             ctx,
             "point cloud samples",
@@ -185,24 +175,22 @@ impl PointCloudPass {
             vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
             MemoryLocation::GpuOnly,
         )?;
-        let set = sets.allocate()?;
-        DescriptorWriter::default()
-            .buffer(0, s, geometry.vertex_buffer())
-            .buffer(1, s, geometry.index_buffer())
-            .buffer(2, s, &samples_buf)
-            .buffer(3, s, &points)
-            .write(ctx, set);
-        let pipeline = ComputePipeline::new(
+        use Bind::Storage;
+        let kernel = ComputeKernel::new(
             ctx,
             Self::NAME,
             shaders::POINT_CLOUD_COMP,
-            &[sets.layout],
             std::mem::size_of::<Constants>() as u32,
+            &[],
+            &[
+                Storage(geometry.vertex_buffer()),
+                Storage(geometry.index_buffer()),
+                Storage(&samples_buf),
+                Storage(&points),
+            ],
         )?;
         Ok(PointCloudPass {
-            pipeline,
-            _sets: sets,
-            set,
+            kernel,
             _samples: samples_buf,
             points,
             count: samples.len() as u32,
@@ -227,12 +215,8 @@ impl Pass for PointCloudPass {
             sample_count: self.count,
             pad: [0; 3],
         };
-        self.pipeline.dispatch(
-            cmd,
-            self.set,
-            &constants,
-            [self.count.div_ceil(64).max(1), 1, 1],
-        );
+        self.kernel
+            .dispatch(cmd, &constants, [self.count.div_ceil(64).max(1), 1, 1]);
     }
 }
 

@@ -9,8 +9,7 @@ use super::shadow_map::{declare_sampled, ShadowMapPass};
 use super::uniforms::{EFFECT_AO, EFFECT_GI, EFFECT_SSS};
 use crate::core::Effect;
 use crate::gpu::{
-    compute_barrier, memory_barrier, Buffer, ComputePipeline, Context, DescriptorSets,
-    DescriptorWriter, GpuResult, Image,
+    compute_barrier, memory_barrier, Bind, Buffer, ComputeKernel, Context, GpuResult, Image,
 };
 use crate::graph::{Access, Items, Pass, PassIo, Scopes};
 use crate::scene::Medium;
@@ -33,15 +32,9 @@ crate::gpu_struct! {
 
 pub struct PointLightPass {
     ctx: Arc<Context>,
-    direct_pipeline: ComputePipeline,
-    scale_pipeline: ComputePipeline,
-    inputs_pipeline: ComputePipeline,
-    _direct_sets: DescriptorSets,
-    _scale_sets: DescriptorSets,
-    _inputs_sets: DescriptorSets,
-    direct_set: vk::DescriptorSet,
-    scale_set: vk::DescriptorSet,
-    inputs_set: vk::DescriptorSet,
+    direct_kernel: ComputeKernel,
+    scale_kernel: ComputeKernel,
+    inputs_kernel: ComputeKernel,
     /// vec4[capacity]: E_direct (rgb) and shadow visibility (a) per L0 point.
     pub direct: Buffer,
     /// One f32: the light scale (1 for AO).
@@ -61,9 +54,6 @@ impl PointLightPass {
         levels: &PointLevels,
         effect: Effect,
     ) -> GpuResult<PointLightPass> {
-        use vk::DescriptorType as T;
-        let c = vk::ShaderStageFlags::COMPUTE;
-        let s = T::STORAGE_BUFFER;
         let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC;
         let cap = levels.capacity as u64;
         let buf = |name: &str, bytes: u64| {
@@ -81,93 +71,51 @@ impl PointLightPass {
         let x0 = buf("light at points: network inputs x0", rows * 4)?;
         let l0 = &levels.sets[1].points;
 
-        let direct_sets = DescriptorSets::new(
-            ctx,
-            "light at points: direct",
-            &[
-                (0, T::UNIFORM_BUFFER, c),
-                (1, T::COMBINED_IMAGE_SAMPLER, c),
-                (2, s, c),
-                (3, s, c),
-                (4, s, c),
-            ],
-            1,
-        )?;
-        let direct_set = direct_sets.allocate()?;
-        DescriptorWriter::default()
-            .buffer(0, T::UNIFORM_BUFFER, uniforms)
-            .sampled_image(
-                1,
-                shadow.depth.view,
-                shadow.sampler.sampler,
-                vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
-            )
-            .buffer(2, s, &levels.counts)
-            .buffer(3, s, l0)
-            .buffer(4, s, &direct)
-            .write(ctx, direct_set);
-        let scale_sets = DescriptorSets::new(
-            ctx,
-            "light at points: scale",
-            &[(0, s, c), (1, s, c), (2, s, c)],
-            1,
-        )?;
-        let scale_set = scale_sets.allocate()?;
-        DescriptorWriter::default()
-            .buffer(0, s, &levels.counts)
-            .buffer(1, s, &direct)
-            .buffer(2, s, &light_scale)
-            .write(ctx, scale_set);
-        let inputs_sets = DescriptorSets::new(
-            ctx,
-            "light at points: inputs",
-            &[
-                (0, T::UNIFORM_BUFFER, c),
-                (1, s, c),
-                (2, s, c),
-                (3, s, c),
-                (4, s, c),
-                (5, s, c),
-            ],
-            1,
-        )?;
-        let inputs_set = inputs_sets.allocate()?;
-        DescriptorWriter::default()
-            .buffer(0, T::UNIFORM_BUFFER, uniforms)
-            .buffer(1, s, &levels.counts)
-            .buffer(2, s, l0)
-            .buffer(3, s, &direct)
-            .buffer(4, s, &light_scale)
-            .buffer(5, s, &x0)
-            .write(ctx, inputs_set);
+        let shadow_map = Bind::Sampled {
+            view: shadow.depth.view,
+            sampler: shadow.sampler.sampler,
+            layout: vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
+        };
+        use Bind::{Storage, Uniform};
+        let counts = &levels.counts;
         Ok(PointLightPass {
-            direct_pipeline: ComputePipeline::new(
+            direct_kernel: ComputeKernel::new(
                 ctx,
                 "light at points: direct",
                 shaders::POINT_DIRECT_COMP,
-                &[direct_sets.layout],
                 0,
+                &[],
+                &[
+                    Uniform(uniforms),
+                    shadow_map,
+                    Storage(counts),
+                    Storage(l0),
+                    Storage(&direct),
+                ],
             )?,
-            scale_pipeline: ComputePipeline::new(
+            scale_kernel: ComputeKernel::new(
                 ctx,
                 "light at points: scale",
                 shaders::POINT_SCALE_COMP,
-                &[scale_sets.layout],
                 0,
+                &[],
+                &[Storage(counts), Storage(&direct), Storage(&light_scale)],
             )?,
-            inputs_pipeline: ComputePipeline::new(
+            inputs_kernel: ComputeKernel::new(
                 ctx,
                 "light at points: inputs",
                 shaders::POINT_INPUTS_COMP,
-                &[inputs_sets.layout],
                 std::mem::size_of::<InputConstants>() as u32,
+                &[],
+                &[
+                    Uniform(uniforms),
+                    Storage(counts),
+                    Storage(l0),
+                    Storage(&direct),
+                    Storage(&light_scale),
+                    Storage(&x0),
+                ],
             )?,
-            _direct_sets: direct_sets,
-            _scale_sets: scale_sets,
-            _inputs_sets: inputs_sets,
-            direct_set,
-            scale_set,
-            inputs_set,
             direct,
             light_scale,
             x0,
@@ -207,16 +155,10 @@ impl PointLightPass {
                 vk::AccessFlags2::SHADER_STORAGE_READ,
             );
         } else {
-            self.direct_pipeline.dispatch_indirect(
-                cmd,
-                self.direct_set,
-                &(),
-                &levels.counts,
-                l0_args,
-            );
+            self.direct_kernel
+                .dispatch_indirect(cmd, &(), &levels.counts, l0_args);
             compute_barrier(&self.ctx.device, cmd);
-            self.scale_pipeline
-                .dispatch(cmd, self.scale_set, &(), [1, 1, 1]);
+            self.scale_kernel.dispatch(cmd, &(), [1, 1, 1]);
             compute_barrier(&self.ctx.device, cmd);
         }
         let m = medium.copied().unwrap_or(Medium {
@@ -232,13 +174,8 @@ impl PointLightPass {
             sigma_a: m.sigma_a.extend(0.0).to_array(),
             sigma_s: m.sigma_s.extend(m.ior).to_array(),
         };
-        self.inputs_pipeline.dispatch_indirect(
-            cmd,
-            self.inputs_set,
-            &constants,
-            &levels.counts,
-            l0_args,
-        );
+        self.inputs_kernel
+            .dispatch_indirect(cmd, &constants, &levels.counts, l0_args);
     }
 }
 

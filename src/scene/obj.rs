@@ -123,6 +123,20 @@ struct Clean {
     vertex_count: usize,
 }
 
+/// The remaining `words` of `line` when there are at least 3 (a vertex's
+/// coordinates, a face's vertices); else the message "{needs}, found N: 'line'".
+fn three_or_more<'a>(
+    words: std::str::SplitWhitespace<'a>,
+    needs: &str,
+    line: &str,
+) -> Result<Vec<&'a str>, String> {
+    let words: Vec<&str> = words.collect();
+    if words.len() < 3 {
+        return Err(format!("{needs}, found {}: '{}'", words.len(), line.trim()));
+    }
+    Ok(words)
+}
+
 fn prepass(bytes: &[u8], path: &Path) -> Result<Clean, SceneError> {
     let line_of = |offset: usize| bytes[..offset].iter().filter(|&&b| b == b'\n').count() + 1;
     if let Some(nul) = bytes.iter().position(|&b| b == 0) {
@@ -151,14 +165,8 @@ fn prepass(bytes: &[u8], path: &Path) -> Result<Clean, SceneError> {
         let mut words = line.split_whitespace();
         match words.next() {
             Some("v") => {
-                let coords: Vec<&str> = words.collect();
-                if coords.len() < 3 {
-                    return Err(err(format!(
-                        "vertex needs 3 coordinates, found {}: '{}'",
-                        coords.len(),
-                        line.trim()
-                    )));
-                }
+                let coords =
+                    three_or_more(words, "vertex needs 3 coordinates", line).map_err(err)?;
                 for c in &coords[..3] {
                     match c.parse::<f32>() {
                         Ok(x) if x.is_finite() => {}
@@ -180,14 +188,8 @@ fn prepass(bytes: &[u8], path: &Path) -> Result<Clean, SceneError> {
             Some("vt") => nvt += 1,
             Some("vn") => nvn += 1,
             Some("f") => {
-                let refs: Vec<&str> = words.collect();
-                if refs.len() < 3 {
-                    return Err(err(format!(
-                        "face needs at least 3 vertices, found {}: '{}'",
-                        refs.len(),
-                        line.trim()
-                    )));
-                }
+                let refs =
+                    three_or_more(words, "face needs at least 3 vertices", line).map_err(err)?;
                 out.push('f');
                 for r in &refs {
                     let parts: Vec<&str> = r.split('/').collect();

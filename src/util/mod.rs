@@ -1,6 +1,7 @@
 //! Small helpers shared across the crate.
 
 pub mod cancel;
+pub mod fields;
 pub mod plot;
 pub mod rng;
 pub mod tensorfile;

@@ -262,15 +262,7 @@ struct FrameSync {
 impl FrameSync {
     fn new(ctx: &Arc<Context>) -> GpuResult<FrameSync> {
         let d = &ctx.device;
-        let cmd = unsafe {
-            d.allocate_command_buffers(
-                &vk::CommandBufferAllocateInfo::default()
-                    .command_pool(ctx.command_pool)
-                    .level(vk::CommandBufferLevel::PRIMARY)
-                    .command_buffer_count(1),
-            )
-        }
-        .vk("vkAllocateCommandBuffers")?[0];
+        let cmd = crate::gpu::allocate_command_buffer(ctx)?;
         let fence = unsafe {
             d.create_fence(
                 &vk::FenceCreateInfo::default().flags(vk::FenceCreateFlags::SIGNALED),

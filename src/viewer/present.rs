@@ -5,21 +5,25 @@
 //! timed: the frame's GPU times are the renderer's.
 
 use crate::gpu::{cmd_copy_image_to_buffer, color_range, Buffer};
-use crate::graph::{Access, Contents, Pass, PassIo, Scopes};
+use crate::graph::{Access, Contents, PassIo, UntimedPass};
 use crate::headless::cmd_copy_image;
 use crate::render::FrameImages;
 use ash::vk;
 
 type Frame<'a> = FrameImages<'a>;
 
-/// Declares the acquired swapchain image in `layout`.
-fn swap_image(io: &mut PassIo, image: vk::Image, access: Access, layout: vk::ImageLayout) {
+/// Declares the acquired swapchain image for `access`, in the layout of
+/// that use (the blit writes it, egui draws on it, the screenshot copies
+/// it, presentation takes it).
+fn swap_image(io: &mut PassIo, image: vk::Image, access: Access) {
     // Its contents before the blit are never read: the blit's clear and
     // copy overwrite it.
-    let contents = if access == Access::TransferWrite {
-        Contents::Discard
-    } else {
-        Contents::Keep
+    let (layout, contents) = match access {
+        Access::TransferWrite => (vk::ImageLayout::TRANSFER_DST_OPTIMAL, Contents::Discard),
+        Access::ColorAttachment => (vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL, Contents::Keep),
+        Access::TransferRead => (vk::ImageLayout::TRANSFER_SRC_OPTIMAL, Contents::Keep),
+        Access::Present => (vk::ImageLayout::PRESENT_SRC_KHR, Contents::Keep),
+        other => unreachable!("no swapchain image use is {other:?}"),
     };
     io.raw_image(image, color_range(), access, layout, contents);
 }
@@ -31,10 +35,8 @@ pub struct ErrorReadback<'a> {
     pub position_id: &'a Buffer,
 }
 
-impl Pass<Frame<'_>> for ErrorReadback<'_> {
-    fn name(&self, _: &Frame<'_>) -> &'static str {
-        "error map readback"
-    }
+impl UntimedPass<Frame<'_>> for ErrorReadback<'_> {
+    const NAME: &'static str = "error map readback";
 
     fn io(&self, f: &Frame<'_>, io: &mut PassIo) {
         let general = vk::ImageLayout::GENERAL;
@@ -45,11 +47,7 @@ impl Pass<Frame<'_>> for ErrorReadback<'_> {
             .buffer(self.position_id, Access::TransferWrite);
     }
 
-    fn timed(&self, _: &Frame<'_>) -> bool {
-        false
-    }
-
-    fn record(&mut self, cmd: vk::CommandBuffer, f: &Frame<'_>, _: &mut Scopes<'_>) {
+    fn record(&mut self, cmd: vk::CommandBuffer, f: &Frame<'_>) {
         cmd_copy_image(self.device, cmd, f.effect, self.effect);
         cmd_copy_image(self.device, cmd, f.position, self.position_id);
     }
@@ -64,26 +62,15 @@ pub struct Blit<'a> {
     pub viewport: (u32, vk::Extent2D),
 }
 
-impl Pass<Frame<'_>> for Blit<'_> {
-    fn name(&self, _: &Frame<'_>) -> &'static str {
-        "blit to swapchain"
-    }
+impl UntimedPass<Frame<'_>> for Blit<'_> {
+    const NAME: &'static str = "blit to swapchain";
 
     fn io(&self, f: &Frame<'_>, io: &mut PassIo) {
         io.image_read(f.ldr, Access::TransferRead, vk::ImageLayout::GENERAL);
-        swap_image(
-            io,
-            self.image,
-            Access::TransferWrite,
-            vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-        );
+        swap_image(io, self.image, Access::TransferWrite);
     }
 
-    fn timed(&self, _: &Frame<'_>) -> bool {
-        false
-    }
-
-    fn record(&mut self, cmd: vk::CommandBuffer, f: &Frame<'_>, _: &mut Scopes<'_>) {
+    fn record(&mut self, cmd: vk::CommandBuffer, f: &Frame<'_>) {
         let d = self.device;
         let (x0, view) = self.viewport;
         let region = vk::ImageBlit {
@@ -150,25 +137,14 @@ pub struct Overlay<'a> {
     pub result: anyhow::Result<()>,
 }
 
-impl Pass<Frame<'_>> for Overlay<'_> {
-    fn name(&self, _: &Frame<'_>) -> &'static str {
-        "egui"
-    }
+impl UntimedPass<Frame<'_>> for Overlay<'_> {
+    const NAME: &'static str = "egui";
 
     fn io(&self, _: &Frame<'_>, io: &mut PassIo) {
-        swap_image(
-            io,
-            self.image,
-            Access::ColorAttachment,
-            vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
-        );
+        swap_image(io, self.image, Access::ColorAttachment);
     }
 
-    fn timed(&self, _: &Frame<'_>) -> bool {
-        false
-    }
-
-    fn record(&mut self, cmd: vk::CommandBuffer, _: &Frame<'_>, _: &mut Scopes<'_>) {
+    fn record(&mut self, cmd: vk::CommandBuffer, _: &Frame<'_>) {
         let attachment = [vk::RenderingAttachmentInfo::default()
             .image_view(self.view)
             .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
@@ -198,26 +174,15 @@ pub struct Screenshot<'a> {
     pub buffer: &'a Buffer,
 }
 
-impl Pass<Frame<'_>> for Screenshot<'_> {
-    fn name(&self, _: &Frame<'_>) -> &'static str {
-        "screenshot"
-    }
+impl UntimedPass<Frame<'_>> for Screenshot<'_> {
+    const NAME: &'static str = "screenshot";
 
     fn io(&self, _: &Frame<'_>, io: &mut PassIo) {
-        swap_image(
-            io,
-            self.image,
-            Access::TransferRead,
-            vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-        );
+        swap_image(io, self.image, Access::TransferRead);
         io.buffer(self.buffer, Access::TransferWrite);
     }
 
-    fn timed(&self, _: &Frame<'_>) -> bool {
-        false
-    }
-
-    fn record(&mut self, cmd: vk::CommandBuffer, _: &Frame<'_>, _: &mut Scopes<'_>) {
+    fn record(&mut self, cmd: vk::CommandBuffer, _: &Frame<'_>) {
         cmd_copy_image_to_buffer(
             self.device,
             cmd,
@@ -237,25 +202,14 @@ pub struct Present {
     pub image: vk::Image,
 }
 
-impl Pass<Frame<'_>> for Present {
-    fn name(&self, _: &Frame<'_>) -> &'static str {
-        "present"
-    }
+impl UntimedPass<Frame<'_>> for Present {
+    const NAME: &'static str = "present";
 
     fn io(&self, _: &Frame<'_>, io: &mut PassIo) {
-        swap_image(
-            io,
-            self.image,
-            Access::Present,
-            vk::ImageLayout::PRESENT_SRC_KHR,
-        );
+        swap_image(io, self.image, Access::Present);
     }
 
-    fn timed(&self, _: &Frame<'_>) -> bool {
-        false
-    }
-
-    fn record(&mut self, _: vk::CommandBuffer, _: &Frame<'_>, _: &mut Scopes<'_>) {}
+    fn record(&mut self, _: vk::CommandBuffer, _: &Frame<'_>) {}
 }
 
 fn layers() -> vk::ImageSubresourceLayers {

@@ -80,6 +80,16 @@ pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// The first line of `o`'s stdout that starts with `prefix`; panics with
+/// the whole output when there is none.
+pub fn stdout_line(o: &Output, prefix: &str) -> String {
+    let out = String::from_utf8_lossy(&o.stdout);
+    out.lines()
+        .find(|l| l.starts_with(prefix))
+        .unwrap_or_else(|| panic!("no line starting {prefix:?}:\n{out}"))
+        .to_string()
+}
+
 pub fn assert_ok(o: &Output) {
     assert!(
         o.status.success(),

@@ -8,7 +8,7 @@ pub mod gpu;
 use deeplight::gpu::{validation_error_count, validation_messages, Context};
 use deeplight::net::Effect;
 use deeplight::render::point_layouts::SurfaceSample;
-use deeplight::scene::{Scene, TriMesh};
+use deeplight::scene::{Light, Scene, TriMesh};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -25,9 +25,27 @@ pub fn assets() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("assets")
 }
 
+/// The path of the shipped scene file `name`.
+pub fn scene_file(name: &str) -> PathBuf {
+    assets().join("scenes").join(name)
+}
+
 pub fn scene(name: &str) -> Scene {
-    Scene::load(&assets().join("scenes").join(name))
-        .unwrap_or_else(|e| panic!("loading {name}: {e}"))
+    Scene::load(&scene_file(name)).unwrap_or_else(|e| panic!("loading {name}: {e}"))
+}
+
+/// The shipped scene `name` and the position and intensity of its point
+/// light.
+pub fn scene_with_point_light(name: &str) -> (Scene, Vec3, Vec3) {
+    let scene = scene(name);
+    let Light::Point {
+        position,
+        intensity,
+    } = scene.light.clone()
+    else {
+        panic!("{name} has a point light")
+    };
+    (scene, position, intensity)
 }
 
 /// A Vulkan context with the validation layers on (a validation error fails

@@ -43,7 +43,7 @@ pub use analysis::{analyse, MeshReport, DEGENERATE_QUALITY};
 pub use march::mesh_sdf;
 pub use noise::Noise;
 pub use repair::{keep_largest_component, mesh_normals};
-pub use sdf::{smax, smin, Sdf, Superquadric};
+pub use sdf::{smax, smin, Sdf, Superquadric, Transformed};
 
 use draw::{mix64, Draw};
 use march::GridFrame;

@@ -54,14 +54,8 @@ pub enum Sdf {
         normal: Vec3,
         offset: f32,
     },
-    /// `inner` scaled by `scale` (per axis), then rotated, then translated.
-    /// Non-uniform scales are handled conservatively: `d(S^-1 R^-1 (p - t)) * min(S)`.
-    Transform {
-        inner: Box<Sdf>,
-        rotation: Quat,
-        translation: Vec3,
-        scale: Vec3,
-    },
+    /// An SDF scaled, rotated and translated (see [`Transformed`]).
+    Transform(Box<Transformed>),
     Union(Vec<Sdf>),
     /// Polynomial smooth minimum with blend radius `k`.
     SmoothUnion {
@@ -105,12 +99,12 @@ impl Sdf {
 
     /// `self` scaled, rotated and translated (see [`Sdf::Transform`]).
     pub fn transformed(self, rotation: Quat, translation: Vec3, scale: Vec3) -> Sdf {
-        Sdf::Transform {
-            inner: Box::new(self),
+        Sdf::Transform(Box::new(Transformed {
+            inner: self,
             rotation,
             translation,
             scale: scale.max(Vec3::splat(1e-6)),
-        }
+        }))
     }
 
     pub fn translated(self, translation: Vec3) -> Sdf {
@@ -202,15 +196,7 @@ impl Sdf {
             }
             Sdf::Superquadric(s) => s.eval(p),
             Sdf::HalfSpace { normal, offset } => normal.dot(p) - offset,
-            Sdf::Transform {
-                inner,
-                rotation,
-                translation,
-                scale,
-            } => {
-                let local = (rotation.inverse() * (p - *translation)) / *scale;
-                inner.eval(local) * scale.min_element()
-            }
+            Sdf::Transform(t) => t.eval(p),
             Sdf::Union(children) => children.iter().fold(f32::INFINITY, |d, c| d.min(c.eval(p))),
             Sdf::SmoothUnion { children, k } => children
                 .iter()
@@ -244,7 +230,8 @@ impl Sdf {
     pub fn lipschitz(&self) -> f32 {
         match self {
             Sdf::Superquadric(s) => s.bound(),
-            Sdf::Transform { inner, .. } | Sdf::Shell { inner, .. } => inner.lipschitz(),
+            Sdf::Transform(t) => t.inner.lipschitz(),
+            Sdf::Shell { inner, .. } => inner.lipschitz(),
             Sdf::Union(c) | Sdf::Intersection(c) | Sdf::SmoothUnion { children: c, .. } => {
                 c.iter().map(Sdf::lipschitz).fold(1.0, f32::max)
             }
@@ -300,30 +287,7 @@ impl Sdf {
             }
             Sdf::Superquadric(s) => (-s.radii, s.radii),
             Sdf::HalfSpace { .. } => (-INF, INF),
-            Sdf::Transform {
-                inner,
-                rotation,
-                translation,
-                scale,
-            } => {
-                let (a, b) = inner.bounds();
-                if !(a.is_finite() && b.is_finite()) {
-                    return (-INF, INF);
-                }
-                let mut lo = INF;
-                let mut hi = -INF;
-                for c in 0..8 {
-                    let corner = Vec3::new(
-                        if c & 1 == 0 { a.x } else { b.x },
-                        if c & 2 == 0 { a.y } else { b.y },
-                        if c & 4 == 0 { a.z } else { b.z },
-                    );
-                    let w = *rotation * (corner * *scale) + *translation;
-                    lo = lo.min(w);
-                    hi = hi.max(w);
-                }
-                (lo, hi)
-            }
+            Sdf::Transform(t) => t.bounds(),
             Sdf::Union(c) => union_bounds(c, 0.0),
             Sdf::SmoothUnion { children, k } => union_bounds(children, *k),
             Sdf::Intersection(c) => c.iter().fold((-INF, INF), |(lo, hi), c| {
@@ -411,6 +375,45 @@ pub fn smax(a: f32, b: f32, k: f32) -> f32 {
 /// `g = 1` on the surface), with an analytic gradient. Because `g` is convex,
 /// outside this never exceeds the true distance; inside it may, by at most
 /// the ratio of the largest to the smallest radius of the shape (`bound`).
+/// `inner` scaled by `scale` (per axis), then rotated, then translated.
+/// Non-uniform scales are handled conservatively: `d(S^-1 R^-1 (p - t)) * min(S)`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Transformed {
+    pub inner: Sdf,
+    pub rotation: Quat,
+    pub translation: Vec3,
+    pub scale: Vec3,
+}
+
+impl Transformed {
+    fn eval(&self, p: Vec3) -> f32 {
+        let local = (self.rotation.inverse() * (p - self.translation)) / self.scale;
+        self.inner.eval(local) * self.scale.min_element()
+    }
+
+    /// The box around the transformed corners of `inner`'s box.
+    fn bounds(&self) -> (Vec3, Vec3) {
+        const INF: Vec3 = Vec3::splat(f32::INFINITY);
+        let (a, b) = self.inner.bounds();
+        if !(a.is_finite() && b.is_finite()) {
+            return (-INF, INF);
+        }
+        let mut lo = INF;
+        let mut hi = -INF;
+        for c in 0..8 {
+            let corner = Vec3::new(
+                if c & 1 == 0 { a.x } else { b.x },
+                if c & 2 == 0 { a.y } else { b.y },
+                if c & 4 == 0 { a.z } else { b.z },
+            );
+            let w = self.rotation * (corner * self.scale) + self.translation;
+            lo = lo.min(w);
+            hi = hi.max(w);
+        }
+        (lo, hi)
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Superquadric {
     pub radii: Vec3,

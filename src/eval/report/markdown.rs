@@ -59,17 +59,18 @@ impl Report {
                  |---|---|--:|--:|--:|--:|--:|--:|\n",
             );
             for r in &self.timings {
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} |",
-                    md(&r.effect),
-                    md(&r.method),
-                    r.frames,
-                    r.gpu_ms_median,
-                    r.gpu_ms_min,
-                    r.gpu_ms_max,
-                    r.gpu_memory_mb.map_or("–".into(), |v| format!("{v:.1}")),
-                    r.frame_ms_median.map_or("–".into(), |v| format!("{v:.3}"))
+                table_row(
+                    &mut s,
+                    &[
+                        md(&r.effect),
+                        md(&r.method),
+                        r.frames.to_string(),
+                        ms(r.gpu_ms_median),
+                        ms(r.gpu_ms_min),
+                        ms(r.gpu_ms_max),
+                        r.gpu_memory_mb.map_or("–".into(), |v| format!("{v:.1}")),
+                        r.frame_ms_median.map_or("–".into(), ms),
+                    ],
                 );
             }
             s.push('\n');
@@ -85,14 +86,15 @@ impl Report {
                 "| Effect | r0 (world units) | L0 points | f3D (ms) | f2D (ms) |\n|---|--:|--:|--:|--:|\n",
             );
             for r in &self.levels {
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | {} | {:.3} | {:.3} |",
-                    md(&r.effect),
-                    r.r0,
-                    r.l0_points,
-                    r.f3d_ms,
-                    r.f2d_ms
+                table_row(
+                    &mut s,
+                    &[
+                        md(&r.effect),
+                        r.r0.to_string(),
+                        r.l0_points.to_string(),
+                        ms(r.f3d_ms),
+                        ms(r.f2d_ms),
+                    ],
                 );
             }
             s.push('\n');
@@ -148,16 +150,18 @@ impl Report {
                     },
                     _ => "–".into(),
                 };
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | {} | {} | {} | {} | {} | {enough} |",
-                    md(&f.effect),
-                    md(&f.scene),
-                    sci(f.mse_2d),
-                    sci(f.dssim),
-                    sci(f.flip),
-                    ratio(ours.map(|r| r.mse_2d), f.mse_2d),
-                    ratio(ours.map(|r| r.dssim), f.dssim)
+                table_row(
+                    &mut s,
+                    &[
+                        md(&f.effect),
+                        md(&f.scene),
+                        sci(f.mse_2d),
+                        sci(f.dssim),
+                        sci(f.flip),
+                        ratio(ours.map(|r| r.mse_2d), f.mse_2d),
+                        ratio(ours.map(|r| r.dssim), f.dssim),
+                        enough,
+                    ],
                 );
             }
             s.push('\n');
@@ -192,18 +196,19 @@ impl Report {
                         .collect::<Vec<_>>()
                         .join(", ")
                 };
-                let _ = writeln!(
-                    s,
-                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                    md(&r.effect),
-                    md(r.scene.as_deref().unwrap_or("–")),
-                    md(&r.method),
-                    cell(Some(r.temporal_error), best, sci),
-                    r.reference_floor.map_or("–".into(), sci),
-                    sci(r.flicker),
-                    r.reference_flicker.map_or("–".into(), sci),
-                    eps,
-                    r.static_flicker.map_or("–".into(), sci)
+                table_row(
+                    &mut s,
+                    &[
+                        md(&r.effect),
+                        md(r.scene.as_deref().unwrap_or("–")),
+                        md(&r.method),
+                        cell(Some(r.temporal_error), best, sci),
+                        r.reference_floor.map_or("–".into(), sci),
+                        sci(r.flicker),
+                        r.reference_flicker.map_or("–".into(), sci),
+                        eps,
+                        r.static_flicker.map_or("–".into(), sci),
+                    ],
                 );
             }
             s.push('\n');
@@ -353,23 +358,32 @@ fn accuracy_table(s: &mut String, rows: &[&AccuracyRow], with_scene: bool) {
     ];
     let fmts: [fn(f64) -> String; 5] = [sci, sci, sci, fixed4, fixed4];
     for r in rows {
-        let _ = write!(s, "| {} |", md(&r.effect));
+        let mut cells = vec![md(&r.effect)];
         if with_scene {
-            let _ = write!(s, " {} |", md(r.scene.as_deref().unwrap_or("")));
+            cells.push(md(r.scene.as_deref().unwrap_or("")));
         }
-        let _ = write!(s, " {} |", md(&r.method));
+        cells.push(md(&r.method));
         for (col, fmt) in cols.iter().zip(fmts) {
             let best = best_in_group(
                 rows,
                 |x| x.effect == r.effect && x.scene == r.scene,
                 |x| col(x),
             );
-            let _ = write!(s, " {} |", cell(col(r), best, fmt));
+            cells.push(cell(col(r), best, fmt));
         }
         if with_scene {
-            let _ = write!(s, " {} |", bias_cell(r.bias));
+            cells.push(bias_cell(r.bias));
         }
-        s.push('\n');
+        table_row(s, &cells);
+    }
+    s.push('\n');
+}
+
+/// Writes one table row: `| a | b | ... |` and a newline.
+fn table_row(s: &mut String, cells: &[String]) {
+    s.push('|');
+    for c in cells {
+        let _ = write!(s, " {c} |");
     }
     s.push('\n');
 }
@@ -420,6 +434,11 @@ fn cell(v: Option<f64>, best: Option<f64>, fmt: fn(f64) -> String) -> String {
 
 fn sci(v: f64) -> String {
     format!("{v:.3e}")
+}
+
+/// Milliseconds in the timing tables.
+fn ms(v: f64) -> String {
+    format!("{v:.3}")
 }
 
 fn fixed4(v: f64) -> String {

@@ -3,30 +3,26 @@
 
 use super::*;
 
-#[allow(clippy::too_many_arguments)]
 pub(super) fn eval_effect(
-    a: &EvalOptions,
-    ctx: &Arc<Context>,
-    effect: Effect,
+    run: &mut EffectRun<'_>,
     scenes: &[EvalScene],
     data: Option<&Path>,
-    cache: &mut ReferenceCache,
-    progress: &Progress,
-    report: &mut Report,
 ) -> Result<()> {
+    let (a, ctx, effect, progress) = (run.a, run.ctx, run.effect, run.progress);
     let ename = effect.name();
     // Accuracy sums over scenes: (2D MSE, tone-mapped, DSSIM, FLIP).
     let mut sums: Vec<[f64; 4]> = vec![[0.0; 4]; a.methods.len()];
     for (si, sc) in scenes.iter().enumerate() {
         if a.temporal_only {
             if a.frames >= 2 && sc.scene.is_animated() {
-                temporal_rows(a, ctx, effect, sc, cache, progress, report)?;
+                temporal_rows(run, sc)?;
             }
             continue;
         }
         progress.step(format!("{ename} {}: reference", sc.name));
-        let (reference, second) =
-            cache.get_pair(&sc.scene, effect, a.frame, a.size, a.spp, progress)?;
+        let (reference, second) = run
+            .cache
+            .get_pair(&sc.scene, effect, a.frame, a.size, a.spp, progress)?;
         progress.done();
         let mut tiles = Vec::new();
         let mut mask0: Option<Mask> = None;
@@ -56,7 +52,7 @@ pub(super) fn eval_effect(
             for k in 0..4 {
                 sums[mi][k] += row[k];
             }
-            report.accuracy.push(AccuracyRow {
+            run.report.accuracy.push(AccuracyRow {
                 effect: ename.into(),
                 method: m.name().into(),
                 scene: Some(sc.name.clone()),
@@ -73,7 +69,7 @@ pub(super) fn eval_effect(
             });
         }
         let mask = mask0.context("no method rendered")?;
-        report.reference_floor.push(FloorRow {
+        run.report.reference_floor.push(FloorRow {
             effect: ename.into(),
             scene: sc.name.clone(),
             mse_2d: mse(&reference, &second, &mask)?,
@@ -99,7 +95,7 @@ pub(super) fn eval_effect(
             })
             .collect();
         let grid_mask = shrink_mask(&mask, k)?;
-        report.add_comparison_grid(
+        run.report.add_comparison_grid(
             &a.out,
             &format!("grid-{ename}-{}.png", sc.name),
             &format!(
@@ -114,13 +110,11 @@ pub(super) fn eval_effect(
             &grid_mask,
         )?;
         if si == 0 {
-            timings_and_sweeps(
-                a, ctx, effect, sc, &reference, &mask, cache, progress, report,
-            )?;
+            timings_and_sweeps(run, sc, &reference, &mask)?;
         }
         // Every animated clip (on a still one every method scores 0).
         if a.frames >= 2 && sc.scene.is_animated() {
-            temporal_rows(a, ctx, effect, sc, cache, progress, report)?;
+            temporal_rows(run, sc)?;
         }
     }
     if a.temporal_only {
@@ -140,7 +134,7 @@ pub(super) fn eval_effect(
             }
             _ => None,
         };
-        report.accuracy.push(AccuracyRow {
+        run.report.accuracy.push(AccuracyRow {
             effect: ename.into(),
             method: m.name().into(),
             scene: None,

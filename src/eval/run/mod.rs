@@ -120,6 +120,18 @@ pub struct EvalOptions {
     pub markdown: Option<PathBuf>,
 }
 
+/// What every step of one effect's evaluation reads (the options, the
+/// device, the effect) and adds to (the reference cache, the progress, the
+/// report).
+struct EffectRun<'a> {
+    a: &'a EvalOptions,
+    ctx: &'a Arc<Context>,
+    effect: Effect,
+    cache: &'a mut ReferenceCache,
+    progress: &'a Progress,
+    report: &'a mut Report,
+}
+
 /// One method's render of one frame, on the host.
 struct MethodFrame {
     effect: ImageRgb,
@@ -408,19 +420,19 @@ pub fn run_eval(a: EvalOptions) -> Result<()> {
         ..Default::default()
     };
     for (&effect, scenes) in effects.iter().zip(&scenes) {
-        eval_effect(
-            &a,
-            &ctx,
+        let data = datasets
+            .iter()
+            .find(|(e, _)| *e == effect)
+            .map(|(_, d)| d.as_path());
+        let mut run = EffectRun {
+            a: &a,
+            ctx: &ctx,
             effect,
-            scenes,
-            datasets
-                .iter()
-                .find(|(e, _)| *e == effect)
-                .map(|(_, d)| d.as_path()),
-            &mut cache,
-            &progress,
-            &mut report,
-        )?;
+            cache: &mut cache,
+            progress: &progress,
+            report: &mut report,
+        };
+        eval_effect(&mut run, scenes, data)?;
     }
     progress.main.finish_and_clear();
     let temporal_size = a.temporal_size.unwrap_or((a.size.0 / 2, a.size.1 / 2));

@@ -10,15 +10,8 @@ pub const EPS_KEYFRAMES: [f64; 3] = [0.5, 0.05, 0.005];
 /// Temporal error and flicker over the clip, the reference's own floor (a
 /// second reference of the same frames with another seed, scored as a
 /// method), the eps-flicker and the static flicker.
-pub(super) fn temporal_rows(
-    a: &EvalOptions,
-    ctx: &Arc<Context>,
-    effect: Effect,
-    sc: &EvalScene,
-    cache: &mut ReferenceCache,
-    progress: &Progress,
-    report: &mut Report,
-) -> Result<()> {
+pub(super) fn temporal_rows(run: &mut EffectRun<'_>, sc: &EvalScene) -> Result<()> {
+    let (a, ctx, effect, progress) = (run.a, run.ctx, run.effect, run.progress);
     let ename = effect.name();
     let size = a.temporal_size.unwrap_or((a.size.0 / 2, a.size.1 / 2));
     let size = (size.0.max(8), size.1.max(8));
@@ -29,7 +22,9 @@ pub(super) fn temporal_rows(
     let mut refs = Vec::new();
     let mut refs_b = Vec::new();
     for k in 0..a.frames {
-        let (r, r_b) = cache.get_pair(&sc.scene, effect, a.frame + k, size, a.spp, progress)?;
+        let (r, r_b) = run
+            .cache
+            .get_pair(&sc.scene, effect, a.frame + k, size, a.spp, progress)?;
         refs.push(r);
         refs_b.push(r_b);
     }
@@ -71,7 +66,7 @@ pub(super) fn temporal_rows(
             &[base.effect.clone(), again.effect],
             std::slice::from_ref(&base.mask),
         )?;
-        report.temporal.push(TemporalRow {
+        run.report.temporal.push(TemporalRow {
             effect: ename.into(),
             method: m.name().into(),
             scene: Some(sc.name.clone()),

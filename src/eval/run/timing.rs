@@ -65,18 +65,13 @@ pub(super) fn method_memory(ctx: &Arc<Context>, job: Job) -> Result<f64> {
 /// Table 1 (every method), Table 2 and the speed/accuracy curve (r0 sweep
 /// of the learned methods, screen-space presets, a resolution sweep of
 /// ours) on one scene.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn timings_and_sweeps(
-    a: &EvalOptions,
-    ctx: &Arc<Context>,
-    effect: Effect,
+    run: &mut EffectRun<'_>,
     sc: &EvalScene,
     reference: &ImageRgb,
     mask: &Mask,
-    cache: &mut ReferenceCache,
-    progress: &Progress,
-    report: &mut Report,
 ) -> Result<()> {
+    let (a, ctx, effect, progress) = (run.a, run.ctx, run.effect, run.progress);
     let ename = effect.name();
     for &m in &a.methods {
         progress.step(format!("{ename} {}: timing {}", sc.name, m.name()));
@@ -87,7 +82,7 @@ pub(super) fn timings_and_sweeps(
         let memory = method_memory(ctx, job)?;
         let mut row = TimingRow::from_samples(ename, m.name(), &ms, Some(memory))?;
         row.frame_ms_median = Some(median(&frame_ms));
-        report.timings.push(row);
+        run.report.timings.push(row);
         progress.done();
     }
     // r0 sweep: Table 2 (ours) and the curve (every learned method).
@@ -110,7 +105,7 @@ pub(super) fn timings_and_sweeps(
             let error = mse(reference, &f.effect, mask)?;
             let ms = median(&timed.iter().map(|f| f.method_ms).collect::<Vec<_>>());
             let r0_used = f.effective_r0.unwrap_or(r0);
-            report.curve.push(CurvePoint {
+            run.report.curve.push(CurvePoint {
                 effect: ename.into(),
                 method: m.name().into(),
                 r0: Some(decimal(r0_used)),
@@ -119,7 +114,7 @@ pub(super) fn timings_and_sweeps(
             });
             if m == Method::Ours {
                 let l0 = f.level_counts.map_or(0, |c| c[1]) as u64;
-                report.levels.push(LevelRow {
+                run.report.levels.push(LevelRow {
                     effect: ename.into(),
                     r0: decimal(r0_used),
                     l0_points: l0,
@@ -146,7 +141,7 @@ pub(super) fn timings_and_sweeps(
                 last = Some(f);
             }
             let f = last.context("no frame")?;
-            report.curve.push(CurvePoint {
+            run.report.curve.push(CurvePoint {
                 effect: ename.into(),
                 method: format!("ss ({})", ss_quality_name(q)),
                 r0: None,
@@ -164,7 +159,7 @@ pub(super) fn timings_and_sweeps(
             if size.0 < 8 || size.1 < 8 {
                 continue;
             }
-            let reference = cache.get(
+            let reference = run.cache.get(
                 &sc.scene,
                 effect,
                 a.frame,
@@ -180,7 +175,7 @@ pub(super) fn timings_and_sweeps(
                 ..Job::new(a, &sc.scene, effect, Method::Ours)
             };
             let (f, timed) = sweep_point(a, ctx, job)?;
-            report.curve.push(CurvePoint {
+            run.report.curve.push(CurvePoint {
                 effect: ename.into(),
                 method: "ours (size sweep)".into(),
                 r0: Some(decimal(a.r0)),

@@ -1,6 +1,6 @@
 //! The backward pass: the features' gradient and the MLP's parameter gradients.
 
-use super::kernels::{back_layer, relu};
+use super::kernels::{relu, BackLayers};
 use super::{BackScratch, FusedConv};
 use crate::net::mcconv::ConvMode;
 use candle_core::WithDType;
@@ -75,8 +75,9 @@ impl FusedConv {
         // Layer 3 (linear), layer 2 and layer 1 (ReLU); wt
         // holds w2 and w3 transposed per block, so the input
         // gradients are contiguous sums too.
-        back_layer(&a.h2, &a.v2, dh3, dh2, dw, wt, l.w3(), bsz);
-        back_layer(&a.h1, &a.v1, dh2, dh1, dw, wt, l.w2(), bsz);
+        let mut layers = BackLayers { wt, dw, bsz };
+        layers.layer(&a.h2, &a.v2, dh3, dh2, l.w3());
+        layers.layer(&a.h1, &a.v1, dh2, dh1, l.w2());
         for (db, &g2) in dw[l.b2()..][..n].iter_mut().zip(dh2.iter()) {
             *db += g2;
         }
@@ -94,21 +95,12 @@ impl FusedConv {
         }
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn backward_pair_avx2<T: WithDType>(
-        &self,
-        f: &[T],
-        w: &[T],
-        wt: &[T],
-        d: &[T],
-        saved: Option<&[T]>,
-        p: usize,
-        g_row: &mut [T],
-        s: &mut BackScratch<T>,
-    ) {
-        self.backward_pair(f, w, wt, d, saved, p, g_row, s)
+    simd_dispatch! {
+        #[allow(clippy::too_many_arguments)]
+        fn backward_pair_simd => backward_pair<T>(
+            f: &[T], w: &[T], wt: &[T], d: &[T], saved: Option<&[T]>, p: usize,
+            g_row: &mut [T], s: &mut BackScratch<T>,
+        )
     }
 
     /// Gradients of the features and of the flat MLP parameters given the
@@ -155,15 +147,7 @@ impl FusedConv {
                     dh1: vec![T::zero(); n],
                 },
                 |mut scratch, (p, g_row)| {
-                    #[cfg(target_arch = "x86_64")]
-                    if self.simd {
-                        // SAFETY: `simd` is set only where the CPU has AVX2.
-                        unsafe {
-                            self.backward_pair_avx2(f, w, wt, d, saved, p, g_row, &mut scratch)
-                        };
-                        return scratch;
-                    }
-                    self.backward_pair(f, w, wt, d, saved, p, g_row, &mut scratch);
+                    self.backward_pair_simd(f, w, wt, d, saved, p, g_row, &mut scratch);
                     scratch
                 },
             )

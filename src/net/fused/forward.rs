@@ -120,18 +120,10 @@ impl FusedConv {
         }
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn forward_centre_avx2<T: WithDType>(
-        &self,
-        f: &[T],
-        w: &[T],
-        o: usize,
-        rows: &mut [T],
-        run: &mut [T],
-        a: &mut Activations<T>,
-    ) {
-        self.forward_centre(f, w, o, rows, run, a)
+    simd_dispatch! {
+        fn forward_centre_simd => forward_centre<T>(
+            f: &[T], w: &[T], o: usize, rows: &mut [T], run: &mut [T], a: &mut Activations<T>,
+        )
     }
 
     /// Floats of one pair's saved activations (v1, v2 and g).
@@ -170,15 +162,7 @@ impl FusedConv {
             .enumerate()
             .for_each_init(
                 || self.activations::<T>(),
-                |a, (o, (rows, run))| {
-                    #[cfg(target_arch = "x86_64")]
-                    if self.simd {
-                        // SAFETY: `simd` is set only where the CPU has AVX2.
-                        unsafe { self.forward_centre_avx2(f, w, o, rows, run, a) };
-                        return;
-                    }
-                    self.forward_centre(f, w, o, rows, run, a);
-                },
+                |a, (o, (rows, run))| self.forward_centre_simd(f, w, o, rows, run, a),
             );
         drop(runs);
         if keep {

@@ -20,6 +20,34 @@ use super::mcconv::ConvMode;
 use candle_core::{Result, Tensor};
 use std::sync::Arc;
 
+/// Defines `fn $dispatch` on [`FusedConv`], which runs the `#[inline(always)]`
+/// method `$inner` compiled with AVX2 when `simd` is set (the same code, so
+/// the same arithmetic in the same order) and as it is otherwise. Defined
+/// before the submodules that use it.
+macro_rules! simd_dispatch {
+    ($(#[$attr:meta])* fn $dispatch:ident => $inner:ident<$t:ident>($($arg:ident: $ty:ty),* $(,)?)) => {
+        $(#[$attr])*
+        #[inline(always)]
+        fn $dispatch<$t: candle_core::WithDType>(&self, $($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            if self.simd {
+                #[target_feature(enable = "avx2")]
+                #[allow(clippy::too_many_arguments)]
+                unsafe fn avx2<$t: candle_core::WithDType>(
+                    conv: &$crate::net::fused::FusedConv,
+                    $($arg: $ty),*
+                ) {
+                    conv.$inner($($arg),*)
+                }
+                // SAFETY: `simd` is set only where the CPU has AVX2.
+                unsafe { avx2(self, $($arg),*) };
+                return;
+            }
+            self.$inner($($arg),*)
+        }
+    };
+}
+
 mod backward;
 mod forward;
 mod kernels;

@@ -28,7 +28,55 @@ pub(super) struct Builder<'a> {
     pub b: usize,
 }
 
+/// A compute kernel to build: its name (timings, validation), SPIR-V,
+/// push-constant size and specialisation words.
+struct Kernel<'k> {
+    name: &'k str,
+    spirv: &'static [u8],
+    push_bytes: u32,
+    spec: &'k [u32],
+}
+
+impl<'k> Kernel<'k> {
+    /// A kernel whose push constants are one `P`.
+    fn new<P, S: bytemuck::Pod>(name: &'k str, spirv: &'static [u8], spec: &'k S) -> Self {
+        Kernel {
+            name,
+            spirv,
+            push_bytes: std::mem::size_of::<P>() as u32,
+            spec: spec_words(spec),
+        }
+    }
+}
+
 impl<'a> Builder<'a> {
+    /// A set from `pool` with `buffers` bound (and the weights from float
+    /// `base` at `binding`, if any), and `kernel`'s pipeline over it.
+    fn bound_kernel(
+        &self,
+        pool: &DescriptorSets,
+        buffers: &[(u32, &Buffer)],
+        weights: Option<(u32, u32)>,
+        kernel: Kernel,
+    ) -> GpuResult<(ComputePipeline, vk::DescriptorSet)> {
+        let set = pool.allocate()?;
+        DescriptorWriter::default()
+            .storage_buffers(buffers)
+            .write(self.ctx, set);
+        if let Some((binding, base)) = weights {
+            bind_weights(self.ctx, self.w, set, binding, base);
+        }
+        let pipeline = ComputePipeline::specialised(
+            self.ctx,
+            kernel.name,
+            kernel.spirv,
+            &[pool.layout],
+            kernel.push_bytes,
+            kernel.spec,
+        )?;
+        Ok((pipeline, set))
+    }
+
     fn buffer_of(&self, f: Features) -> &'a Buffer {
         match f {
             Features::X0 => self.x0,
@@ -52,7 +100,6 @@ impl<'a> Builder<'a> {
         spec: ConvSpec,
     ) -> GpuResult<Layer> {
         let Builder {
-            ctx,
             w,
             levels,
             densities,
@@ -106,31 +153,27 @@ impl<'a> Builder<'a> {
             bias,
             g: group,
         };
-        let set = conv_pool.allocate()?;
         let input = &levels.sets[set_of(spec.in_level)];
-        DescriptorWriter::default()
-            .buffer(0, STORAGE, &levels.counts)
-            .buffer(1, STORAGE, &input.points)
-            .buffer(2, STORAGE, &input.grid_starts)
-            .buffer(3, STORAGE, &input.grid_entries)
-            .buffer(4, STORAGE, &levels.sets[set_of(spec.out_level)].points)
-            .buffer(6, STORAGE, densities)
-            .buffer(7, STORAGE, buffer_of(spec.input))
-            .buffer(8, STORAGE, buffer_of(out_buf))
-            .buffer(
-                9,
-                STORAGE,
-                &levels.sets[set_of(spec.out_level)].grid_entries,
-            )
-            .write(ctx, set);
-        bind_weights(ctx, w, set, 5, base);
-        let pipeline = ComputePipeline::specialised(
-            ctx,
-            &format!("network {}", spec.name),
-            shaders::NET_CONV_COMP,
-            &[conv_pool.layout],
-            std::mem::size_of::<ConvConstants>() as u32,
-            spec_words(&constants),
+        let output = &levels.sets[set_of(spec.out_level)];
+        let (pipeline, set) = self.bound_kernel(
+            conv_pool,
+            &[
+                (0, &levels.counts),
+                (1, &input.points),
+                (2, &input.grid_starts),
+                (3, &input.grid_entries),
+                (4, &output.points),
+                (6, densities),
+                (7, buffer_of(spec.input)),
+                (8, buffer_of(out_buf)),
+                (9, &output.grid_entries),
+            ],
+            Some((5, base)),
+            Kernel::new::<ConvConstants, _>(
+                &format!("network {}", spec.name),
+                shaders::NET_CONV_COMP,
+                &constants,
+            ),
         )?;
         Ok(Layer::Conv {
             spec,
@@ -150,11 +193,7 @@ impl<'a> Builder<'a> {
         spec: DenseSpec,
     ) -> GpuResult<Layer> {
         let Builder {
-            ctx,
-            w,
-            levels,
-            colours,
-            ..
+            w, levels, colours, ..
         } = *self;
         let (buffer_of, stride_of) = (|f| self.buffer_of(f), |f| self.stride_of(f));
         let (d_in, d_out) = (spec.d_in as usize, spec.d_out as usize);
@@ -178,20 +217,19 @@ impl<'a> Builder<'a> {
             db,
             raw: instance as u32,
         };
-        let set = dense_pool.allocate()?;
-        DescriptorWriter::default()
-            .buffer(0, STORAGE, &levels.counts)
-            .buffer(2, STORAGE, buffer_of(level))
-            .buffer(3, STORAGE, buffer_of(spec.out))
-            .write(ctx, set);
-        bind_weights(ctx, w, set, 1, base);
-        let pipeline = ComputePipeline::specialised(
-            ctx,
-            &format!("network {}", spec.name),
-            shaders::NET_DENSE_COMP,
-            &[dense_pool.layout],
-            std::mem::size_of::<PointConstants>() as u32,
-            spec_words(&constants),
+        let (pipeline, set) = self.bound_kernel(
+            dense_pool,
+            &[
+                (0, &levels.counts),
+                (2, buffer_of(level)),
+                (3, buffer_of(spec.out)),
+            ],
+            Some((1, base)),
+            Kernel::new::<PointConstants, _>(
+                &format!("network {}", spec.name),
+                shaders::NET_DENSE_COMP,
+                &constants,
+            ),
         )?;
         let norm = if instance {
             let mut offsets = [
@@ -200,28 +238,23 @@ impl<'a> Builder<'a> {
             ];
             let base = rebase(&mut offsets);
             let [gamma, beta] = offsets;
-            let norm_set = norm_pool.allocate()?;
-            DescriptorWriter::default()
-                .buffer(0, STORAGE, &levels.counts)
-                .buffer(2, STORAGE, buffer_of(spec.out))
-                .write(ctx, norm_set);
-            bind_weights(ctx, w, norm_set, 1, base);
-            let norm_pipeline = ComputePipeline::specialised(
-                ctx,
-                &format!("network {} instance norm", spec.name),
-                shaders::NET_INSTANCE_NORM_COMP,
-                &[norm_pool.layout],
-                std::mem::size_of::<PointConstants>() as u32,
-                spec_words(&InstanceNormSpecConstants {
-                    col: colours,
-                    d: spec.d_out,
-                    stride: stride_of(spec.out),
-                    col0: spec.out_col,
-                    gamma,
-                    beta,
-                }),
-            )?;
-            Some((norm_pipeline, norm_set))
+            Some(self.bound_kernel(
+                norm_pool,
+                &[(0, &levels.counts), (2, buffer_of(spec.out))],
+                Some((1, base)),
+                Kernel::new::<PointConstants, _>(
+                    &format!("network {} instance norm", spec.name),
+                    shaders::NET_INSTANCE_NORM_COMP,
+                    &InstanceNormSpecConstants {
+                        col: colours,
+                        d: spec.d_out,
+                        stride: stride_of(spec.out),
+                        col0: spec.out_col,
+                        gamma,
+                        beta,
+                    },
+                ),
+            )?)
         } else {
             None
         };
@@ -237,7 +270,6 @@ impl<'a> Builder<'a> {
     /// `point_head`); none for ours.
     pub(super) fn point_head(&self, point_pool: &DescriptorSets) -> GpuResult<Option<PointLayer>> {
         let Builder {
-            ctx,
             w,
             levels,
             x0,
@@ -286,33 +318,27 @@ impl<'a> Builder<'a> {
                         "network {tag}: lift has {d_out} outputs, latent is {nc}"
                     )));
                 }
-                let set = point_pool.allocate()?;
-                DescriptorWriter::default()
-                    .buffer(0, STORAGE, &levels.counts)
-                    .buffer(1, STORAGE, latent)
-                    .buffer(2, STORAGE, x0)
-                    .buffer(4, STORAGE, out_buf)
-                    .write(ctx, set);
-                bind_weights(ctx, w, set, 3, base);
-                let pipeline = ComputePipeline::specialised(
-                    ctx,
-                    &format!("network {d_name}"),
-                    shaders::NET_POINT_COMP,
-                    &[point_pool.layout],
-                    std::mem::size_of::<PointConstants>() as u32,
-                    spec_words(&PointSpecConstants {
-                        col: colours,
-                        na,
-                        nx: fin,
-                        d_out,
-                        linear: three as u32,
-                        out_stride,
-                        dw,
-                        db,
-                        lw,
-                        lb,
-                        output: config.output_activation() as u32,
-                    }),
+                let (pipeline, set) = self.bound_kernel(
+                    point_pool,
+                    &[(0, &levels.counts), (1, latent), (2, x0), (4, out_buf)],
+                    Some((3, base)),
+                    Kernel::new::<PointConstants, _>(
+                        &format!("network {d_name}"),
+                        shaders::NET_POINT_COMP,
+                        &PointSpecConstants {
+                            col: colours,
+                            na,
+                            nx: fin,
+                            d_out,
+                            linear: three as u32,
+                            out_stride,
+                            dw,
+                            db,
+                            lw,
+                            lb,
+                            output: config.output_activation() as u32,
+                        },
+                    ),
                 )?;
                 Some(PointLayer { pipeline, set })
             }
@@ -348,42 +374,30 @@ impl<'a> Builder<'a> {
         let l0 = &levels.sets[set_of(0)];
         Ok(if variant == Variant::ThreeDOnly {
             let pool = DescriptorSets::new(ctx, "network f2D splat", &compute_bindings(5, 3), 1)?;
-            let set = pool.allocate()?;
-            DescriptorWriter::default()
-                .buffer(0, STORAGE, &l0.points)
-                .buffer(1, STORAGE, &l0.grid_starts)
-                .buffer(2, STORAGE, &l0.grid_entries)
-                .buffer(3, STORAGE, predictions.as_ref().unwrap())
-                .buffer(4, STORAGE, light_scale)
-                .write(ctx, set);
-            let pipeline = ComputePipeline::specialised(
-                ctx,
-                "network f2D splat",
-                shaders::NET_SPLAT_COMP,
-                &[pool.layout],
-                std::mem::size_of::<SplatConstants>() as u32,
-                spec_words(&SplatSpecConstants {
-                    col: colours,
-                    empty_value: effect.empty_splat_value(),
-                    zero_without_medium: (effect == Effect::Sss) as u32,
-                    fallback_weight: crate::core::SPLAT_FALLBACK_WEIGHT,
-                }),
+            let (pipeline, set) = self.bound_kernel(
+                &pool,
+                &[
+                    (0, &l0.points),
+                    (1, &l0.grid_starts),
+                    (2, &l0.grid_entries),
+                    (3, predictions.as_ref().unwrap()),
+                    (4, light_scale),
+                ],
+                None,
+                Kernel::new::<SplatConstants, _>(
+                    "network f2D splat",
+                    shaders::NET_SPLAT_COMP,
+                    &SplatSpecConstants {
+                        col: colours,
+                        empty_value: effect.empty_splat_value(),
+                        zero_without_medium: (effect == Effect::Sss) as u32,
+                        fallback_weight: crate::core::SPLAT_FALLBACK_WEIGHT,
+                    },
+                ),
             )?;
             (pool, pipeline, set, None)
         } else {
             let instance = config.instance_norm;
-            let mut bindings = compute_bindings(7, 3);
-            bindings.extend((10..14).map(|i| (i, STORAGE, vk::ShaderStageFlags::COMPUTE)));
-            let pool = DescriptorSets::new(ctx, "network f2D gather", &bindings, 1)?;
-            let set = pool.allocate()?;
-            DescriptorWriter::default()
-                .buffer(0, STORAGE, &l0.points)
-                .buffer(1, STORAGE, &l0.grid_starts)
-                .buffer(2, STORAGE, &l0.grid_entries)
-                .buffer(4, STORAGE, densities)
-                .buffer(5, STORAGE, latent)
-                .buffer(6, STORAGE, light_scale)
-                .write(ctx, set);
             let [bb, nb, w1, b1, w2, b2, w3, b3, bias] =
                 conv_weights(w, "f2d.gather", nc as usize, nc as usize, b)?;
             let hid = w.shape("f2d.d.b").map(|s| s[0]).unwrap_or(8);
@@ -418,7 +432,6 @@ impl<'a> Builder<'a> {
                 offsets[14] = offsets[0];
             }
             let base = rebase(&mut offsets);
-            bind_weights(ctx, w, set, 3, base);
             let [w1, b1, w2, b2, w3, b3, bias, gamma, beta, dw, db, ow, ob, dgamma, dbeta] =
                 offsets;
             let constants = GatherSpecConstants {
@@ -447,15 +460,7 @@ impl<'a> Builder<'a> {
                 instance: instance as u32,
                 stat_max: STAT_QUERIES,
             };
-            let pipeline = ComputePipeline::specialised(
-                ctx,
-                "network f2D gather",
-                shaders::NET_GATHER_COMP,
-                &[pool.layout],
-                std::mem::size_of::<GatherConstants>() as u32,
-                spec_words(&constants),
-            )?;
-            let stats = if instance {
+            let stat_buffers = if instance {
                 let floats = |n: u32| n as u64 * 4;
                 let rows = STAT_QUERIES * colours;
                 let stat_rows = Buffer::new(
@@ -472,12 +477,41 @@ impl<'a> Builder<'a> {
                     vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
                     MemoryLocation::GpuOnly,
                 )?;
-                DescriptorWriter::default()
-                    .buffer(10, STORAGE, &levels.sets[0].points)
-                    .buffer(11, STORAGE, &levels.counts)
-                    .buffer(12, STORAGE, &stat_rows)
-                    .buffer(13, STORAGE, &affine)
-                    .write(ctx, set);
+                Some((stat_rows, affine))
+            } else {
+                None
+            };
+            // Without instance norm 12 and 13 are bound but never read:
+            // every binding of the layout is valid.
+            let (rows_binding, affine_binding) = match &stat_buffers {
+                Some((rows, affine)) => (rows, affine),
+                None => (densities, densities),
+            };
+            let mut bindings = compute_bindings(7, 3);
+            bindings.extend((10..14).map(|i| (i, STORAGE, vk::ShaderStageFlags::COMPUTE)));
+            let pool = DescriptorSets::new(ctx, "network f2D gather", &bindings, 1)?;
+            let (pipeline, set) = self.bound_kernel(
+                &pool,
+                &[
+                    (0, &l0.points),
+                    (1, &l0.grid_starts),
+                    (2, &l0.grid_entries),
+                    (4, densities),
+                    (5, latent),
+                    (6, light_scale),
+                    (10, &levels.sets[0].points),
+                    (11, &levels.counts),
+                    (12, rows_binding),
+                    (13, affine_binding),
+                ],
+                Some((3, base)),
+                Kernel::new::<GatherConstants, _>(
+                    "network f2D gather",
+                    shaders::NET_GATHER_COMP,
+                    &constants,
+                ),
+            )?;
+            let stats = if let Some((stat_rows, affine)) = stat_buffers {
                 let gather_pipeline = ComputePipeline::specialised(
                     ctx,
                     "network f2D statistics queries",
@@ -495,32 +529,27 @@ impl<'a> Builder<'a> {
                     &compute_bindings(4, 0),
                     1,
                 )?;
-                let head_set = head_pool.allocate()?;
-                DescriptorWriter::default()
-                    .buffer(0, STORAGE, &levels.counts)
-                    .buffer(2, STORAGE, &stat_rows)
-                    .buffer(3, STORAGE, &affine)
-                    .write(ctx, head_set);
-                bind_weights(ctx, w, head_set, 1, base);
-                let head_pipeline = ComputePipeline::specialised(
-                    ctx,
-                    "network f2D head statistics",
-                    shaders::NET_HEAD_STATS_COMP,
-                    &[head_pool.layout],
-                    0,
-                    spec_words(&HeadStatsSpecConstants {
-                        c: nc,
-                        col: colours,
-                        fq,
-                        hid: hid as u32,
-                        gamma,
-                        beta,
-                        dw,
-                        db,
-                        dgamma,
-                        dbeta,
-                        stat_max: STAT_QUERIES,
-                    }),
+                let (head_pipeline, head_set) = self.bound_kernel(
+                    &head_pool,
+                    &[(0, &levels.counts), (2, &stat_rows), (3, &affine)],
+                    Some((1, base)),
+                    Kernel::new::<(), _>(
+                        "network f2D head statistics",
+                        shaders::NET_HEAD_STATS_COMP,
+                        &HeadStatsSpecConstants {
+                            c: nc,
+                            col: colours,
+                            fq,
+                            hid: hid as u32,
+                            gamma,
+                            beta,
+                            dw,
+                            db,
+                            dgamma,
+                            dbeta,
+                            stat_max: STAT_QUERIES,
+                        },
+                    ),
                 )?;
                 Some(InstanceStats {
                     gather_pipeline,
@@ -531,13 +560,6 @@ impl<'a> Builder<'a> {
                     _affine: affine,
                 })
             } else {
-                // Bound but never read: every binding of the layout is valid.
-                DescriptorWriter::default()
-                    .buffer(10, STORAGE, &levels.sets[0].points)
-                    .buffer(11, STORAGE, &levels.counts)
-                    .buffer(12, STORAGE, densities)
-                    .buffer(13, STORAGE, densities)
-                    .write(ctx, set);
                 None
             };
             (pool, pipeline, set, stats)

@@ -91,6 +91,19 @@ fn conv(
     })
 }
 
+/// A depthwise MC convolution (one kernel per input channel) with the
+/// `radius`-th conv radius.
+fn depthwise(
+    name: &'static str,
+    levels: (usize, usize),
+    radius: usize,
+    channels: (u32, u32),
+    input: (Features, u32),
+    out_col: u32,
+) -> Step {
+    conv(name, levels, Some(radius), false, channels, input, out_col)
+}
+
 fn dense(
     name: &'static str,
     level: usize,
@@ -119,97 +132,25 @@ pub fn encoder(fin: u32, latent: u32) -> Vec<Step> {
         conv("f3d.conv0", (0, 0), None, true, (fin, 8), (X0, 0), 0),
         dense("f3d.d0", 0, (0, 8), 16, (Level(0), 16)),
         // p1 = lrelu(pool01(e0)); c1 = lrelu(conv1(d1(p1)))
-        conv(
-            "f3d.pool01",
-            (0, 1),
-            Some(0),
-            false,
-            (16, 16),
-            (Level(0), 16),
-            32,
-        ),
+        depthwise("f3d.pool01", (0, 1), 0, (16, 16), (Level(0), 16), 32),
         dense("f3d.d1", 1, (32, 16), 16, (Level(1), 64)),
-        conv(
-            "f3d.conv1",
-            (1, 1),
-            Some(1),
-            false,
-            (16, 16),
-            (Level(1), 64),
-            48,
-        ),
+        depthwise("f3d.conv1", (1, 1), 1, (16, 16), (Level(1), 64), 48),
         // p2 = lrelu(pool12(e1)); c2 = lrelu(conv2(d2(p2)))
-        conv(
-            "f3d.pool12",
-            (1, 2),
-            Some(2),
-            false,
-            (32, 32),
-            (Level(1), 32),
-            64,
-        ),
+        depthwise("f3d.pool12", (1, 2), 2, (32, 32), (Level(1), 32), 64),
         dense("f3d.d2", 2, (64, 32), 32, (Level(2), 128)),
-        conv(
-            "f3d.conv2",
-            (2, 2),
-            Some(3),
-            false,
-            (32, 32),
-            (Level(2), 128),
-            96,
-        ),
+        depthwise("f3d.conv2", (2, 2), 3, (32, 32), (Level(2), 128), 96),
         // p3 = lrelu(pool23(e2)); e3 = lrelu(conv3(d3(p3)))
-        conv(
-            "f3d.pool23",
-            (2, 3),
-            Some(4),
-            false,
-            (64, 64),
-            (Level(2), 64),
-            0,
-        ),
+        depthwise("f3d.pool23", (2, 3), 4, (64, 64), (Level(2), 64), 0),
         dense("f3d.d3", 3, (0, 64), 64, (Level(3), 64)),
-        conv(
-            "f3d.conv3",
-            (3, 3),
-            Some(5),
-            false,
-            (64, 64),
-            (Level(3), 64),
-            0,
-        ),
+        depthwise("f3d.conv3", (3, 3), 5, (64, 64), (Level(3), 64), 0),
         // u2 = lrelu(up32(e3)); m2 = dense([u2, e2])
-        conv(
-            "f3d.up32",
-            (3, 2),
-            Some(6),
-            false,
-            (64, 64),
-            (Level(3), 0),
-            0,
-        ),
+        depthwise("f3d.up32", (3, 2), 6, (64, 64), (Level(3), 0), 0),
         dense("f3d.m2", 2, (0, 128), 32, (Level(2), 128)),
         // u1 = lrelu(up21(m2)); m1 = dense([u1, e1])
-        conv(
-            "f3d.up21",
-            (2, 1),
-            Some(7),
-            false,
-            (32, 32),
-            (Level(2), 128),
-            0,
-        ),
+        depthwise("f3d.up21", (2, 1), 7, (32, 32), (Level(2), 128), 0),
         dense("f3d.m1", 1, (0, 64), 16, (Level(1), 64)),
         // u0 = lrelu(up10(m1)); latent = m0([u0, e0])
-        conv(
-            "f3d.up10",
-            (1, 0),
-            Some(8),
-            false,
-            (16, 16),
-            (Level(1), 64),
-            0,
-        ),
+        depthwise("f3d.up10", (1, 0), 8, (16, 16), (Level(1), 64), 0),
         dense("f3d.m0", 0, (0, 32), latent, (Latent, 0)),
     ]
 }

@@ -57,46 +57,51 @@ impl SsQuality {
     }
 
     pub fn ssao(self) -> SsaoParams {
-        match self {
-            SsQuality::Paper => SsaoParams {
-                directions: 16,
-                steps: 32,
-            },
-            SsQuality::Fast => SsaoParams {
-                directions: 8,
-                steps: 8,
-            },
-        }
+        PRESETS[self as usize].0
     }
 
     pub fn ssgi(self) -> SsgiParams {
-        match self {
-            SsQuality::Paper => SsgiParams {
-                grid: 45,
-                stride: 1.2,
-                visibility_steps: 4,
-            },
-            SsQuality::Fast => SsgiParams {
-                grid: 15,
-                stride: 3.6,
-                visibility_steps: 2,
-            },
-        }
+        PRESETS[self as usize].1
     }
 
     pub fn ssss(self) -> SsssParams {
-        match self {
-            SsQuality::Paper => SsssParams {
-                taps: 45,
-                stride: 1.2,
-            },
-            SsQuality::Fast => SsssParams {
-                taps: 15,
-                stride: 3.6,
-            },
-        }
+        PRESETS[self as usize].2
     }
 }
+
+/// Each quality's parameters, in the order of the enum's variants.
+const PRESETS: [(SsaoParams, SsgiParams, SsssParams); 2] = [
+    (
+        SsaoParams {
+            directions: 16,
+            steps: 32,
+        },
+        SsgiParams {
+            grid: 45,
+            stride: 1.2,
+            visibility_steps: 4,
+        },
+        SsssParams {
+            taps: 45,
+            stride: 1.2,
+        },
+    ),
+    (
+        SsaoParams {
+            directions: 8,
+            steps: 8,
+        },
+        SsgiParams {
+            grid: 15,
+            stride: 3.6,
+            visibility_steps: 2,
+        },
+        SsssParams {
+            taps: 15,
+            stride: 3.6,
+        },
+    ),
+];
 
 /// Descriptor bindings shared by every screen-space shader (each shader
 /// declares the ones it uses): 0 frame uniforms, 1 g-buffer position + id,
