@@ -167,8 +167,22 @@ impl Report {
         scenes.retain(|s| !s.is_empty());
         scenes.sort();
         self.meta.scene = scenes.join(", ");
+        // This run's "Reference:" note gives this run's samples; the merged
+        // effects' references may have had others (their floor rows say).
+        let spps: std::collections::BTreeSet<u32> = other
+            .reference_floor
+            .iter()
+            .filter(|r| keep(&r.effect))
+            .filter_map(|r| r.spp)
+            .collect();
+        let references = if spps.is_empty() {
+            String::new()
+        } else {
+            let list: Vec<String> = spps.iter().map(u32::to_string).collect();
+            format!("; references at {} spp", list.join("/"))
+        };
         self.meta.notes.push(format!(
-            "{}: rows, grids and curve from an earlier run (its report: {origin}; device {}); the rest from this run.",
+            "{}: rows, grids and curve from an earlier run (its report: {origin}; device {}{references}); the rest from this run.",
             taken.join(", "),
             other.meta.device
         ));

@@ -303,6 +303,14 @@ fn effects_from_another_report_fill_in_what_this_one_lacks() {
         caption: "AO on static".into(),
         rows: vec![],
     });
+    earlier.reference_floor.push(FloorRow {
+        effect: "gi".into(),
+        scene: "fox".into(),
+        mse_2d: 1e-6,
+        dssim: 1e-3,
+        flip: 1e-2,
+        spp: Some(512),
+    });
     let ao_rows = fresh.accuracy.clone();
     let taken = fresh.merge_effects_from(&earlier, "old/").unwrap();
     assert_eq!(taken, ["gi"]);
@@ -328,6 +336,13 @@ fn effects_from_another_report_fill_in_what_this_one_lacks() {
         .last()
         .unwrap()
         .starts_with("gi: rows, grids and curve from an earlier run (its report: old/"));
+    // The merged effect's references say their own samples.
+    assert!(fresh
+        .meta
+        .notes
+        .last()
+        .unwrap()
+        .contains("; references at 512 spp); the rest from this run."));
     // Nothing left to take: an error, nothing changed.
     let before = fresh.clone();
     assert!(fresh.merge_effects_from(&earlier, "old/").is_err());
