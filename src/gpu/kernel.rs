@@ -49,7 +49,7 @@ impl Bind<'_> {
 pub struct ComputeKernel {
     pub pipeline: ComputePipeline,
     pub set: vk::DescriptorSet,
-    sets: DescriptorSets,
+    _sets: DescriptorSets,
 }
 
 impl ComputeKernel {
@@ -85,7 +85,7 @@ impl ComputeKernel {
         Ok(ComputeKernel {
             pipeline,
             set,
-            sets,
+            _sets: sets,
         })
     }
 
@@ -93,11 +93,6 @@ impl ComputeKernel {
     pub fn rebind(&self, ctx: &Context, binding: u32, bind: Bind) {
         bind.write(DescriptorWriter::default(), binding)
             .write(ctx, self.set);
-    }
-
-    /// The set's layout (for pipelines that share the set).
-    pub fn set_layout(&self) -> vk::DescriptorSetLayout {
-        self.sets.layout
     }
 
     /// Binds the pipeline and the set, pushes `constants`, dispatches `groups`.
