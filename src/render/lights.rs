@@ -3,7 +3,7 @@
 //! found by median-cut sampling of the map (each with one orthographic
 //! shadow map). docs/rendering.md describes the choice.
 
-use crate::scene::{Light, Scene};
+use crate::scene::{env_lookup_direction, EnvMap, Light, Scene};
 use glam::{Mat4, Vec3, Vec4};
 
 use super::uniforms::MAX_SHADOW_LAYERS;
@@ -45,53 +45,88 @@ pub fn raster_lights(scene: &Scene) -> Vec<RasterLight> {
             position: *position,
             intensity: *intensity,
         }],
-        light @ Light::EnvMap { .. } => {
-            median_cut(|d| light.environment_radiance(d), ENV_DIRECTIONAL_LIGHTS)
-                .into_iter()
-                .map(|(direction, irradiance)| RasterLight::Directional {
-                    direction,
-                    irradiance,
-                })
-                .collect()
-        }
+        Light::EnvMap {
+            map,
+            scale,
+            rotation_deg,
+            ..
+        } => median_cut(map, *scale, *rotation_deg, ENV_DIRECTIONAL_LIGHTS)
+            .into_iter()
+            .map(|(direction, irradiance)| RasterLight::Directional {
+                direction,
+                irradiance,
+            })
+            .collect(),
     }
 }
 
 const CUT_ROWS: usize = 64;
 const CUT_COLS: usize = 128;
-
 /// Median-cut sampling (Debevec 2005) of the sphere of directions into
 /// `count` (a power of two) regions of equal luminous power. Each region
 /// becomes a directional light at its power-weighted centroid carrying the
 /// region's integral of radiance over solid angle (its irradiance at normal
 /// incidence), so a diffuse surface receives the same total irradiance.
-pub fn median_cut(radiance: impl Fn(Vec3) -> Vec3, count: usize) -> Vec<(Vec3, Vec3)> {
-    let d_theta = std::f32::consts::PI / CUT_ROWS as f32;
-    let d_phi = 2.0 * std::f32::consts::PI / CUT_COLS as f32;
-    let mut cells = Vec::with_capacity(CUT_ROWS * CUT_COLS);
-    for r in 0..CUT_ROWS {
-        let theta = (r as f32 + 0.5) * d_theta;
-        for c in 0..CUT_COLS {
-            let phi = (c as f32 + 0.5) * d_phi;
-            let dir = Vec3::new(
-                theta.sin() * phi.sin(),
-                theta.cos(),
-                -theta.sin() * phi.cos(),
-            );
-            let solid_angle = theta.sin() * d_theta * d_phi;
-            let l = radiance(dir).max(Vec3::ZERO);
-            let power = l * solid_angle;
-            cells.push((dir, power));
+///
+/// The map's radiance is `scale * map.radiance_rotated(d, rotation_deg)`
+/// (`Light::EnvMap`). Every texel's power (radiance x solid angle) goes to
+/// the cell of its direction, so the lights carry the whole map: reading
+/// the map at the cells' centres instead missed 19% of the studio map's
+/// power, whose lights are a few texels wide. A region of one cell is not
+/// cut further, so a map whose power sits in a few texels may give fewer
+/// than `count` lights.
+pub fn median_cut(map: &EnvMap, scale: f32, rotation_deg: f32, count: usize) -> Vec<(Vec3, Vec3)> {
+    use std::f32::consts::PI;
+    let luminance = |v: Vec3| 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
+    let d_theta = PI / CUT_ROWS as f32;
+    let d_phi = 2.0 * PI / CUT_COLS as f32;
+    // (power-weighted direction sum, power) per cell.
+    let mut sums = vec![(Vec3::ZERO, Vec3::ZERO); CUT_ROWS * CUT_COLS];
+    let texel_area = (2.0 * PI / map.width as f32) * (PI / map.height as f32);
+    for j in 0..map.height {
+        let v = (j as f32 + 0.5) / map.height as f32;
+        let solid_angle = (v * PI).sin() * texel_area;
+        for i in 0..map.width {
+            let u = (i as f32 + 0.5) / map.width as f32;
+            let p = map.texel(i, j) * (scale.max(0.0) * solid_angle);
+            if p == Vec3::ZERO {
+                continue;
+            }
+            let dir = env_lookup_direction(EnvMap::direction_of_uv(u, v), -rotation_deg);
+            let (cu, cv) = EnvMap::uv_of_direction(dir);
+            let r = ((cv * CUT_ROWS as f32) as usize).min(CUT_ROWS - 1);
+            let c = ((cu * CUT_COLS as f32) as usize).min(CUT_COLS - 1);
+            let cell = &mut sums[r * CUT_COLS + c];
+            cell.0 += dir * luminance(p);
+            cell.1 += p;
         }
     }
-    let luminance = |v: Vec3| 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
+    let cells: Vec<(Vec3, Vec3)> = sums
+        .iter()
+        .enumerate()
+        .map(|(k, &(weighted_dir, power))| {
+            let (r, c) = (k / CUT_COLS, k % CUT_COLS);
+            let centre = EnvMap::direction_of_uv(
+                (c as f32 + 0.5) / CUT_COLS as f32,
+                (r as f32 + 0.5) / CUT_ROWS as f32,
+            );
+            (weighted_dir.try_normalize().unwrap_or(centre), power)
+        })
+        .collect();
     let cell = |r: usize, c: usize| &cells[r * CUT_COLS + c];
 
     // Regions as [row0, row1) x [col0, col1).
     let mut regions = vec![(0usize, CUT_ROWS, 0usize, CUT_COLS)];
     while regions.len() < count.max(1) {
         let mut next = Vec::new();
-        for (r0, r1, c0, c1) in regions {
+        for (k, &(r0, r1, c0, c1)) in regions.iter().enumerate() {
+            // A single cell cannot be cut; once a cut would pass `count`,
+            // the remaining regions stay whole.
+            let unsplit_after = regions.len() - k;
+            if r1 - r0 == 1 && c1 - c0 == 1 || next.len() + unsplit_after >= count {
+                next.push((r0, r1, c0, c1));
+                continue;
+            }
             let mid_theta = ((r0 + r1) as f32 * 0.5) * d_theta;
             let height = (r1 - r0) as f32 * d_theta;
             let width = (c1 - c0) as f32 * d_phi * mid_theta.sin();
@@ -122,6 +157,9 @@ pub fn median_cut(radiance: impl Fn(Vec3) -> Vec3, count: usize) -> Vec<(Vec3, V
                 next.push((r0, r1, c0, c0 + split));
                 next.push((r0, r1, c0 + split, c1));
             }
+        }
+        if next.len() == regions.len() {
+            break;
         }
         regions = next;
     }
@@ -225,9 +263,21 @@ pub fn shadow_views(lights: &[RasterLight], bounds: (Vec3, Vec3)) -> (Vec<Mat4>,
 mod tests {
     use super::*;
 
+    /// A `width x height` map of `radiance` at the texel centres.
+    fn map_of(width: u32, height: u32, radiance: impl Fn(Vec3) -> Vec3) -> EnvMap {
+        let texels = (0..width * height)
+            .map(|k| {
+                let u = ((k % width) as f32 + 0.5) / width as f32;
+                let v = ((k / width) as f32 + 0.5) / height as f32;
+                radiance(EnvMap::direction_of_uv(u, v))
+            })
+            .collect();
+        EnvMap::from_texels(width, height, texels).unwrap()
+    }
+
     #[test]
     fn median_cut_of_a_constant_sky_conserves_irradiance() {
-        let lights = median_cut(|_| Vec3::splat(2.0), 8);
+        let lights = median_cut(&EnvMap::constant(256, 128, Vec3::splat(2.0)), 1.0, 0.0, 8);
         assert_eq!(lights.len(), 8);
         let total: Vec3 = lights.iter().map(|l| l.1).sum();
         // Integral of L over the sphere = 4 pi L.
@@ -244,19 +294,54 @@ mod tests {
         );
     }
 
+    /// A sun far smaller than a cell (0.8 degrees across, a cell is 2.8):
+    /// its power is counted in full, with the map's scale, whatever the
+    /// rotation; cutting further than the cells allow neither panics nor
+    /// gives more lights than asked for.
+    #[test]
+    fn median_cut_counts_a_sun_smaller_than_a_cell() {
+        let sun = Vec3::new(0.21, 0.9, -0.37).normalize();
+        let cos_radius = (0.4f32).to_radians().cos();
+        let map = map_of(1024, 512, |d| {
+            if d.dot(sun) > cos_radius {
+                Vec3::splat(5.0e4)
+            } else {
+                Vec3::splat(0.05)
+            }
+        });
+        let expected = 4.0 * std::f32::consts::PI * map.mean_radiance().x * 3.0;
+        assert!(
+            expected > 3.0 * 0.05 * 4.0 * std::f32::consts::PI * 2.0,
+            "no sun"
+        );
+        for (count, rotation) in [(8, 0.0), (64, 37.0), (1024, 200.0)] {
+            let lights = median_cut(&map, 3.0, rotation, count);
+            assert!(lights.len() <= count, "{} lights for {count}", lights.len());
+            let total: f32 = lights.iter().map(|l| l.1.x).sum();
+            assert!(
+                (total - expected).abs() < 1e-3 * expected,
+                "{count} lights: total {total} vs {expected}"
+            );
+            let brightest = lights
+                .iter()
+                .max_by(|a, b| a.1.x.total_cmp(&b.1.x))
+                .unwrap();
+            let rotated_sun = env_lookup_direction(sun, -rotation);
+            assert!(brightest.0.dot(rotated_sun) > 0.999, "{:?}", brightest.0);
+        }
+    }
+
     #[test]
     fn median_cut_finds_a_sun() {
         let sun = Vec3::new(0.3, 0.8, -0.5).normalize();
-        let lights = median_cut(
-            |d| {
-                if d.dot(sun) > 0.995 {
-                    Vec3::splat(1000.0)
-                } else {
-                    Vec3::splat(0.01)
-                }
-            },
-            8,
-        );
+        let map = map_of(256, 128, |d| {
+            if d.dot(sun) > 0.995 {
+                Vec3::splat(1000.0)
+            } else {
+                Vec3::splat(0.01)
+            }
+        });
+        let lights = median_cut(&map, 1.0, 0.0, 8);
         let brightest = lights
             .iter()
             .max_by(|a, b| a.1.x.total_cmp(&b.1.x))
