@@ -308,3 +308,35 @@ fn ground_falloff_prints_one_row_per_band_and_rejects_bad_edges() {
         assert_clean_failure(&deeplight(&argv(&line, &[])), needle);
     }
 }
+
+/// `bench env-lights`: one row per light count and the map's row; the
+/// lights without occlusion carry the map's irradiance (texel-integrated
+/// median cut); a scene lit by a point light and a count of 0 are clean
+/// errors.
+#[test]
+fn env_lights_prints_one_row_per_count_and_rejects_a_point_light() {
+    let envmap = scene_file("envmap.toml");
+    let o = deeplight(&argv(
+        "bench env-lights --scene {} --points 200 --spp 16 --counts 4,8",
+        &[&envmap],
+    ));
+    assert_ok(&o);
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    let rows: Vec<Vec<String>> = text
+        .lines()
+        .filter(|l| l.contains('|'))
+        .skip(1)
+        .map(|l| l.split('|').map(|c| c.trim().to_string()).collect())
+        .collect();
+    assert_eq!(rows.len(), 3, "{text}");
+    assert_eq!((rows[0][0].as_str(), rows[2][0].as_str()), ("4", "map"), "{text}");
+    let vs_map: f64 = rows[1][2].trim_end_matches('%').parse().unwrap();
+    assert!(vs_map.abs() < 10.0, "8 lights vs the map: {vs_map}%\n{text}");
+    for (args, needle) in [
+        (String::new(), "not an environment map"),
+        (format!("--scene {} --counts 0", envmap.display()), "at least 1"),
+    ] {
+        let line = format!("bench env-lights {args}");
+        assert_clean_failure(&deeplight(&argv(&line, &[])), needle);
+    }
+}

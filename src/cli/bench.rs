@@ -1,4 +1,4 @@
-//! `deeplight bench frame|trace|train|ground-reach|ground-falloff`: the measurements.
+//! `deeplight bench frame|trace|train|ground-reach|ground-falloff|env-lights`: the measurements.
 
 use super::args::{EffectArg, FrameArg, LookArgs, SceneArg};
 use crate::gpu::Context;
@@ -26,6 +26,26 @@ pub enum BenchCommand {
     /// GI on the scene's ground against the distance from the object (path
     /// tracer): how far the learned GI's ground reaches before its far field.
     GroundFalloff(BenchFalloffArgs),
+    /// Direct light on the object from N median-cut lights of the scene's
+    /// environment map against the path tracer's (what the light count trades).
+    EnvLights(BenchEnvLightsArgs),
+}
+
+#[derive(Args)]
+pub struct BenchEnvLightsArgs {
+    #[command(flatten)]
+    pub scene: SceneArg,
+    #[command(flatten)]
+    pub frame: FrameArg,
+    /// Light counts to compare (comma-separated).
+    #[arg(long, default_value = "4,8,16,32,64", value_delimiter = ',')]
+    pub counts: Vec<usize>,
+    /// Points on the object.
+    #[arg(long, default_value_t = 2000)]
+    pub points: usize,
+    /// Light samples per point of the path tracer's E_direct.
+    #[arg(long, default_value_t = 256)]
+    pub spp: u32,
 }
 
 #[derive(Args)]
@@ -169,6 +189,44 @@ pub fn bench_ground_falloff(a: BenchFalloffArgs) -> anyhow::Result<()> {
             100.0 * r.share_beyond
         );
     }
+    Ok(())
+}
+
+pub fn bench_env_lights(a: BenchEnvLightsArgs) -> anyhow::Result<()> {
+    let scene = traced_scene(&a.scene, a.points, a.spp)?;
+    if a.counts.is_empty() || a.counts.contains(&0) {
+        bail!("--counts: give light counts of at least 1");
+    }
+    let t = a.frame.time(&scene)?;
+    let report = crate::render::lights::env_light_accuracy(&scene, t, a.points, a.spp, &a.counts)?
+        .context("the scene's light is not an environment map (bench env-lights needs one)")?;
+    let pct = |v: f32| 100.0 * (v / report.exact.max(1e-12) - 1.0);
+    let pct_un = |v: f32| 100.0 * (v / report.exact_unshadowed.max(1e-12) - 1.0);
+    println!(
+        "mean E_direct on the object (luminance, W/m^2), {} points",
+        a.points
+    );
+    println!(
+        "lights | unshadowed | vs the map's | shadowed (exact visibility) | vs the path tracer"
+    );
+    for r in &report.rows {
+        let lights = if r.lights == r.count {
+            r.count.to_string()
+        } else {
+            format!("{} ({})", r.count, r.lights)
+        };
+        println!(
+            "{lights:>6} | {:>10.4} | {:>+11.1}% | {:>27.4} | {:>+17.1}%",
+            r.unshadowed,
+            pct_un(r.unshadowed),
+            r.shadowed,
+            pct(r.shadowed)
+        );
+    }
+    println!(
+        "   map | {:>10.4} |              | {:>27.4} | path tracer, {} spp",
+        report.exact_unshadowed, report.exact, a.spp
+    );
     Ok(())
 }
 

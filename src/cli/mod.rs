@@ -90,6 +90,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Bench(BenchCommand::Trace(a))) => bench::bench_trace(a),
         Some(Command::Bench(BenchCommand::GroundReach(a))) => bench::bench_ground_reach(a),
         Some(Command::Bench(BenchCommand::GroundFalloff(a))) => bench::bench_ground_falloff(a),
+        Some(Command::Bench(BenchCommand::EnvLights(a))) => bench::bench_env_lights(a),
         Some(Command::Bench(BenchCommand::BnR0(a))) => bench_train::run_bench_bn(a),
         Some(Command::Bench(BenchCommand::Train(a))) => bench_train::run_bench_train(a),
         Some(Command::Reference(a)) => reference::reference(a),

@@ -115,47 +115,62 @@ pub fn median_cut(map: &EnvMap, scale: f32, rotation_deg: f32, count: usize) -> 
         .collect();
     let cell = |r: usize, c: usize| &cells[r * CUT_COLS + c];
 
-    // Regions as [row0, row1) x [col0, col1).
-    let mut regions = vec![(0usize, CUT_ROWS, 0usize, CUT_COLS)];
-    while regions.len() < count.max(1) {
-        let mut next = Vec::new();
-        for (k, &(r0, r1, c0, c1)) in regions.iter().enumerate() {
+    type Region = (usize, usize, usize, usize);
+    // The median cut of a region: across its longer side, at half its power.
+    let cut = |&(r0, r1, c0, c1): &Region| -> [Region; 2] {
+        let mid_theta = ((r0 + r1) as f32 * 0.5) * d_theta;
+        let height = (r1 - r0) as f32 * d_theta;
+        let width = (c1 - c0) as f32 * d_phi * mid_theta.sin();
+        let split_rows = height >= width && r1 - r0 > 1 || c1 - c0 <= 1;
+        let lines: Vec<f32> = if split_rows {
+            (r0..r1)
+                .map(|r| (c0..c1).map(|c| luminance(cell(r, c).1)).sum())
+                .collect()
+        } else {
+            (c0..c1)
+                .map(|c| (r0..r1).map(|r| luminance(cell(r, c).1)).sum())
+                .collect()
+        };
+        let total: f32 = lines.iter().sum();
+        let mut acc = 0.0;
+        let mut split = 1;
+        for (i, w) in lines.iter().enumerate() {
+            acc += w;
+            if acc >= total * 0.5 {
+                split = (i + 1).clamp(1, lines.len() - 1);
+                break;
+            }
+        }
+        if split_rows {
+            [(r0, r0 + split, c0, c1), (r0 + split, r1, c0, c1)]
+        } else {
+            [(r0, r1, c0, c0 + split), (r0, r1, c0 + split, c1)]
+        }
+    };
+    // The first cut is the horizon: the ground (y = 0) hides what is below
+    // it from the object, and a region straddling it puts its light at a
+    // centroid that the ground shadows whole although part of it shines
+    // above (`bench env-lights` on envmap.toml: the object's E_direct from
+    // 8 lights went from -23% to -11% of the path tracer's). Then every
+    // region is cut at its median, level by level, until `count`.
+    let mut regions: Vec<Region> = if count >= 2 {
+        vec![
+            (0, CUT_ROWS / 2, 0, CUT_COLS),
+            (CUT_ROWS / 2, CUT_ROWS, 0, CUT_COLS),
+        ]
+    } else {
+        vec![(0, CUT_ROWS, 0, CUT_COLS)]
+    };
+    while regions.len() < count {
+        let mut next = Vec::with_capacity(2 * regions.len());
+        for (k, region) in regions.iter().enumerate() {
+            let &(r0, r1, c0, c1) = region;
             // A single cell cannot be cut; once a cut would pass `count`,
             // the remaining regions stay whole.
-            let unsplit_after = regions.len() - k;
-            if r1 - r0 == 1 && c1 - c0 == 1 || next.len() + unsplit_after >= count {
-                next.push((r0, r1, c0, c1));
-                continue;
-            }
-            let mid_theta = ((r0 + r1) as f32 * 0.5) * d_theta;
-            let height = (r1 - r0) as f32 * d_theta;
-            let width = (c1 - c0) as f32 * d_phi * mid_theta.sin();
-            let split_rows = height >= width && r1 - r0 > 1 || c1 - c0 <= 1;
-            let lines: Vec<f32> = if split_rows {
-                (r0..r1)
-                    .map(|r| (c0..c1).map(|c| luminance(cell(r, c).1)).sum())
-                    .collect()
+            if r1 - r0 == 1 && c1 - c0 == 1 || next.len() + regions.len() - k >= count {
+                next.push(*region);
             } else {
-                (c0..c1)
-                    .map(|c| (r0..r1).map(|r| luminance(cell(r, c).1)).sum())
-                    .collect()
-            };
-            let total: f32 = lines.iter().sum();
-            let mut acc = 0.0;
-            let mut split = 1;
-            for (i, w) in lines.iter().enumerate() {
-                acc += w;
-                if acc >= total * 0.5 {
-                    split = (i + 1).clamp(1, lines.len() - 1);
-                    break;
-                }
-            }
-            if split_rows {
-                next.push((r0, r0 + split, c0, c1));
-                next.push((r0 + split, r1, c0, c1));
-            } else {
-                next.push((r0, r1, c0, c0 + split));
-                next.push((r0, r1, c0 + split, c1));
+                next.extend(cut(region));
             }
         }
         if next.len() == regions.len() {
@@ -259,6 +274,115 @@ pub fn shadow_views(lights: &[RasterLight], bounds: (Vec3, Vec3)) -> (Vec<Mat4>,
     (views, ranges)
 }
 
+/// One row of [`env_light_accuracy`]: the object's mean direct irradiance
+/// (luminance, W/m²) from `lights` median-cut lights.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnvLightRow {
+    /// Lights asked for, and the lights the map gave.
+    pub count: usize,
+    pub lights: usize,
+    /// Without occlusion: Σ E_i max(0, n·d_i).
+    pub unshadowed: f32,
+    /// Each light's visibility traced exactly (what perfect shadow maps give).
+    pub shadowed: f32,
+}
+
+/// What [`env_light_accuracy`] measured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnvLightReport {
+    pub rows: Vec<EnvLightRow>,
+    /// The path tracer's E_direct (occluded), mean luminance.
+    pub exact: f32,
+    /// The map's irradiance without occlusion, mean luminance.
+    pub exact_unshadowed: f32,
+}
+
+/// How well `counts` median-cut lights stand in for the scene's env map at
+/// `points` object points at time `t`: their mean direct irradiance without
+/// and with occlusion, and the path tracer's exact E_direct (`spp` light
+/// samples) and unoccluded irradiance (the map integrated over its texels).
+/// What `deeplight bench env-lights` prints; `ENV_DIRECTIONAL_LIGHTS` is
+/// chosen from it and the frame cost (docs/rendering.md). None when the
+/// scene's light is not an environment map.
+pub fn env_light_accuracy(
+    scene: &Scene,
+    t: f32,
+    points: usize,
+    spp: u32,
+    counts: &[usize],
+) -> Result<Option<EnvLightReport>, crate::reference::ReferenceError> {
+    use crate::reference::{SurfacePoint, TraceParams, TraceScene};
+    let Light::EnvMap {
+        map,
+        scale,
+        rotation_deg,
+        ..
+    } = &scene.light
+    else {
+        return Ok(None);
+    };
+    let luminance = |v: Vec3| 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
+    let geometry = scene.geometry_at(t);
+    let pts: Vec<SurfacePoint> =
+        crate::points::surface::sample_surface(&geometry.object, points, 7)
+            .iter()
+            .map(|s| {
+                let (position, normal) = s.evaluate(&geometry.object);
+                SurfacePoint {
+                    position,
+                    normal,
+                    on_object: true,
+                }
+            })
+            .collect();
+    let n = pts.len().max(1) as f32;
+    let mean = |v: &[Vec3]| v.iter().map(|e| luminance(*e)).sum::<f32>() / n;
+    let exact = mean(&TraceScene::from_scene(scene, t)?.direct(&pts, &TraceParams::new(spp, 1))?);
+    // Every cell as its own light: the unoccluded irradiance to within the
+    // cells' 2.8 degrees.
+    let texel_lights = median_cut(map, *scale, *rotation_deg, usize::MAX);
+    let unshadowed = |lights: &[(Vec3, Vec3)]| {
+        pts.iter()
+            .map(|p| {
+                lights
+                    .iter()
+                    .map(|(d, e)| luminance(*e) * p.normal.dot(*d).max(0.0))
+                    .sum::<f32>()
+            })
+            .sum::<f32>()
+            / n
+    };
+    let exact_unshadowed = unshadowed(&texel_lights);
+    let mut rows = Vec::new();
+    for &count in counts {
+        let lights = median_cut(map, *scale, *rotation_deg, count);
+        let mut shadowed = 0.0;
+        for &(direction, irradiance) in &lights {
+            // A point light 10^4 units away along the direction: its
+            // direction and irradiance vary by 1e-4 over the scene.
+            let far = 1.0e4f32;
+            let mut one = scene.clone();
+            one.light = Light::Point {
+                position: direction * far,
+                intensity: irradiance * far * far,
+            };
+            let lit = TraceScene::from_scene(&one, t)?.direct(&pts, &TraceParams::new(1, 1))?;
+            shadowed += mean(&lit);
+        }
+        rows.push(EnvLightRow {
+            count,
+            lights: lights.len(),
+            unshadowed: unshadowed(&lights),
+            shadowed,
+        });
+    }
+    Ok(Some(EnvLightReport {
+        rows,
+        exact,
+        exact_unshadowed,
+    }))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -329,6 +453,35 @@ mod tests {
             let rotated_sun = env_lookup_direction(sun, -rotation);
             assert!(brightest.0.dot(rotated_sun) > 0.999, "{:?}", brightest.0);
         }
+    }
+
+    /// A sky bright in a band across the horizon (y in -0.1..0.25), as a
+    /// studio's walls: whole-sphere cuts made a region straddling the
+    /// horizon, whose light sat at its centroid just below it, where the
+    /// ground shadows it whole, with light from above in it. With the
+    /// horizon as the first cut, the upper band's power (5/7) comes from
+    /// lights clearly above it.
+    #[test]
+    fn median_cut_keeps_light_above_the_horizon_above_it() {
+        let map = map_of(512, 256, |d| {
+            if (-0.1..0.25).contains(&d.y) {
+                Vec3::splat(4.0)
+            } else {
+                Vec3::ZERO
+            }
+        });
+        let lights = median_cut(&map, 1.0, 0.0, 8);
+        assert_eq!(lights.len(), 8);
+        let total: f32 = lights.iter().map(|l| l.1.x).sum();
+        let above: f32 = lights
+            .iter()
+            .filter(|(d, _)| d.y > 0.02)
+            .map(|l| l.1.x)
+            .sum();
+        assert!(
+            (above / total - 2.5 / 3.5).abs() < 0.01,
+            "{above} of {total} from lights above the horizon: {lights:?}"
+        );
     }
 
     #[test]
