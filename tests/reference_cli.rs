@@ -329,12 +329,22 @@ fn env_lights_prints_one_row_per_count_and_rejects_a_point_light() {
         .map(|l| l.split('|').map(|c| c.trim().to_string()).collect())
         .collect();
     assert_eq!(rows.len(), 3, "{text}");
-    assert_eq!((rows[0][0].as_str(), rows[2][0].as_str()), ("4", "map"), "{text}");
+    assert_eq!(
+        (rows[0][0].as_str(), rows[2][0].as_str()),
+        ("4", "map"),
+        "{text}"
+    );
     let vs_map: f64 = rows[1][2].trim_end_matches('%').parse().unwrap();
-    assert!(vs_map.abs() < 10.0, "8 lights vs the map: {vs_map}%\n{text}");
+    assert!(
+        vs_map.abs() < 10.0,
+        "8 lights vs the map: {vs_map}%\n{text}"
+    );
     for (args, needle) in [
         (String::new(), "not an environment map"),
-        (format!("--scene {} --counts 0", envmap.display()), "at least 1"),
+        (
+            format!("--scene {} --counts 0", envmap.display()),
+            "at least 1",
+        ),
     ] {
         let line = format!("bench env-lights {args}");
         assert_clean_failure(&deeplight(&argv(&line, &[])), needle);
