@@ -158,8 +158,14 @@ impl Report {
         self.grids
             .extend(other.grids.iter().filter(|g| grid_of(g)).cloned());
         let mut scenes: Vec<String> = self.meta.scene.split(", ").map(String::from).collect();
-        let other_scenes = other.accuracy.iter().filter(|r| keep(&r.effect));
-        for s in other_scenes.filter_map(|r| r.scene.clone()) {
+        // Scenes of the rows taken: still images and temporal clips (a
+        // `--temporal-only` report has only the latter).
+        let still = other.accuracy.iter().filter(|r| keep(&r.effect));
+        let clips = other.temporal.iter().filter(|r| keep(&r.effect));
+        let other_scenes = still
+            .filter_map(|r| r.scene.clone())
+            .chain(clips.filter_map(|r| r.scene.clone()));
+        for s in other_scenes {
             if !scenes.contains(&s) {
                 scenes.push(s);
             }

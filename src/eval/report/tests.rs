@@ -348,3 +348,24 @@ fn effects_from_another_report_fill_in_what_this_one_lacks() {
     assert!(fresh.merge_effects_from(&earlier, "old/").is_err());
     assert_eq!(fresh, before);
 }
+
+/// A `--temporal-only` report has no still-image rows: the clips of the
+/// effects taken from it are named in the merged header all the same.
+#[test]
+fn merged_temporal_clips_are_named_in_the_header() {
+    let mut fresh = sample();
+    fresh.accuracy.clear();
+    fresh.timings.clear();
+    fresh.meta.scene = "envmap, sss".into();
+    for r in &mut fresh.temporal {
+        r.effect = "sss".into();
+        r.scene = Some("sss".into());
+    }
+    let mut earlier = sample();
+    earlier.accuracy.clear();
+    for r in &mut earlier.temporal {
+        r.scene = Some("deer".into());
+    }
+    assert_eq!(fresh.merge_effects_from(&earlier, "old/").unwrap(), ["ao"]);
+    assert_eq!(fresh.meta.scene, "deer, envmap, sss");
+}
