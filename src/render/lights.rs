@@ -60,6 +60,11 @@ pub fn raster_lights(scene: &Scene) -> Vec<RasterLight> {
     }
 }
 
+/// Rec. 709 luminance of linear RGB.
+fn luminance(v: Vec3) -> f32 {
+    0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z
+}
+
 const CUT_ROWS: usize = 64;
 const CUT_COLS: usize = 128;
 /// Median-cut sampling (Debevec 2005) of the sphere of directions into
@@ -77,7 +82,6 @@ const CUT_COLS: usize = 128;
 /// than `count` lights.
 pub fn median_cut(map: &EnvMap, scale: f32, rotation_deg: f32, count: usize) -> Vec<(Vec3, Vec3)> {
     use std::f32::consts::PI;
-    let luminance = |v: Vec3| 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
     let d_theta = PI / CUT_ROWS as f32;
     let d_phi = 2.0 * PI / CUT_COLS as f32;
     // (power-weighted direction sum, power) per cell.
@@ -321,7 +325,6 @@ pub fn env_light_accuracy(
     else {
         return Ok(None);
     };
-    let luminance = |v: Vec3| 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
     let geometry = scene.geometry_at(t);
     let pts: Vec<SurfacePoint> =
         crate::points::surface::sample_surface(&geometry.object, points, 7)
