@@ -11,6 +11,7 @@ use super::dataset::ObjectRecord;
 use super::model::{Effect, NetConfig, NetGeometry};
 use super::pairs::Pairs;
 use crate::points::poisson_disk;
+use crate::util::luminance;
 use candle_core::{DType, Device, Result, Tensor};
 use glam::{Quat, Vec3};
 
@@ -19,8 +20,7 @@ use glam::{Quat, Vec3};
 /// no direct light means no GI / SSS, whatever the network's response to
 /// all-zero light inputs (its biases).
 pub fn light_scale(direct: &[Vec3]) -> f32 {
-    let lum = |v: &Vec3| 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
-    let mean = direct.iter().map(lum).sum::<f32>() / direct.len().max(1) as f32;
+    let mean = direct.iter().map(|v| luminance(*v)).sum::<f32>() / direct.len().max(1) as f32;
     if mean.is_finite() && mean > 1e-12 {
         mean
     } else {

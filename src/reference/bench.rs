@@ -13,6 +13,7 @@ use super::{
     ReferenceError, SamplerKind, SurfacePoint, TraceLight, TraceParams, TraceScene, TraceStats,
 };
 use crate::scene::{FrameGeometry, Ground, Material, Scene, TriMesh};
+use crate::util::luminance;
 
 /// What to measure.
 #[derive(Clone, Copy, Debug)]
@@ -369,7 +370,7 @@ pub fn bench_trace(
                             trace
                                 .indirect(&vp, &params)?
                                 .into_iter()
-                                .map(|e| (0.2126 * e.x + 0.7152 * e.y + 0.0722 * e.z) as f64)
+                                .map(|e| luminance(e) as f64)
                                 .collect()
                         })
                     })?;

@@ -5,6 +5,7 @@ use glam::{Vec2, Vec3};
 use std::f32::consts::PI;
 
 use crate::scene::{env_lookup_direction, EnvMap, Light};
+use crate::util::luminance;
 
 /// The light of a [`super::TraceScene`].
 #[derive(Clone, Debug)]
@@ -75,10 +76,6 @@ pub struct EnvSampler {
     prob: Vec<f32>,
     /// Sum of the weights (0: the map gives no light).
     pub total: f64,
-}
-
-fn luminance(c: Vec3) -> f32 {
-    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
 }
 
 impl EnvSampler {

@@ -4,6 +4,7 @@
 //! shadow map). docs/rendering.md describes the choice.
 
 use crate::scene::{env_lookup_direction, EnvMap, Light, Scene};
+use crate::util::luminance;
 use glam::{Mat4, Vec3, Vec4};
 
 use super::uniforms::MAX_SHADOW_LAYERS;
@@ -58,11 +59,6 @@ pub fn raster_lights(scene: &Scene) -> Vec<RasterLight> {
             })
             .collect(),
     }
-}
-
-/// Rec. 709 luminance of linear RGB.
-fn luminance(v: Vec3) -> f32 {
-    0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z
 }
 
 const CUT_ROWS: usize = 64;

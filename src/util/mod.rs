@@ -55,6 +55,12 @@ pub fn temp_path_for(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.tmp-{}{ext}", std::process::id()))
 }
 
+/// Rec. 709 luminance of linear RGB: the one scalar every light level,
+/// light scale and median cut in the crate is measured in.
+pub fn luminance(v: glam::Vec3) -> f32 {
+    0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z
+}
+
 /// Parses `WIDTHxHEIGHT`, e.g. `256x256`.
 pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s
