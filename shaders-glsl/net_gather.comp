@@ -8,7 +8,7 @@
 // (normal; SSS: the medium), Dense -> HID (LeakyReLU), Linear -> 1, per
 // colour channel; times the light scale. SSS: 0 where there is no medium
 // (the ground). On the ground beyond the object's reach: the far field
-// (src/core/far_field.rs).
+// (src/core/far_field.rs): AO's exact 1, GI's bounce grid.
 //
 // With instance norm (NetConfig::instance_norm) the batch norm and the
 // head's are normalised by this frame's statistics: a STATS pipeline first
@@ -24,7 +24,6 @@
 // kernel MLP's weights loaded into private arrays once; no shared memory.
 #include "points.glsl"
 #include "hash_grid.glsl"
-#include "far_field.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -87,6 +86,10 @@ layout(set = 0, binding = 10, std430) readonly buffer Samples { CloudPoint sampl
 layout(set = 0, binding = 11, std430) readonly buffer Counts { SetCounts counts; };
 layout(set = 0, binding = 12, std430) writeonly buffer StatRows { float stat_rows[]; };
 layout(set = 0, binding = 13, std430) readonly buffer Affine { float affine[]; };
+// GI: the bounce grid of far_field_bounce.comp (read when far_bounce = 1).
+layout(set = 0, binding = 14, std430) readonly buffer FarGrid { vec4 far_grid[]; };
+#define FAR_GRID_DECLARED
+#include "far_field.glsl"
 
 layout(push_constant) uniform Constants {
     GridParams grid;        // of L0
@@ -95,7 +98,7 @@ layout(push_constant) uniform Constants {
     float area;             // pi r²
     uint density_offset;    // L0's density slot for the gather's sigma
     float far_value;        // the ground-alone effect (far_field.glsl)
-    uint pad1;
+    uint far_bounce;        // 1: the far value is GI's bounce grid instead
     uint pad2;
     vec4 medium_a;          // xyz: ln(1 + sigma_a) of the object's medium
     vec4 medium_s;          // xyz: ln(1 + sigma_s), w: ior - 1
@@ -208,8 +211,10 @@ void main() {
     // Beyond the object's reach the ground is lit as if alone (AO: exactly
     // 1; off for GI and SSS): that value, and no gather to run.
     float net_weight = object ? 1.0 : far_network_weight(x, pc.far_lo, pc.far_hi);
+    vec3 far = vec3(pc.far_value);
+    if (!object && pc.far_bounce != 0u && net_weight < 1.0) far = far_grid_bilinear(x);
     if (net_weight <= 0.0) {
-        imageStore(result, p, vec4(vec3(pc.far_value), 1.0));
+        imageStore(result, p, vec4(far, 1.0));
         return;
     }
     vec3 n = imageLoad(query_normal, p).xyz;
@@ -243,6 +248,6 @@ void main() {
         rgb[k] = net_output(s + wt[OB]) * light_scale;
     }
     if (COL == 1u) rgb = vec3(rgb.x);
-    rgb = mix(vec3(pc.far_value), rgb, net_weight);
+    rgb = mix(far, rgb, net_weight);
     imageStore(result, p, vec4(rgb, 1.0));
 }

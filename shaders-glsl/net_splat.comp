@@ -8,12 +8,12 @@
 // weight FALLBACK_WEIGHT (SPLAT_FALLBACK_WEIGHT: continuous where the last
 // point leaves the radius), the points' values times the light scale;
 // SSS is 0 on the ground (no medium there), which is not searched; on the
-// ground beyond the object's reach, the far field (src/core/far_field.rs).
+// ground beyond the object's reach, the far field (src/core/far_field.rs):
+// AO's exact 1, GI's bounce grid.
 // Images as in net_gather.comp. One thread per pixel.
 #include "points.glsl"
 #include "hash_grid.glsl"
 #include "net.glsl"
-#include "far_field.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -31,13 +31,17 @@ layout(set = 0, binding = 4, std430) readonly buffer LightScale { float light_sc
 layout(set = 0, binding = 5, rgba32f) uniform readonly image2D query_position;
 layout(set = 0, binding = 6, rgba16f) uniform readonly image2D query_normal;
 layout(set = 0, binding = 7, rgba32f) uniform writeonly image2D result;
+// GI: the bounce grid of far_field_bounce.comp (read when far_bounce = 1).
+layout(set = 0, binding = 8, std430) readonly buffer FarGrid { vec4 far_grid[]; };
+#define FAR_GRID_DECLARED
+#include "far_field.glsl"
 
 layout(push_constant) uniform Constants {
     GridParams grid;    // of L0
     uvec2 extent;
     float radius;       // splat radius (the gather radius)
-    uint pad0;
-    vec4 far_lo;        // the far field (far_field.glsl); its value is EMPTY_VALUE
+    uint far_bounce;    // 1: the far value is GI's bounce grid, else EMPTY_VALUE
+    vec4 far_lo;        // the far field (far_field.glsl)
     vec4 far_hi;
 } pc;
 
@@ -55,8 +59,10 @@ void main() {
     }
     vec3 x = pos.xyz;
     float net_weight = pos.w < 1.5 ? 1.0 : far_network_weight(x, pc.far_lo, pc.far_hi);
+    vec3 far = vec3(EMPTY_VALUE);
+    if (pos.w > 1.5 && pc.far_bounce != 0u && net_weight < 1.0) far = far_grid_bilinear(x);
     if (net_weight <= 0.0) {
-        imageStore(result, p, vec4(vec3(EMPTY_VALUE), 1.0));
+        imageStore(result, p, vec4(far, 1.0));
         return;
     }
     vec3 n = imageLoad(query_normal, p).xyz;
@@ -74,6 +80,6 @@ void main() {
     })
     vec3 rgb = (sum * light_scale + FALLBACK_WEIGHT * EMPTY_VALUE) / (total + FALLBACK_WEIGHT);
     if (COL == 1u) rgb = vec3(rgb.x);
-    rgb = mix(vec3(EMPTY_VALUE), rgb, net_weight);
+    rgb = mix(far, rgb, net_weight);
     imageStore(result, p, vec4(rgb, 1.0));
 }

@@ -9,6 +9,7 @@ use deeplight::util::f16_to_f32;
 
 use common::gpu::{read_buffer, readback};
 use common::*;
+use deeplight::core::far_field::BouncePoint;
 use deeplight::core::{stat_query_ids, FarField};
 use deeplight::gpu::{one_shot, Context};
 use deeplight::headless::{new_renderer, render_with, HeadlessOptions};
@@ -536,18 +537,57 @@ fn assert_matches_cpu_network(
     let (q_pos, q_ground) = (&q_pos[stat_queries..], &q_ground[stat_queries..]);
     // The ground's far field around the object's box at the frame's time
     // (src/core/far_field.rs), as the renderer computes it.
+    let bounce = learned.bounce_grid();
+    assert_eq!(
+        bounce.is_some(),
+        effect == Effect::Gi,
+        "GI alone has the bounce grid"
+    );
     let far = FarField::new(
         effect,
         scene.ao_radius,
         scene.object_bounds_at(scene.time_of_frame(3)),
+        bounce,
     );
+    // GI's far value: the bounce grid from the frame's L0 points and their
+    // direct light (the light at points', checked above), on the CPU.
+    let bounce_values = bounce.map(|grid| {
+        let direct_bytes = read_buffer(ctx, &learned.light().direct);
+        let direct: &[f32] = bytemuck::cast_slice(&direct_bytes);
+        let points: Vec<BouncePoint> = l0
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let on_object = p.position[3] < 0.5;
+                BouncePoint {
+                    position: Vec3::from_slice(&p.position[..3]),
+                    normal: Vec3::from_slice(&p.normal[..3]),
+                    on_object,
+                    direct: Vec3::from_slice(&direct[i * 4..i * 4 + 3]),
+                    albedo: if on_object {
+                        scene.material.albedo
+                    } else {
+                        scene.ground.albedo
+                    },
+                }
+            })
+            .collect::<Vec<_>>();
+        (grid, grid.values(&points))
+    });
+    let mut far_pixels = 0;
     let mut max_err = 0f32;
     let (mut lo, mut hi) = (f32::MAX, f32::MIN);
     for (j, &px) in q_pixel.iter().enumerate() {
         for k in 0..3 {
             let mut cpu = out[(k % colours) * n + j] * scale;
             if let (Some(far), true) = (far, q_ground[j]) {
-                cpu = far.apply(q_pos[j], cpu);
+                cpu = match &bounce_values {
+                    Some((grid, values)) => {
+                        far_pixels += (k == 0 && far.network_weight(q_pos[j]) < 1.0) as usize;
+                        far.blend(q_pos[j], cpu, grid.sample(values, q_pos[j])[k])
+                    }
+                    None => far.apply(q_pos[j], cpu),
+                };
             }
             let gpu = f.effect[px * 4 + k];
             assert!(gpu.is_finite());
@@ -556,6 +596,12 @@ fn assert_matches_cpu_network(
             hi = hi.max(cpu);
         }
         assert_eq!(f.effect[px * 4 + 3], 1.0);
+    }
+    if bounce_values.is_some() {
+        assert!(
+            far_pixels > 20,
+            "{label}: {far_pixels} pixels in GI's far field"
+        );
     }
     let range = (hi - lo).max(1e-6);
     assert!(

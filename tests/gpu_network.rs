@@ -544,6 +544,7 @@ fn the_far_field_matches_the_cpu_oracle() {
                 reach: 0.1,
                 band: 0.15,
                 value: effect.empty_splat_value(),
+                bounce: None,
             };
             let mut regimes = [0usize; 3];
             for (p, &on_object) in c.positions.iter().zip(&c.on_object) {

@@ -177,7 +177,7 @@ fn load_source(source: &Source, seed: u64) -> Result<(String, TriMesh), String> 
     }
 }
 
-fn area(mesh: &TriMesh) -> f64 {
+pub(crate) fn area(mesh: &TriMesh) -> f64 {
     mesh.indices
         .chunks_exact(3)
         .map(|t| {

@@ -3,10 +3,12 @@
 //! grows. The size beyond which it stops changing is the ground the
 //! network has to see (`deeplight bench ground-reach`, docs/training.md).
 
+use crate::core::far_field::{emitter_irradiance, BounceGrid, BouncePoint, Emitter};
 use crate::points::sample_surface;
 use crate::reference::light::TraceLight;
 use crate::reference::{SurfacePoint, TraceParams, TraceScene};
 use crate::scene::{FrameGeometry, Ground, Scene};
+use crate::util::luminance;
 use crate::util::rng::Pcg32;
 use anyhow::Context as _;
 use glam::Vec3;
@@ -57,7 +59,7 @@ pub fn ground_reach(
             });
         }
     }
-    let lum = |v: &Vec3| (0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z) as f64;
+    let lum = |v: &Vec3| luminance(*v) as f64;
     let mut rows = Vec::new();
     for &size in sizes {
         if !(size.is_finite() && size > 0.0) {
@@ -105,6 +107,13 @@ pub struct FalloffRow {
     pub points: usize,
     /// Mean E_indirect luminance (W/m²) over them.
     pub mean: f64,
+    /// The same from the object's surface as Lambertian emitters of its
+    /// path-traced radiosity, without visibility: what one bounce off the
+    /// object carries.
+    pub traced_radiosity_mean: f64,
+    /// The same from the renderer's GI far field ([`BounceGrid`]) on the
+    /// path tracer's direct light.
+    pub bounce_mean: f64,
     /// Share of the whole ground's indirect light (points are uniform over
     /// the ground, so a sum over points is an integral over area) that lies
     /// at or beyond `to`: the light a far field of 0 from `to` on drops.
@@ -156,7 +165,15 @@ pub fn ground_falloff(
         TraceLight::from_light(&scene.light),
     )?;
     let e = trace.indirect(&queries, &TraceParams::new(spp, seed))?;
-    let lum = |v: &Vec3| (0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z) as f64;
+    let (traced, bounce, min_d2) = ground_estimates(scene, &geometry, &trace, points, spp, seed)?;
+    let estimate = |emitters: &[Emitter]| -> Vec<Vec3> {
+        queries
+            .iter()
+            .map(|q| emitter_irradiance(q.position, q.normal, emitters, min_d2))
+            .collect()
+    };
+    let (est_traced, est_bounce) = (estimate(&traced), estimate(&bounce));
+    let lum = |v: &Vec3| luminance(*v) as f64;
     let d: Vec<f32> = queries
         .iter()
         .map(|q| box_distance(q.position, lo, hi))
@@ -175,13 +192,97 @@ pub fn ground_falloff(
                 .filter(|&i| d[i] >= to)
                 .map(|i| lum(&e[i]))
                 .sum();
+            let band_mean = |v: &[Vec3]| -> f64 {
+                (0..queries.len())
+                    .filter(|&i| d[i] >= from && d[i] < to)
+                    .map(|i| lum(&v[i]))
+                    .sum::<f64>()
+                    / inside.len().max(1) as f64
+            };
             FalloffRow {
                 from,
                 to,
                 points: inside.len(),
                 mean: inside.iter().sum::<f64>() / inside.len().max(1) as f64,
+                traced_radiosity_mean: band_mean(&est_traced),
+                bounce_mean: band_mean(&est_bounce),
                 share_beyond: beyond / total,
             }
         })
         .collect())
+}
+
+/// What the object sends onto the ground, two ways, from `count`
+/// area-uniform samples of the object and of the ground with the path
+/// tracer's light: (1) the object's full radiosity (E_direct + E_indirect
+/// traced) as Lambertian emitters; (2) the renderer's GI far field
+/// ([`BounceGrid::emitters`]: E_direct traced, the object's indirect light
+/// from the ground's first bounce alone).
+fn ground_estimates(
+    scene: &Scene,
+    geometry: &FrameGeometry,
+    trace: &TraceScene,
+    count: usize,
+    spp: u32,
+    seed: u64,
+) -> anyhow::Result<(Vec<Emitter>, Vec<Emitter>, f32)> {
+    let object_area = super::baker::area(&geometry.object) as f32;
+    let half = 0.5 * scene.ground.size;
+    let mut points: Vec<SurfacePoint> = sample_surface(&geometry.object, count, seed ^ 0xe1)
+        .iter()
+        .map(|s| {
+            let (position, normal) = s.evaluate(&geometry.object);
+            SurfacePoint {
+                position,
+                normal,
+                on_object: true,
+            }
+        })
+        .collect();
+    let objects = points.len();
+    let mut r = Pcg32::new(seed, 0x9d);
+    points.extend((0..count).map(|_| SurfacePoint {
+        position: Vec3::new(
+            (2.0 * r.next_f32() - 1.0) * half,
+            0.0,
+            (2.0 * r.next_f32() - 1.0) * half,
+        ),
+        normal: Vec3::Y,
+        on_object: false,
+    }));
+    let params = TraceParams::new(spp, seed ^ 0xe2);
+    let direct = trace.direct(&points, &params)?;
+    let indirect = trace.indirect(&points[..objects], &params)?;
+    let a = object_area / objects.max(1) as f32;
+    let traced = points[..objects]
+        .iter()
+        .zip(direct.iter().zip(&indirect))
+        .map(|(p, (ed, ei))| Emitter {
+            position: p.position,
+            normal: p.normal,
+            power: scene.material.albedo * (*ed + *ei) * (a * std::f32::consts::FRAC_1_PI),
+        })
+        .collect();
+    let grid = BounceGrid {
+        half,
+        texels: 1,
+        object_area,
+        patch_area: scene.ground.size * scene.ground.size,
+    };
+    let bounce: Vec<BouncePoint> = points
+        .iter()
+        .zip(&direct)
+        .map(|(p, e)| BouncePoint {
+            position: p.position,
+            normal: p.normal,
+            on_object: p.on_object,
+            direct: *e,
+            albedo: if p.on_object {
+                scene.material.albedo
+            } else {
+                scene.ground.albedo
+            },
+        })
+        .collect();
+    Ok((traced, grid.emitters(&bounce), a))
 }

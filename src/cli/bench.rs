@@ -177,15 +177,17 @@ pub fn bench_ground_falloff(a: BenchFalloffArgs) -> anyhow::Result<()> {
     let scene = traced_scene(&a.scene, a.points, a.spp)?;
     let rows = crate::bake::reach::ground_falloff(&scene, &a.edges, a.points, a.spp, 1)?;
     let first = rows.first().map_or(0.0, |r| r.mean).max(1e-12);
-    println!("distance from the object's box | points | E_indirect on the ground | vs the first band | share of the ground's GI beyond");
+    println!("distance from the object's box | points | E_indirect on the ground | vs the first band | one bounce of the traced radiosity | the renderer's far field | share of the ground's GI beyond");
     for r in &rows {
         println!(
-            "{:>12} - {:<15} | {:>6} | {:>24.5} | {:>16.1}% | {:>13.1}%",
+            "{:>12} - {:<15} | {:>6} | {:>24.5} | {:>16.1}% | {:>34.5} | {:>24.5} | {:>13.1}%",
             r.from,
             r.to,
             r.points,
             r.mean,
             100.0 * r.mean / first,
+            r.traced_radiosity_mean,
+            r.bounce_mean,
             100.0 * r.share_beyond
         );
     }

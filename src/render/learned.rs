@@ -5,6 +5,7 @@
 //! encoder-decoder) -> f2D (the per-pixel gather) into the effect buffer,
 //! which the composite shades with.
 
+use super::bounce_far_field::{BounceArgs, BounceFarFieldPass};
 use super::gbuffer::GBuffer;
 use super::network::{NetworkFrame, NetworkPass, QueryMedium};
 use super::point_cloud::{min_r0, rest_cloud, sampled_areas, scene_samples, PointCloudPass};
@@ -14,6 +15,7 @@ use super::point_light::{LightArgs, PointLightPass};
 use super::scene_geometry::SceneGeometry;
 use super::shadow_map::ShadowMapPass;
 use super::transfer::CopyPass;
+use crate::core::far_field::{BounceGrid, BOUNCE_TEXELS};
 use crate::core::{weights_file, Effect, FarField, NetConfig, Variant};
 use crate::gpu::{Buffer, Context, GpuError, GpuResult, Image};
 use crate::graph::FrameGraph;
@@ -57,7 +59,9 @@ pub fn weights_path(effect: Effect, variant: Variant) -> PathBuf {
 }
 
 pub struct LearnedShading {
-    // Drop order: the network reads the others' buffers.
+    // Drop order: the far field writes the network's grid; the network
+    // reads the others' buffers.
+    bounce: Option<BounceFarFieldPass>,
     network: NetworkPass,
     light: PointLightPass,
     hierarchy: PointHierarchyPass,
@@ -83,11 +87,12 @@ pub struct LearnedShading {
 }
 
 impl LearnedShading {
-    pub const PASSES: [&'static str; 6] = [
+    pub const PASSES: [&'static str; 7] = [
         PointCloudPass::NAME,
         PointHierarchyPass::SELECT_NAME,
         PointHierarchyPass::NAME,
         PointLightPass::NAME,
+        BounceFarFieldPass::NAME,
         "f3D",
         "f2D",
     ];
@@ -139,6 +144,25 @@ impl LearnedShading {
             effect.view,
             effect.extent,
         )?;
+        let (object_area, patch_area) = sampled_areas(scene, patch);
+        // GI's far field: the object's bounce light on the ground square.
+        let bounce = if settings.effect == Effect::Gi {
+            Some(BounceFarFieldPass::create(
+                ctx,
+                uniforms,
+                hierarchy.levels(),
+                &light.direct,
+                network.far_grid(),
+                BounceGrid {
+                    half: 0.5 * scene.ground.size,
+                    texels: BOUNCE_TEXELS,
+                    object_area: object_area as f32,
+                    patch_area: patch_area as f32,
+                },
+            )?)
+        } else {
+            None
+        };
         let counts_readback = Buffer::new(
             ctx,
             "learned shading: counts readback",
@@ -150,10 +174,8 @@ impl LearnedShading {
             counts_readback,
             last_inputs: None,
             reused: false,
-            min_r0: {
-                let (object, ground) = sampled_areas(scene, patch);
-                min_r0(object + ground, samples.len())
-            },
+            min_r0: min_r0(object_area + patch_area, samples.len()),
+            bounce,
             network,
             light,
             hierarchy,
@@ -250,11 +272,28 @@ impl LearnedShading {
         } else {
             graph.run(cmd, &mut self.light, &light);
         }
+        if let Some(bounce) = &mut self.bounce {
+            let args = BounceArgs {
+                levels: self.hierarchy.levels(),
+                direct: &self.light.direct,
+                far_grid: self.network.far_grid(),
+            };
+            if self.reused {
+                graph.declare(bounce, &args);
+            } else {
+                graph.run(cmd, bounce, &args);
+            }
+        }
         let frame = NetworkFrame {
             levels: self.hierarchy.levels(),
             r0,
             medium,
-            far_field: FarField::new(self.settings.effect, scene.ao_radius, object_bounds),
+            far_field: FarField::new(
+                self.settings.effect,
+                scene.ao_radius,
+                object_bounds,
+                self.bounce.as_ref().map(|b| b.grid),
+            ),
             x0: &self.light.x0,
             light_scale: &self.light.light_scale,
             query_position: &gbuffer.position,
@@ -309,6 +348,11 @@ impl LearnedShading {
     /// The point hierarchy of the frame (for counts and tests).
     pub fn hierarchy(&self) -> &PointHierarchyPass {
         &self.hierarchy
+    }
+
+    /// GI's bounce far field: where its grid lies (None for AO and SSS).
+    pub fn bounce_grid(&self) -> Option<BounceGrid> {
+        self.bounce.as_ref().map(|b| b.grid)
     }
 
     pub fn light(&self) -> &PointLightPass {

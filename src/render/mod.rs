@@ -1,5 +1,6 @@
 //! Render passes, one file each, and the frame that orders them.
 
+pub mod bounce_far_field;
 pub mod compare;
 pub mod composite;
 pub mod frame;
@@ -25,6 +26,7 @@ pub use uniforms::ViewMode;
 /// (tests/gpu_layouts.rs checks each against the GLSL).
 pub fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     let mut blocks = Vec::new();
+    blocks.extend(bounce_far_field::push_constant_blocks());
     blocks.extend(crate::graph::finite_check::push_constant_blocks());
     blocks.extend(gbuffer::push_constant_blocks());
     blocks.extend(network::push_constant_blocks());
@@ -39,5 +41,7 @@ pub fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
 /// Every shader's specialisation constants as the renderer sets them
 /// (tests/gpu_layouts.rs checks each against the GLSL's `constant_id`s).
 pub fn spec_constant_blocks() -> Vec<crate::gpu::SpecConstantBlock> {
-    network::spec_constant_blocks()
+    let mut blocks = network::spec_constant_blocks();
+    blocks.extend(bounce_far_field::spec_constant_blocks());
+    blocks
 }

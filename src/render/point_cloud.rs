@@ -42,6 +42,7 @@ pub fn sampled_patch(scene: &Scene, config: &NetConfig) -> f32 {
         config.effect,
         scene.ao_radius,
         Some((Vec3::ZERO, Vec3::ZERO)),
+        None,
     ) else {
         return trained;
     };

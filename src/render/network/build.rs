@@ -19,6 +19,7 @@ pub(super) struct Builder<'a> {
     pub latent: &'a Buffer,
     pub predictions: Option<&'a Buffer>,
     pub densities: &'a Buffer,
+    pub far_grid: &'a Buffer,
     pub config: &'a NetConfig,
     pub tag: &'a str,
     pub colours: u32,
@@ -363,6 +364,7 @@ impl<'a> Builder<'a> {
             latent,
             predictions,
             densities,
+            far_grid,
             config,
             colours,
             fq,
@@ -373,7 +375,9 @@ impl<'a> Builder<'a> {
         let (effect, variant) = (config.effect, config.variant);
         let l0 = &levels.sets[set_of(0)];
         Ok(if variant == Variant::ThreeDOnly {
-            let pool = DescriptorSets::new(ctx, "network f2D splat", &compute_bindings(5, 3), 1)?;
+            let mut bindings = compute_bindings(5, 3);
+            bindings.push((8, STORAGE, vk::ShaderStageFlags::COMPUTE));
+            let pool = DescriptorSets::new(ctx, "network f2D splat", &bindings, 1)?;
             let (pipeline, set) = self.bound_kernel(
                 &pool,
                 &[
@@ -382,6 +386,7 @@ impl<'a> Builder<'a> {
                     (2, &l0.grid_entries),
                     (3, predictions.as_ref().unwrap()),
                     (4, light_scale),
+                    (8, far_grid),
                 ],
                 None,
                 Kernel::new::<SplatConstants, _>(
@@ -488,7 +493,7 @@ impl<'a> Builder<'a> {
                 None => (densities, densities),
             };
             let mut bindings = compute_bindings(7, 3);
-            bindings.extend((10..14).map(|i| (i, STORAGE, vk::ShaderStageFlags::COMPUTE)));
+            bindings.extend((10..15).map(|i| (i, STORAGE, vk::ShaderStageFlags::COMPUTE)));
             let pool = DescriptorSets::new(ctx, "network f2D gather", &bindings, 1)?;
             let (pipeline, set) = self.bound_kernel(
                 &pool,
@@ -503,6 +508,7 @@ impl<'a> Builder<'a> {
                     (11, &levels.counts),
                     (12, rows_binding),
                     (13, affine_binding),
+                    (14, far_grid),
                 ],
                 Some((3, base)),
                 Kernel::new::<GatherConstants, _>(

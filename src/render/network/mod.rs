@@ -112,7 +112,8 @@ crate::gpu_struct! {
         area: f32,
         density_offset: u32,
         far_value: f32,
-        pad: [u32; 2],
+        far_bounce: u32,
+        pad2: u32,
         medium_a: [f32; 4],
         medium_s: [f32; 4],
         far_lo: [f32; 4],
@@ -125,7 +126,7 @@ crate::gpu_struct! {
         grid: GridParams,
         extent: [u32; 2],
         radius: f32,
-        pad: u32,
+        far_bounce: u32,
         far_lo: [f32; 4],
         far_hi: [f32; 4],
     }
@@ -373,6 +374,9 @@ pub struct NetworkPass {
     features: Vec<Buffer>,
     latent: Buffer,
     predictions: Option<Buffer>,
+    /// GI's bounce grid (written by the far field's pass, read by f2D);
+    /// one header texel for the other effects.
+    far_grid: Buffer,
     layer_timing: bool,
     ctx: Arc<Context>,
 }
@@ -479,6 +483,21 @@ impl NetworkPass {
             MemoryLocation::GpuOnly,
         )?;
 
+        let grid_texels = if effect == Effect::Gi {
+            crate::core::far_field::BOUNCE_TEXELS.pow(2) as u64
+        } else {
+            0
+        };
+        let far_grid = Buffer::new(
+            ctx,
+            "network f2D GI bounce grid",
+            (grid_texels + 1) * 16,
+            vk::BufferUsageFlags::STORAGE_BUFFER
+                | vk::BufferUsageFlags::TRANSFER_SRC
+                | vk::BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::GpuOnly,
+        )?;
+
         // Density: one descriptor set per level.
         let density_pool = DescriptorSets::new(ctx, "network density", &compute_bindings(5, 0), 4)?;
         let mut density_sets = [vk::DescriptorSet::null(); 4];
@@ -531,6 +550,7 @@ impl NetworkPass {
             latent: &latent,
             predictions: predictions.as_ref(),
             densities: &densities,
+            far_grid: &far_grid,
             config: &config,
             tag: &tag,
             colours,
@@ -582,6 +602,7 @@ impl NetworkPass {
             features,
             latent,
             predictions,
+            far_grid,
             layer_timing: false,
             ctx: ctx.clone(),
         };
@@ -634,6 +655,12 @@ impl NetworkPass {
     /// The densities, `slot * capacity + i` (see [`NetworkPass::density_plan`]).
     pub fn densities(&self) -> &Buffer {
         &self.densities
+    }
+
+    /// GI's bounce grid, which f2D reads on the far ground
+    /// ([`crate::render::bounce_far_field`] writes it).
+    pub fn far_grid(&self) -> &Buffer {
+        &self.far_grid
     }
 
     /// The L0 latent codes (float, row i * colours + k, nc per row).

@@ -114,6 +114,9 @@ impl Pass<F2d<'_>> for NetworkPass {
         for q in [f.query_position, f.query_normal] {
             io.image_read(q, Access::ComputeRead, general);
         }
+        if f.far_field.is_some_and(|far| far.bounce.is_some()) {
+            io.buffer(&self.far_grid, Access::ComputeRead);
+        }
         io.image(f.output, Access::ComputeWrite, general, Contents::Keep);
         io.check_image("effect image", f.output);
     }
@@ -267,7 +270,7 @@ impl NetworkPass {
         medium: QueryMedium,
         far_field: Option<&FarField>,
     ) {
-        let (far_lo, far_hi, far_value) = FarField::push(far_field);
+        let (far_lo, far_hi, far_value, far_bounce) = FarField::push(far_field);
         let capacity = self.capacity;
         let groups = [
             self.extent.width.div_ceil(8),
@@ -281,7 +284,7 @@ impl NetworkPass {
                 grid: grids[set_of(0)],
                 extent,
                 radius,
-                pad: 0,
+                far_bounce,
                 far_lo,
                 far_hi,
             };
@@ -296,7 +299,8 @@ impl NetworkPass {
                 area: disc_area(radius),
                 density_offset: *uses.last().unwrap() as u32 * capacity,
                 far_value,
-                pad: [0; 2],
+                far_bounce,
+                pad2: 0,
                 medium_a,
                 medium_s,
                 far_lo,
