@@ -15,6 +15,10 @@
 //     irradiance from the object's emitters. The pixel passes sample it
 //     bilinearly (far_field.glsl).
 // Fixed summation orders (L0 order; a fixed reduction tree): deterministic.
+// The renderer's L0 is in sample-id order, object samples first, so the
+// parts are contiguous and the loops run over one part only; otherwise
+// (COUNT checks) they run over all points and skip the other part, with the
+// same terms in the same order.
 #include "frame.glsl"
 #include "points.glsl"
 #include "far_field.glsl"
@@ -27,7 +31,8 @@ layout(set = 0, binding = 0, std140) uniform Frame { FrameUniforms frame; };
 layout(set = 0, binding = 1, std430) readonly buffer Counts { SetCounts counts; };
 layout(set = 0, binding = 2, std430) readonly buffer Points { CloudPoint points[]; };
 layout(set = 0, binding = 3, std430) readonly buffer Direct { vec4 direct[]; };
-// [0]: object and ground L0 counts; [1..]: per L0 point, rgb power, a = 1 on the object.
+// [0]: object and ground L0 counts, and 1 if the object's points lead L0
+// (the parts contiguous); [1..]: per L0 point, rgb power, a = 1 on the object.
 layout(set = 0, binding = 4, std430) buffer Emitters { vec4 emit[]; };
 layout(set = 0, binding = 5, std430) buffer Grid { vec4 far_grid[]; };
 
@@ -42,26 +47,40 @@ const float INV_PI = 0.31830988618;
 
 shared uint object_part[64];
 shared uint ground_part[64];
+// The last object point's index + 1 and the first ground point's index.
+shared uint object_end[64];
+shared uint ground_start[64];
 
 void count_main() {
     uint t = gl_LocalInvocationID.x;
     uint n = counts.count[0].y;
-    uint o = 0u, g = 0u;
+    uint o = 0u, g = 0u, oe = 0u, gs = n;
     for (uint i = t; i < n; i += 64u) {
-        if (points[i].position.w < 0.5) ++o; else ++g;
+        if (points[i].position.w < 0.5) {
+            ++o;
+            oe = i + 1u;
+        } else {
+            ++g;
+            gs = min(gs, i);
+        }
     }
     object_part[t] = o;
     ground_part[t] = g;
+    object_end[t] = oe;
+    ground_start[t] = gs;
     barrier();
     for (uint s = 32u; s > 0u; s >>= 1u) {
         if (t < s) {
             object_part[t] += object_part[t + s];
             ground_part[t] += ground_part[t + s];
+            object_end[t] = max(object_end[t], object_end[t + s]);
+            ground_start[t] = min(ground_start[t], ground_start[t + s]);
         }
         barrier();
     }
     if (t == 0u) {
-        emit[0] = vec4(float(object_part[0]), float(ground_part[0]), 0.0, 0.0);
+        float contiguous = object_end[0] <= ground_start[0] ? 1.0 : 0.0;
+        emit[0] = vec4(float(object_part[0]), float(ground_part[0]), contiguous, 0.0);
         far_grid[0] = vec4(pc.half_size, float(pc.texels), 0.0, 0.0);
     }
 }
@@ -86,11 +105,11 @@ void emit_main() {
         emit[1u + i] = vec4(0.0);
         return;
     }
-    vec2 parts = emit[0].xy;
+    vec4 parts = emit[0];
     float ground_a = pc.patch_area / max(parts.y, 1.0);
     float object_a = pc.object_area / max(parts.x, 1.0);
     vec3 up = vec3(0.0);
-    for (uint j = 0u; j < n; ++j) {
+    for (uint j = parts.z > 0.5 ? uint(parts.x) : 0u; j < n; ++j) {
         CloudPoint g = points[j];
         if (g.position.w < 0.5) continue;
         vec3 power = frame.ground_albedo.rgb * INV_PI * direct[j].rgb * ground_a;
@@ -105,8 +124,9 @@ void grid_main() {
     uint side = pc.texels;
     if (t >= side * side) return;
     vec3 x = far_grid_texel_centre(t, side, pc.half_size);
-    uint n = counts.count[0].y;
-    float object_a = pc.object_area / max(emit[0].x, 1.0);
+    vec4 parts = emit[0];
+    uint n = parts.z > 0.5 ? uint(parts.x) : counts.count[0].y;
+    float object_a = pc.object_area / max(parts.x, 1.0);
     vec3 e = vec3(0.0);
     for (uint j = 0u; j < n; ++j) {
         vec4 power = emit[1u + j];

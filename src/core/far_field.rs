@@ -42,10 +42,10 @@ pub const GI_REACH: f32 = 0.1;
 /// within 4-12% of the path tracer, from 0.25 on within 0-8%: `deeplight
 /// bench ground-falloff`; the reach sweep is in docs/learned-shading.md).
 pub const GI_BAND: f32 = 0.15;
-/// Texels per side of the bounce grid (4 / 96 = 0.042 units a texel on the
-/// shipped 4 x 4 grounds; the field varies over the distance from the
-/// object, at least 0.25 where it is used).
-pub const BOUNCE_TEXELS: u32 = 96;
+/// Texels per side of the bounce grid (4 / 64 = 0.0625 units a texel on
+/// the shipped 4 x 4 grounds; the field varies over the distance from the
+/// object, which halves over about 0.25 where it is used).
+pub const BOUNCE_TEXELS: u32 = 64;
 
 /// Where and how GI's bounce far field is computed.
 #[derive(Debug, Clone, Copy, PartialEq)]
