@@ -12,8 +12,9 @@
 //   1 EMIT: per L0 point, the object's emitted power (W/sr, RGB): albedo/pi
 //     (E_direct + E from the ground's emitters) * area; 0 on the ground;
 //   2 GRID: per texel of an N x N grid over the ground square, the
-//     irradiance from the object's emitters. The pixel passes sample it
-//     bilinearly (far_field.glsl).
+//     irradiance from the object's emitters (rgb) and the distance to the
+//     nearest object point (a: GI's reach is measured from the surface).
+//     The pixel passes sample it bilinearly (far_field.glsl).
 // Fixed summation orders (L0 order; a fixed reduction tree): deterministic.
 // The renderer's L0 is in sample-id order, object samples first, so the
 // parts are contiguous and the loops run over one part only; otherwise
@@ -128,13 +129,16 @@ void grid_main() {
     uint n = parts.z > 0.5 ? uint(parts.x) : counts.count[0].y;
     float object_a = pc.object_area / max(parts.x, 1.0);
     vec3 e = vec3(0.0);
+    float nearest2 = 1e30;
     for (uint j = 0u; j < n; ++j) {
         vec4 power = emit[1u + j];
         if (power.a < 0.5) continue;
         CloudPoint p = points[j];
         e += emitter_term(x, vec3(0.0, 1.0, 0.0), p.position.xyz, p.normal.xyz, power.rgb, object_a);
+        vec3 v = x - p.position.xyz;
+        nearest2 = min(nearest2, dot(v, v));
     }
-    far_grid[1u + t] = vec4(e, 1.0);
+    far_grid[1u + t] = vec4(e, sqrt(nearest2));
 }
 
 void main() {

@@ -583,8 +583,11 @@ fn assert_matches_cpu_network(
             if let (Some(far), true) = (far, q_ground[j]) {
                 cpu = match &bounce_values {
                     Some((grid, values)) => {
-                        far_pixels += (k == 0 && far.network_weight(q_pos[j]) < 1.0) as usize;
-                        far.blend(q_pos[j], cpu, grid.sample(values, q_pos[j])[k])
+                        // GI: the grid's value, its reach from the surface.
+                        let g = grid.sample(values, q_pos[j]);
+                        let w = far.weight_at(g.w);
+                        far_pixels += (k == 0 && w < 1.0) as usize;
+                        g[k] + (cpu - g[k]) * w
                     }
                     None => far.apply(q_pos[j], cpu),
                 };

@@ -8,7 +8,9 @@
 //! - GI: the object's light bounced onto the ground ([`BounceGrid`]): the
 //!   object's L0 points as Lambertian emitters of their direct light plus
 //!   the ground's direct light bounced up onto them, summed without
-//!   visibility on a grid over the ground. Against the path tracer on the
+//!   visibility on a grid over the ground. Its reach is measured from the
+//!   object's surface (the nearest object L0 point, kept in the grid), not
+//!   its box, which under a long body holds ground far from any surface. Against the path tracer on the
 //!   four GI eval scenes it is within 8% from 0.25 beyond the box on
 //!   (`deeplight bench ground-falloff`, docs/learned-shading.md).
 //! - SSS is 0 on the whole ground already.
@@ -16,7 +18,7 @@
 //! GPU: shaders-glsl/common/far_field.glsl, far_field_bounce.comp.
 
 use super::Effect;
-use glam::Vec3;
+use glam::{Vec3, Vec4};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FarField {
@@ -34,8 +36,8 @@ pub struct FarField {
     pub bounce: Option<BounceGrid>,
 }
 
-/// GI's network alone within this distance of the object's box (the
-/// contact region, where the bounce estimate is +12-21% of the path
+/// GI's network alone within this distance of the object's surface (the
+/// contact region, where the bounce estimate is 11-24% above the path
 /// tracer: it has no visibility) ...
 pub const GI_REACH: f32 = 0.1;
 /// ... blended to the bounce estimate over this band (from 0.1 on it is
@@ -144,18 +146,29 @@ impl BounceGrid {
         )
     }
 
-    /// The ground's irradiance from the object's emitters at every texel.
-    pub fn values(&self, points: &[BouncePoint]) -> Vec<Vec3> {
+    /// Every texel's irradiance from the object's emitters (xyz) and its
+    /// distance to the nearest object point (w): GI's reach is measured
+    /// from the object's surface, so the ground under a long body is not
+    /// the network's only because it lies inside the object's box.
+    pub fn values(&self, points: &[BouncePoint]) -> Vec<Vec4> {
         let (object_a, _) = self.point_areas(points);
         let emitters = self.emitters(points);
         (0..self.texels * self.texels)
-            .map(|t| emitter_irradiance(self.texel_centre(t), Vec3::Y, &emitters, object_a))
+            .map(|t| {
+                let x = self.texel_centre(t);
+                let nearest = emitters
+                    .iter()
+                    .map(|e| x.distance_squared(e.position))
+                    .fold(1e30f32, f32::min)
+                    .sqrt();
+                emitter_irradiance(x, Vec3::Y, &emitters, object_a).extend(nearest)
+            })
             .collect()
     }
 
     /// Bilinear sample of `values` at ground point `p` (clamped to the
     /// texel centres at the edges), as far_field.glsl's far_grid_bilinear.
-    pub fn sample(&self, values: &[Vec3], p: Vec3) -> Vec3 {
+    pub fn sample(&self, values: &[Vec4], p: Vec3) -> Vec4 {
         let n = self.texels;
         let h = 2.0 * self.half / n as f32;
         let last = (n - 1) as f32;
@@ -209,24 +222,25 @@ impl FarField {
         }
     }
 
-    /// The network's weight at ground point `p`: 1 within the reach, 0
-    /// beyond reach + band, a smoothstep between (as GLSL's smoothstep).
+    /// The network's weight at ground point `p` by its distance from the
+    /// object's box (AO): 1 within the reach, 0 beyond reach + band, a
+    /// smoothstep between (as GLSL's smoothstep).
     pub fn network_weight(&self, p: Vec3) -> f32 {
-        let d = (p.clamp(self.lo, self.hi) - p).length();
+        self.weight_at(p.distance(p.clamp(self.lo, self.hi)))
+    }
+
+    /// The same at distance `d` (GI: the bounce grid's distance from the
+    /// object's surface, [`BounceGrid::sample`]'s `w`).
+    pub fn weight_at(&self, d: f32) -> f32 {
         let t = ((d - self.reach) / self.band).clamp(0.0, 1.0);
         1.0 - t * t * (3.0 - 2.0 * t)
     }
 
     /// A ground point's output from the network's `net` value there, with
-    /// the constant far value (AO).
+    /// the constant far value (AO; GI takes [`BounceGrid::sample`]'s).
     pub fn apply(&self, p: Vec3, net: f32) -> f32 {
-        self.blend(p, net, self.value)
-    }
-
-    /// The same with the far value `far` at `p` (GI: the bounce grid's).
-    pub fn blend(&self, p: Vec3, net: f32, far: f32) -> f32 {
         let w = self.network_weight(p);
-        far + (net - far) * w
+        self.value + (net - self.value) * w
     }
 
     /// The push-constant words: (box min, reach), (box max, band), the
@@ -383,6 +397,14 @@ mod tests {
         };
         let e = grid.emitters(&points);
         assert_eq!(e.len(), 2, "object points only");
+        // Each texel's w: its distance to the nearest object point.
+        let values = grid.values(&points);
+        for (t, v) in values.iter().enumerate() {
+            let want = grid
+                .texel_centre(t as u32)
+                .distance(points[points.len() - 1].position);
+            assert!((v.w - want).abs() < 1e-4, "texel {t}: {} vs {want}", v.w);
+        }
         // power = albedo_object / π · E_up · A_object (A = 2 / 2 points).
         let e_up = e[0].power * std::f32::consts::PI;
         let want = albedo * 2.0;
@@ -401,7 +423,7 @@ mod tests {
             object_area: 1.0,
             patch_area: 16.0,
         };
-        let values: Vec<Vec3> = (0..16).map(|t| Vec3::splat(t as f32)).collect();
+        let values: Vec<Vec4> = (0..16).map(|t| Vec4::splat(t as f32)).collect();
         // At the texel centres: the texel's value.
         for t in 0..16 {
             let c = grid.texel_centre(t);
