@@ -4,7 +4,6 @@
 //! network has to see (`deeplight bench ground-reach`, docs/training.md).
 
 use crate::core::far_field::{emitter_irradiance, BounceGrid, BouncePoint, Emitter};
-use crate::points::sample_surface;
 use crate::reference::light::TraceLight;
 use crate::reference::{SurfacePoint, TraceParams, TraceScene};
 use crate::scene::{FrameGeometry, Ground, Scene};
@@ -36,17 +35,7 @@ pub fn ground_reach(
 ) -> anyhow::Result<Vec<ReachRow>> {
     let geometry = scene.geometry_at(0.0);
     let object = geometry.object.clone();
-    let mut queries: Vec<SurfacePoint> = sample_surface(&object, points, seed)
-        .into_iter()
-        .map(|s| {
-            let (position, normal) = s.evaluate(&object);
-            SurfacePoint {
-                position,
-                normal,
-                on_object: true,
-            }
-        })
-        .collect();
+    let mut queries = SurfacePoint::sample_object(&object, points, seed);
     let n_object = queries.len();
     let mut r = Pcg32::new(seed, 0x6e4);
     while queries.len() < n_object + points / 2 {
@@ -228,17 +217,7 @@ fn ground_estimates(
 ) -> anyhow::Result<(Vec<Emitter>, Vec<Emitter>, f32)> {
     let object_area = super::baker::area(&geometry.object) as f32;
     let half = 0.5 * scene.ground.size;
-    let mut points: Vec<SurfacePoint> = sample_surface(&geometry.object, count, seed ^ 0xe1)
-        .iter()
-        .map(|s| {
-            let (position, normal) = s.evaluate(&geometry.object);
-            SurfacePoint {
-                position,
-                normal,
-                on_object: true,
-            }
-        })
-        .collect();
+    let mut points = SurfacePoint::sample_object(&geometry.object, count, seed ^ 0xe1);
     let objects = points.len();
     let mut r = Pcg32::new(seed, 0x9d);
     points.extend((0..count).map(|_| SurfacePoint {
