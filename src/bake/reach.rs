@@ -6,7 +6,7 @@
 use crate::core::far_field::{emitter_irradiance, BounceGrid, BouncePoint, Emitter};
 use crate::reference::light::TraceLight;
 use crate::reference::{SurfacePoint, TraceParams, TraceScene};
-use crate::scene::{FrameGeometry, Ground, Scene};
+use crate::scene::{FrameGeometry, Ground, Scene, TriMesh};
 use crate::util::luminance;
 use crate::util::rng::Pcg32;
 use anyhow::Context as _;
@@ -35,7 +35,7 @@ pub fn ground_reach(
 ) -> anyhow::Result<Vec<ReachRow>> {
     let geometry = scene.geometry_at(0.0);
     let object = geometry.object.clone();
-    let mut queries = SurfacePoint::sample_object(&object, points, seed);
+    let mut queries = object_points(&object, points, seed);
     let n_object = queries.len();
     let mut r = Pcg32::new(seed, 0x6e4);
     while queries.len() < n_object + points / 2 {
@@ -201,6 +201,22 @@ pub fn ground_falloff(
         .collect())
 }
 
+/// `count` area-uniform points of the object `mesh` (deterministic in
+/// `seed`): the benches' object queries.
+fn object_points(mesh: &TriMesh, count: usize, seed: u64) -> Vec<SurfacePoint> {
+    crate::points::sample_surface(mesh, count, seed)
+        .iter()
+        .map(|s| {
+            let (position, normal) = s.evaluate(mesh);
+            SurfacePoint {
+                position,
+                normal,
+                on_object: true,
+            }
+        })
+        .collect()
+}
+
 /// What the object sends onto the ground, two ways, from `count`
 /// area-uniform samples of the object and of the ground with the path
 /// tracer's light: (1) the object's full radiosity (E_direct + E_indirect
@@ -217,7 +233,7 @@ fn ground_estimates(
 ) -> anyhow::Result<(Vec<Emitter>, Vec<Emitter>, f32)> {
     let object_area = super::baker::area(&geometry.object) as f32;
     let half = 0.5 * scene.ground.size;
-    let mut points = SurfacePoint::sample_object(&geometry.object, count, seed ^ 0xe1);
+    let mut points = object_points(&geometry.object, count, seed ^ 0xe1);
     let objects = points.len();
     let mut r = Pcg32::new(seed, 0x9d);
     points.extend((0..count).map(|_| SurfacePoint {

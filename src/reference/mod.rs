@@ -128,28 +128,6 @@ pub struct SurfacePoint {
     pub on_object: bool,
 }
 
-impl SurfacePoint {
-    /// `count` area-uniform points of the object `mesh` (deterministic in
-    /// `seed`): the queries of the per-point benches.
-    pub fn sample_object(
-        mesh: &crate::scene::TriMesh,
-        count: usize,
-        seed: u64,
-    ) -> Vec<SurfacePoint> {
-        crate::points::sample_surface(mesh, count, seed)
-            .iter()
-            .map(|s| {
-                let (position, normal) = s.evaluate(mesh);
-                SurfacePoint {
-                    position,
-                    normal,
-                    on_object: true,
-                }
-            })
-            .collect()
-    }
-}
-
 /// Sampling parameters of one query.
 #[derive(Clone, Copy)]
 pub struct TraceParams<'a> {

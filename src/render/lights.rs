@@ -322,7 +322,18 @@ pub fn env_light_accuracy(
         return Ok(None);
     };
     let geometry = scene.geometry_at(t);
-    let pts = SurfacePoint::sample_object(&geometry.object, points, 7);
+    let pts: Vec<SurfacePoint> =
+        crate::points::surface::sample_surface(&geometry.object, points, 7)
+            .iter()
+            .map(|s| {
+                let (position, normal) = s.evaluate(&geometry.object);
+                SurfacePoint {
+                    position,
+                    normal,
+                    on_object: true,
+                }
+            })
+            .collect();
     let n = pts.len().max(1) as f32;
     let mean = |v: &[Vec3]| v.iter().map(|e| luminance(*e)).sum::<f32>() / n;
     let exact = mean(&TraceScene::from_scene(scene, t)?.direct(&pts, &TraceParams::new(spp, 1))?);
