@@ -4,6 +4,7 @@
 //! shades the columns right of the divider with it. The divider costs only
 //! the second method's passes.
 
+use super::bounce_far_field::BounceFarFieldPass;
 use super::learned::{LearnedSettings, LearnedShading};
 use super::point_cloud::PointCloudPass;
 use super::point_hierarchy::PointHierarchyPass;
@@ -40,11 +41,12 @@ impl CompareMethod {
 
 /// Timing names of the second side's passes (the same passes as the first
 /// side's, so they need names of their own in the timing output).
-pub const COMPARE_ALIASES: [(&str, &str); 9] = [
+pub const COMPARE_ALIASES: [(&str, &str); 10] = [
     (PointCloudPass::NAME, "compare: point cloud"),
     (PointHierarchyPass::SELECT_NAME, "compare: point selection"),
     (PointHierarchyPass::NAME, "compare: point hierarchy"),
     (PointLightPass::NAME, "compare: light at points"),
+    (BounceFarFieldPass::NAME, "compare: GI far field"),
     ("f3D", "compare: f3D"),
     ("f2D", "compare: f2D"),
     (ScreenSpacePass::PASSES[0], "compare: SSAO"),
@@ -85,5 +87,26 @@ impl Comparison {
     /// The effect the second side shows (None: off).
     pub fn shown(&self, effect: Effect) -> Option<Effect> {
         (self.method != CompareMethod::Off).then_some(effect)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every learned and screen-space pass has a timing name of its own on
+    /// the second side (a pass without one would be timed twice under one
+    /// name).
+    #[test]
+    fn every_method_pass_has_a_compare_alias() {
+        for name in LearnedShading::PASSES
+            .iter()
+            .chain(&ScreenSpacePass::PASSES)
+        {
+            assert!(
+                COMPARE_ALIASES.iter().any(|(first, _)| first == name),
+                "no compare alias for the pass '{name}'"
+            );
+        }
     }
 }
