@@ -210,13 +210,15 @@ void main() {
     vec3 x = pos.xyz;
     // Beyond the object's reach the ground is lit as if alone (AO: exactly
     // 1; off for GI and SSS): that value, and no gather to run.
-    float net_weight = object ? 1.0 : far_network_weight(x, pc.far_lo, pc.far_hi);
+    float net_weight = 1.0;
     vec3 far = vec3(pc.far_value);
     if (!object && pc.far_bounce != 0u) {
         // GI: the bounce grid, its reach from the object's surface.
         vec4 g = far_grid_bilinear(x);
         far = g.rgb;
         net_weight = far_weight_at(g.a, pc.far_lo, pc.far_hi);
+    } else if (!object) {
+        net_weight = far_network_weight(x, pc.far_lo, pc.far_hi);
     }
     if (net_weight <= 0.0) {
         imageStore(result, p, vec4(far, 1.0));

@@ -58,13 +58,16 @@ void main() {
         return;
     }
     vec3 x = pos.xyz;
-    float net_weight = pos.w < 1.5 ? 1.0 : far_network_weight(x, pc.far_lo, pc.far_hi);
+    bool ground = pos.w > 1.5;
+    float net_weight = 1.0;
     vec3 far = vec3(EMPTY_VALUE);
-    if (pos.w > 1.5 && pc.far_bounce != 0u) {
+    if (ground && pc.far_bounce != 0u) {
         // GI: the bounce grid, its reach from the object's surface.
         vec4 g = far_grid_bilinear(x);
         far = g.rgb;
         net_weight = far_weight_at(g.a, pc.far_lo, pc.far_hi);
+    } else if (ground) {
+        net_weight = far_network_weight(x, pc.far_lo, pc.far_hi);
     }
     if (net_weight <= 0.0) {
         imageStore(result, p, vec4(far, 1.0));

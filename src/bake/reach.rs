@@ -3,7 +3,7 @@
 //! grows. The size beyond which it stops changing is the ground the
 //! network has to see (`deeplight bench ground-reach`, docs/training.md).
 
-use crate::core::far_field::{emitter_irradiance, BounceGrid, BouncePoint, Emitter};
+use crate::core::far_field::{bounce_emitters, emitter_irradiance, BouncePoint, Emitter};
 use crate::reference::light::TraceLight;
 use crate::reference::{SurfacePoint, TraceParams, TraceScene};
 use crate::scene::{FrameGeometry, Ground, Scene, TriMesh};
@@ -258,12 +258,6 @@ fn ground_estimates(
             power: scene.material.albedo * (*ed + *ei) * (a * std::f32::consts::FRAC_1_PI),
         })
         .collect();
-    let grid = BounceGrid {
-        half,
-        texels: 1,
-        object_area,
-        patch_area: scene.ground.size * scene.ground.size,
-    };
     let bounce: Vec<BouncePoint> = points
         .iter()
         .zip(&direct)
@@ -279,5 +273,6 @@ fn ground_estimates(
             },
         })
         .collect();
-    Ok((traced, grid.emitters(&bounce), a))
+    let patch_area = scene.ground.size * scene.ground.size;
+    Ok((traced, bounce_emitters(&bounce, object_area, patch_area), a))
 }

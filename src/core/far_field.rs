@@ -96,44 +96,51 @@ pub fn emitter_irradiance(x: Vec3, n: Vec3, emitters: &[Emitter], min_d2: f32) -
     })
 }
 
-impl BounceGrid {
-    /// Area per object L0 point and per ground L0 point.
-    fn point_areas(&self, points: &[BouncePoint]) -> (f32, f32) {
-        let objects = points.iter().filter(|p| p.on_object).count();
-        let grounds = points.len() - objects;
-        (
-            self.object_area / objects.max(1) as f32,
-            self.patch_area / grounds.max(1) as f32,
-        )
-    }
+/// Area per object point and per ground point: each part's area over its
+/// count of `points`.
+fn point_areas(points: &[BouncePoint], object_area: f32, patch_area: f32) -> (f32, f32) {
+    let objects = points.iter().filter(|p| p.on_object).count();
+    let grounds = points.len() - objects;
+    (
+        object_area / objects.max(1) as f32,
+        patch_area / grounds.max(1) as f32,
+    )
+}
 
-    /// The object's L0 points as emitters: `albedo / π · (E_direct + E_up) ·
-    /// A`, where E_up is the ground points' direct light bounced up (the
-    /// first order of the object's indirect light; docs/learned-shading.md
-    /// measures what the rest adds). In L0 order, ground points skipped.
+/// The object's points as emitters: `albedo / π · (E_direct + E_up) · A`,
+/// where E_up is the ground points' direct light bounced up (the first
+/// order of the object's indirect light; docs/learned-shading.md measures
+/// what the rest adds). In the order of `points`, ground points skipped;
+/// the object's and the ground's areas are shared among their points.
+pub fn bounce_emitters(points: &[BouncePoint], object_area: f32, patch_area: f32) -> Vec<Emitter> {
+    let (object_a, ground_a) = point_areas(points, object_area, patch_area);
+    let ground: Vec<Emitter> = points
+        .iter()
+        .filter(|p| !p.on_object)
+        .map(|g| Emitter {
+            position: g.position,
+            normal: g.normal,
+            power: g.albedo * g.direct * (ground_a * std::f32::consts::FRAC_1_PI),
+        })
+        .collect();
+    points
+        .iter()
+        .filter(|p| p.on_object)
+        .map(|p| {
+            let up = emitter_irradiance(p.position, p.normal, &ground, ground_a);
+            Emitter {
+                position: p.position,
+                normal: p.normal,
+                power: p.albedo * (p.direct + up) * (object_a * std::f32::consts::FRAC_1_PI),
+            }
+        })
+        .collect()
+}
+
+impl BounceGrid {
+    /// The L0 points as emitters ([`bounce_emitters`] over this grid's areas).
     pub fn emitters(&self, points: &[BouncePoint]) -> Vec<Emitter> {
-        let (object_a, ground_a) = self.point_areas(points);
-        let ground: Vec<Emitter> = points
-            .iter()
-            .filter(|p| !p.on_object)
-            .map(|g| Emitter {
-                position: g.position,
-                normal: g.normal,
-                power: g.albedo * g.direct * (ground_a * std::f32::consts::FRAC_1_PI),
-            })
-            .collect();
-        points
-            .iter()
-            .filter(|p| p.on_object)
-            .map(|p| {
-                let up = emitter_irradiance(p.position, p.normal, &ground, ground_a);
-                Emitter {
-                    position: p.position,
-                    normal: p.normal,
-                    power: p.albedo * (p.direct + up) * (object_a * std::f32::consts::FRAC_1_PI),
-                }
-            })
-            .collect()
+        bounce_emitters(points, self.object_area, self.patch_area)
     }
 
     /// Texel `t`'s centre (row-major: x along a row, z down the rows).
@@ -151,7 +158,7 @@ impl BounceGrid {
     /// from the object's surface, so the ground under a long body is not
     /// the network's only because it lies inside the object's box.
     pub fn values(&self, points: &[BouncePoint]) -> Vec<Vec4> {
-        let (object_a, _) = self.point_areas(points);
+        let (object_a, _) = point_areas(points, self.object_area, self.patch_area);
         let emitters = self.emitters(points);
         (0..self.texels * self.texels)
             .map(|t| {
