@@ -24,6 +24,8 @@ fn learned(effect: Effect, variant: Variant) -> RenderSettings {
             variant,
             r0: 0.03,
             samples: 6000,
+            sample_seed: LearnedSettings::DEFAULT_SAMPLE_SEED,
+            sample_sets: LearnedSettings::DEFAULT_SAMPLE_SETS,
         }),
         ..Default::default()
     }

@@ -274,7 +274,7 @@ fn every_push_constant_block_agrees_with_its_rust_struct() {
             assert!(shaders.iter().any(|x| x == s), "{}: no shader {s}", b.rust);
         }
     }
-    assert_eq!(checked, 31, "shaders with push constants");
+    assert_eq!(checked, 32, "shaders with push constants");
 }
 
 /// (constant_id, name, type) of every `layout(constant_id = N) const T
@@ -347,5 +347,5 @@ fn every_specialisation_constant_agrees_with_its_rust_struct() {
         }
         checked += 1;
     }
-    assert_eq!(checked, 8, "shaders with specialisation constants");
+    assert_eq!(checked, 9, "shaders with specialisation constants");
 }

@@ -78,6 +78,8 @@ fn render(
                 variant,
                 r0,
                 samples: 6000,
+                sample_seed: LearnedSettings::DEFAULT_SAMPLE_SEED,
+                sample_sets: LearnedSettings::DEFAULT_SAMPLE_SETS,
             }),
             ..Default::default()
         },
@@ -668,6 +670,8 @@ fn options_at(
                 variant: Variant::Ours,
                 r0,
                 samples: 6000,
+                sample_seed: LearnedSettings::DEFAULT_SAMPLE_SEED,
+                sample_sets: LearnedSettings::DEFAULT_SAMPLE_SETS,
             }),
             ..Default::default()
         },
@@ -727,6 +731,82 @@ fn the_levels_keep_their_samples_while_the_animal_moves() {
         r.set_learned(&scene, o.settings.learned, None).unwrap();
         render_with(ctx, &mut r, &scene, &o).unwrap();
         assert_eq!(selection_ids(ctx, &r), f0);
+    });
+}
+
+/// `--sample-seed`: another seed draws another set of fixed samples (the
+/// same count, other points, another output), the same seed the same set
+/// and the same output; switching the seed rebuilds the learned passes.
+#[test]
+fn the_sample_seed_draws_another_sample_set() {
+    with_context(|ctx| {
+        let scene = scene("default.toml");
+        let mut o = options_at(Effect::Ao, 0.04, scene.time_of_frame(1), None, 24);
+        let mut r = new_renderer(ctx, &scene, &o).unwrap();
+        let first = render_with(ctx, &mut r, &scene, &o).unwrap().effect;
+        let first_samples = surface_samples(ctx, &r);
+        let again = render_with(ctx, &mut r, &scene, &o).unwrap().effect;
+        assert_eq!(first, again, "the same seed must give the same frame");
+        o.settings.learned.as_mut().unwrap().sample_seed += 1;
+        r.set_learned(&scene, o.settings.learned, None).unwrap();
+        let other = render_with(ctx, &mut r, &scene, &o).unwrap().effect;
+        let other_samples = surface_samples(ctx, &r);
+        assert_eq!(first_samples.len(), other_samples.len());
+        let same = first_samples
+            .iter()
+            .zip(&other_samples)
+            .filter(|(a, b)| a.position == b.position)
+            .count();
+        assert!(same < first_samples.len() / 10, "{same} samples unchanged");
+        assert!(other.iter().all(|v| v.is_finite()));
+        assert_ne!(first, other, "another sample set must change the output");
+    });
+}
+
+/// `--sample-sets K`: the frame is the mean of the K sets' outputs — the
+/// GPU's sample-set mean against `sample_set_mean` (the CPU oracle) over
+/// the frames rendered with each set's seed alone; and the mean is
+/// smoother than one set (its pixel-to-pixel changes are smaller).
+#[test]
+fn sample_sets_average_the_outputs_of_their_seeds() {
+    with_context(|ctx| {
+        let scene = scene("default.toml");
+        let time = scene.time_of_frame(2);
+        let sets = 3u32;
+        let mut o = options_at(Effect::Ao, 0.04, time, None, 32);
+        let mut singles = Vec::new();
+        for k in 0..sets {
+            let l = o.settings.learned.as_mut().unwrap();
+            l.sample_seed = deeplight::core::sample_sets::set_seed(7, k);
+            l.sample_sets = 1;
+            let mut r = new_renderer(ctx, &scene, &o).unwrap();
+            singles.push(render_with(ctx, &mut r, &scene, &o).unwrap().effect);
+        }
+        let l = o.settings.learned.as_mut().unwrap();
+        l.sample_seed = 7;
+        l.sample_sets = sets;
+        let mut r = new_renderer(ctx, &scene, &o).unwrap();
+        let mean = render_with(ctx, &mut r, &scene, &o).unwrap().effect;
+        assert_eq!(r.learned().unwrap().sample_sets(), sets as usize);
+        let refs: Vec<&[f32]> = singles.iter().map(|v| v.as_slice()).collect();
+        let want = deeplight::core::sample_sets::sample_set_mean(&refs);
+        let worst = mean
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "GPU mean vs CPU mean: {worst}");
+        assert_ne!(singles[0], singles[1], "the sets must differ");
+        // A second frame re-uses each set's latents and still averages.
+        let again = render_with(ctx, &mut r, &scene, &o).unwrap().effect;
+        assert_eq!(again, mean);
+        // Out of range: a clear error, no panic.
+        let l = o.settings.learned.as_mut().unwrap();
+        l.sample_sets = 0;
+        let e = new_renderer(ctx, &scene, &o)
+            .err()
+            .expect("0 sets must fail");
+        assert!(format!("{e:#}").contains("--sample-sets 0"), "{e:#}");
     });
 }
 

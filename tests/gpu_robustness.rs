@@ -115,6 +115,8 @@ fn learned(effect: Effect, variant: Variant, r0: f32, samples: u32) -> RenderSet
             variant,
             r0,
             samples,
+            sample_seed: LearnedSettings::DEFAULT_SAMPLE_SEED,
+            sample_sets: LearnedSettings::DEFAULT_SAMPLE_SETS,
         }),
         ..Default::default()
     }

@@ -77,6 +77,8 @@ fn effects_and_methods_match_goldens() {
                     variant,
                     r0: LearnedSettings::DEFAULT_R0,
                     samples: 8000,
+                    sample_seed: LearnedSettings::DEFAULT_SAMPLE_SEED,
+                    sample_sets: LearnedSettings::DEFAULT_SAMPLE_SETS,
                 }),
                 screen_space: method.is_none().then_some((effect, SsQuality::Fast)),
                 ..Default::default()

@@ -76,6 +76,16 @@ pub struct LookArgs {
     /// Fixed surface samples of the scene that the point cloud draws from.
     #[arg(long, default_value_t = LearnedSettings::DEFAULT_SAMPLES)]
     pub samples: u32,
+    /// Seed of those samples (another seed draws another sample set of the
+    /// same density: how much the learned output depends on which points
+    /// it got).
+    #[arg(long, default_value_t = LearnedSettings::DEFAULT_SAMPLE_SEED)]
+    pub sample_seed: u64,
+    /// Sample sets per frame (1-8): the learned path runs on that many sets
+    /// of fixed samples (seeds --sample-seed, +1, ...) and shows the mean,
+    /// for that many times its time and memory; fewer blotches.
+    #[arg(long, default_value_t = LearnedSettings::DEFAULT_SAMPLE_SETS)]
+    pub sample_sets: u32,
     /// Ambient irradiance (W/m², grey) that AO scales in the composite.
     #[arg(long, default_value_t = 0.5)]
     pub ambient: f32,
@@ -114,6 +124,9 @@ impl LookArgs {
         if !(1..=4_000_000).contains(&self.samples) {
             bail!("--samples {}: must be in 1..=4000000", self.samples);
         }
+        if let Err(e) = crate::core::sample_sets::check_sample_sets(self.sample_sets) {
+            bail!("{e}");
+        }
         if !(self.ambient.is_finite() && self.ambient >= 0.0) {
             bail!("--ambient {}: must be a number >= 0", self.ambient);
         }
@@ -149,6 +162,8 @@ impl LookArgs {
                     variant,
                     r0: self.r0,
                     samples: self.samples,
+                    sample_seed: self.sample_seed,
+                    sample_sets: self.sample_sets,
                 }),
             ambient: self.ambient,
             light_gain: 1.0,

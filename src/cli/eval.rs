@@ -68,6 +68,10 @@ pub struct EvalArgs {
     /// Poisson radius of the learned methods (images, Table 1, 3D MSE).
     #[arg(long, default_value_t = LearnedSettings::DEFAULT_R0)]
     pub r0: f32,
+    /// Sample sets per frame of the learned methods (1-8; their mean is
+    /// shown, for that many times the learned passes' time).
+    #[arg(long, default_value_t = LearnedSettings::DEFAULT_SAMPLE_SETS)]
+    pub sample_sets: u32,
     /// r0 values of Table 2 and the speed/accuracy curve (comma-separated).
     #[arg(long, value_delimiter = ',', default_values_t = [0.01f32, 0.015, 0.02, 0.03, 0.04, 0.05])]
     pub r0_sweep: Vec<f32>,
@@ -112,6 +116,7 @@ impl From<EvalArgs> for EvalOptions {
             temporal_only: a.temporal_only,
             spp: a.spp,
             r0: a.r0,
+            sample_sets: a.sample_sets,
             r0_sweep: a.r0_sweep,
             timing_frames: a.timing_frames,
             warmup: a.warmup,

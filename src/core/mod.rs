@@ -6,6 +6,7 @@
 pub mod effect;
 pub mod far_field;
 pub mod net_config;
+pub mod sample_sets;
 pub mod weights_file;
 
 pub use effect::{Effect, Method, Variant};

@@ -53,6 +53,24 @@ pub fn relative_bias(reference: &ImageRgb, test: &ImageRgb, mask: &Mask) -> Resu
     Ok((r > 1e-12).then(|| mean(test) / r - 1.0))
 }
 
+/// [`relative_bias`] over each part of the image (`[object, ground]` as
+/// `Mask::parts_from_position_id` gives them); a part with no pixel in
+/// view has none.
+pub fn part_bias(
+    reference: &ImageRgb,
+    test: &ImageRgb,
+    parts: &[Mask; 2],
+) -> Result<[Option<f64>; 2]> {
+    let one = |m: &Mask| -> Result<Option<f64>> {
+        if m.count() == 0 {
+            Ok(None)
+        } else {
+            relative_bias(reference, test, m)
+        }
+    };
+    Ok([one(&parts[0])?, one(&parts[1])?])
+}
+
 /// MSE after the paper's tone mapping (fixed by `reference`, see
 /// [`ToneMap::from_reference`]) of both linear images.
 pub fn mse_tonemapped(reference: &ImageRgb, test: &ImageRgb, mask: &Mask) -> Result<f64> {
@@ -264,6 +282,44 @@ pub fn flicker(frames: &[ImageRgb], masks: &[Mask]) -> Result<f64> {
 mod tests {
     use super::*;
     use crate::eval::test_util::{add_noise, noise, noise_sweep, textured, textured_full};
+
+    #[test]
+    fn part_bias_measures_each_part_alone() {
+        // Left half object, right half ground; the test image is 20% dark
+        // on the object and 20% bright on the ground: the whole image's
+        // mean hides both.
+        let (w, h) = (8u32, 4u32);
+        let position_id: Vec<f32> = (0..w * h)
+            .flat_map(|i| {
+                let id = if i % w < w / 2 { 1.0 } else { 2.0 };
+                [0.0, 0.0, 0.0, id]
+            })
+            .collect();
+        let parts = Mask::parts_from_position_id(w, h, &position_id).unwrap();
+        assert_eq!((parts[0].count(), parts[1].count()), (16, 16));
+        let reference = ImageRgb::filled(w, h, [0.5; 3]).unwrap();
+        let mut test = reference.clone();
+        for (i, v) in test.data.iter_mut().enumerate() {
+            *v *= if (i / 3) as u32 % w < w / 2 { 0.8 } else { 1.2 };
+        }
+        let [object, ground] = part_bias(&reference, &test, &parts).unwrap();
+        assert!((object.unwrap() + 0.2).abs() < 1e-6, "{object:?}");
+        assert!((ground.unwrap() - 0.2).abs() < 1e-6, "{ground:?}");
+        let whole = Mask::from_position_id(w, h, &position_id).unwrap();
+        assert!(
+            relative_bias(&reference, &test, &whole)
+                .unwrap()
+                .unwrap()
+                .abs()
+                < 1e-6
+        );
+        // No ground in view: no ground bias, and no error.
+        let object_only: Vec<f32> = (0..w * h).flat_map(|_| [0.0, 0.0, 0.0, 1.0]).collect();
+        let parts = Mask::parts_from_position_id(w, h, &object_only).unwrap();
+        let [object, ground] = part_bias(&reference, &test, &parts).unwrap();
+        assert!(object.is_some());
+        assert_eq!(ground, None);
+    }
 
     #[test]
     fn relative_bias_is_the_ratio_of_mean_luminances() {

@@ -23,8 +23,9 @@ pub use grid::{
     comparison_rows, compose_grid, false_colour, magma, write_comparison_grid, write_grid_png, Tile,
 };
 pub use metrics::{
-    dssim, flicker, mse, mse_points, mse_tonemapped, relative_bias, ssim, ssim_map, temporal_error,
-    temporal_metrics, TemporalMetrics, SSIM_K1, SSIM_K2, SSIM_L, SSIM_SIGMA, SSIM_WINDOW,
+    dssim, flicker, mse, mse_points, mse_tonemapped, part_bias, relative_bias, ssim, ssim_map,
+    temporal_error, temporal_metrics, TemporalMetrics, SSIM_K1, SSIM_K2, SSIM_L, SSIM_SIGMA,
+    SSIM_WINDOW,
 };
 pub use report::{
     AccuracyRow, CurvePoint, FloorRow, GridEntry, LevelRow, Report, ReportMeta, TemporalRow,
@@ -186,27 +187,27 @@ impl Mask {
         )
     }
 
+    /// The pixels of one part, object and ground in that order (`[object,
+    /// ground]`), from the G-buffer position/id target: where the mean of
+    /// the whole image hides a bright ground and a dark object.
+    pub fn parts_from_position_id(
+        width: u32,
+        height: u32,
+        position_id: &[f32],
+    ) -> Result<[Mask; 2]> {
+        let ids = ids_from_position_id(width, height, position_id)?;
+        let part = |want: u32| Mask::new(width, height, ids.iter().map(|&id| id == want).collect());
+        Ok([part(ID_OBJECT)?, part(ID_GROUND)?])
+    }
+
     /// From the G-buffer position/id target read back as RGBA32F
     /// (`HeadlessFrame::position_id`: xyz position, w the id as a float).
     pub fn from_position_id(width: u32, height: u32, position_id: &[f32]) -> Result<Mask> {
-        let n = width as usize * height as usize * 4;
-        ensure!(
-            position_id.len() == n,
-            "position/id buffer of {width}x{height} pixels needs {n} values, got {}",
-            position_id.len()
-        );
-        let ids: Vec<u32> = position_id
-            .chunks_exact(4)
-            .map(|p| {
-                let w = p[3];
-                if w.is_finite() && w >= 0.0 {
-                    w.round() as u32
-                } else {
-                    0
-                }
-            })
-            .collect();
-        Mask::from_ids(width, height, &ids)
+        Mask::from_ids(
+            width,
+            height,
+            &ids_from_position_id(width, height, position_id)?,
+        )
     }
 
     pub fn count(&self) -> usize {
@@ -237,6 +238,28 @@ impl Mask {
                 .collect(),
         )
     }
+}
+
+/// The per-pixel ids of an RGBA32F position/id target (w: the id as a
+/// float; anything not a finite non-negative number reads as none, 0).
+fn ids_from_position_id(width: u32, height: u32, position_id: &[f32]) -> Result<Vec<u32>> {
+    let n = width as usize * height as usize * 4;
+    ensure!(
+        position_id.len() == n,
+        "position/id buffer of {width}x{height} pixels needs {n} values, got {}",
+        position_id.len()
+    );
+    Ok(position_id
+        .chunks_exact(4)
+        .map(|p| {
+            let w = p[3];
+            if w.is_finite() && w >= 0.0 {
+                w.round() as u32
+            } else {
+                0
+            }
+        })
+        .collect())
 }
 
 /// G-buffer ids (mirrors `crate::render::uniforms`; kept here so the

@@ -171,6 +171,8 @@ mod tests {
                 variant: crate::core::Variant::Ours,
                 r0: 0.02,
                 samples: 100,
+                sample_seed: LearnedSettings::DEFAULT_SAMPLE_SEED,
+                sample_sets: LearnedSettings::DEFAULT_SAMPLE_SETS,
             }),
             ..Default::default()
         };

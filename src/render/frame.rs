@@ -368,6 +368,8 @@ impl Renderer {
                 cur.settings.effect == new.effect
                     && cur.settings.variant == new.variant
                     && cur.settings.samples == new.samples
+                    && cur.settings.sample_seed == new.sample_seed
+                    && cur.settings.sample_sets == new.sample_sets
                     && self.weights_override.as_deref() == weights
             }
             (None, None) => true,
@@ -431,11 +433,16 @@ impl Renderer {
             variant: crate::core::Variant::Ours,
             r0: LearnedSettings::DEFAULT_R0,
             samples: LearnedSettings::DEFAULT_SAMPLES,
+            sample_seed: LearnedSettings::DEFAULT_SAMPLE_SEED,
+            sample_sets: LearnedSettings::DEFAULT_SAMPLE_SETS,
         });
         let unchanged = self.compare.as_ref().is_some_and(|c| {
             c.method == method
                 && c.learned.as_ref().is_none_or(|l| {
-                    l.settings.effect == effect && l.settings.samples == settings.samples
+                    l.settings.effect == effect
+                        && l.settings.samples == settings.samples
+                        && l.settings.sample_seed == settings.sample_seed
+                        && l.settings.sample_sets == settings.sample_sets
                 })
                 && c.screen_space.as_ref().is_none_or(|ss| ss.effect == effect)
         });

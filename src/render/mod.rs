@@ -13,6 +13,7 @@ pub mod point_hierarchy;
 pub mod point_layouts;
 pub mod point_levels;
 pub mod point_light;
+pub mod sample_set_mean;
 pub mod scene_geometry;
 pub mod screen_space;
 pub mod shadow_map;
@@ -33,6 +34,7 @@ pub fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
     blocks.extend(point_cloud::push_constant_blocks());
     blocks.extend(point_hierarchy::push_constant_blocks());
     blocks.extend(point_light::push_constant_blocks());
+    blocks.extend(sample_set_mean::push_constant_blocks());
     blocks.extend(screen_space::push_constant_blocks());
     blocks.extend(shadow_map::push_constant_blocks());
     blocks
@@ -43,5 +45,6 @@ pub fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
 pub fn spec_constant_blocks() -> Vec<crate::gpu::SpecConstantBlock> {
     let mut blocks = network::spec_constant_blocks();
     blocks.extend(bounce_far_field::spec_constant_blocks());
+    blocks.extend(sample_set_mean::spec_constant_blocks());
     blocks
 }

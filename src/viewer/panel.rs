@@ -186,6 +186,8 @@ pub(super) fn learned_controls(
         variant: Variant::Ours,
         r0: LearnedSettings::DEFAULT_R0,
         samples: LearnedSettings::DEFAULT_SAMPLES,
+        sample_seed: LearnedSettings::DEFAULT_SAMPLE_SEED,
+        sample_sets: LearnedSettings::DEFAULT_SAMPLE_SETS,
     });
     let Some(e) = effect else {
         settings.learned = None;
@@ -240,6 +242,15 @@ pub(super) fn learned_controls(
             .logarithmic(true)
             .fixed_decimals(4)
             .text("Poisson radius r0"),
+    );
+    // More sets: the mean of that many learned paths (fewer blotches, that
+    // many times the learned passes' time); a change rebuilds the passes.
+    ui.add(
+        egui::Slider::new(
+            &mut l.sample_sets,
+            1..=crate::core::sample_sets::MAX_SAMPLE_SETS,
+        )
+        .text("sample sets"),
     );
     if let Some((c, unfinished)) = s.level_counts {
         ui.label(format!(

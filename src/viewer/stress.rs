@@ -22,6 +22,8 @@ pub(super) fn stress_settings(settings: &mut RenderSettings, options: &ViewerOpt
             variant,
             r0,
             samples,
+            sample_seed: LearnedSettings::DEFAULT_SAMPLE_SEED,
+            sample_sets: LearnedSettings::DEFAULT_SAMPLE_SETS,
         })
     };
     let (learned, ss) = match i % 8 {

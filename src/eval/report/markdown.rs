@@ -294,6 +294,37 @@ impl Report {
                 worst * 100.0
             );
         }
+        let ours_scenes = || {
+            self.accuracy
+                .iter()
+                .filter(|r| r.method == OURS && r.scene.is_some())
+        };
+        let parts: Vec<String> = [
+            (
+                "object",
+                ours_scenes()
+                    .filter_map(|r| r.bias_object)
+                    .collect::<Vec<f64>>(),
+            ),
+            (
+                "ground",
+                ours_scenes().filter_map(|r| r.bias_ground).collect(),
+            ),
+        ]
+        .into_iter()
+        .filter(|(_, b)| !b.is_empty())
+        .map(|(part, b)| {
+            let within = b.iter().filter(|x| x.abs() <= BIAS_TARGET).count();
+            format!("the {part}'s on {within} of {}", b.len())
+        })
+        .collect();
+        if !parts.is_empty() {
+            let _ = writeln!(
+                s,
+                "By part (the object's pixels alone, the ground's alone): within 5% {}.\n",
+                parts.join(", ")
+            );
+        }
         let losses: Vec<&Comparison> = c.iter().filter(|c| !c.ours_wins).collect();
         if losses.is_empty() {
             s.push_str("No losses.\n\n");
@@ -340,8 +371,8 @@ Table 3 (3D MSE / 2D MSE / DSSIM; ours and 3D-only share the 3D MSE by construct
 fn accuracy_table(s: &mut String, rows: &[&AccuracyRow], with_scene: bool) {
     if with_scene {
         s.push_str(
-            "| Effect | Scene | Method | 3D MSE | 2D MSE | 2D MSE (tone-mapped) | DSSIM | FLIP | Bias |\n\
-             |---|---|---|--:|--:|--:|--:|--:|--:|\n",
+            "| Effect | Scene | Method | 3D MSE | 2D MSE | 2D MSE (tone-mapped) | DSSIM | FLIP | Bias | Bias: object | Bias: ground |\n\
+             |---|---|---|--:|--:|--:|--:|--:|--:|--:|--:|\n",
         );
     } else {
         s.push_str(
@@ -372,7 +403,7 @@ fn accuracy_table(s: &mut String, rows: &[&AccuracyRow], with_scene: bool) {
             cells.push(cell(col(r), best, fmt));
         }
         if with_scene {
-            cells.push(bias_cell(r.bias));
+            cells.extend([r.bias, r.bias_object, r.bias_ground].map(bias_cell));
         }
         table_row(s, &cells);
     }

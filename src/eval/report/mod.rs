@@ -128,6 +128,13 @@ pub struct AccuracyRow {
     /// the means and in reports written before it was measured.
     #[serde(default)]
     pub bias: Option<f64>,
+    /// The same over the object's pixels alone and the ground's
+    /// (`metrics::part_bias`); `None` on the means, for a part not in view
+    /// and in reports written before it was measured.
+    #[serde(default)]
+    pub bias_object: Option<f64>,
+    #[serde(default)]
+    pub bias_ground: Option<f64>,
 }
 
 /// Temporal stability per effect and method.

@@ -48,6 +48,8 @@ fn sample() -> Report {
             dssim: d,
             flip: f,
             bias: None,
+            bias_object: None,
+            bias_ground: None,
         });
     }
     r.accuracy.push(AccuracyRow {
@@ -60,6 +62,8 @@ fn sample() -> Report {
         dssim: 0.5,
         flip: 0.5,
         bias: None,
+        bias_object: None,
+        bias_ground: None,
     });
     r.temporal.push(TemporalRow {
         effect: "ao".into(),
@@ -229,6 +233,42 @@ fn summary_counts_wins_and_lists_losses() {
     assert!(r
         .to_markdown_linked("results/")
         .contains("](results/curve-ao.png)"));
+}
+
+#[test]
+fn per_scene_rows_show_the_bias_of_each_part() {
+    let mut r = sample();
+    let mut row = r.accuracy[1].clone();
+    assert_eq!(row.method, "ours");
+    row.scene = Some("horse".into());
+    row.bias = Some(-0.01);
+    row.bias_object = Some(-0.30);
+    row.bias_ground = Some(0.04);
+    r.accuracy.push(row.clone());
+    let mut old = row;
+    old.scene = Some("deer".into());
+    old.bias_object = None;
+    old.bias_ground = None;
+    r.accuracy.push(old);
+    let md = r.to_markdown();
+    assert!(
+        md.contains("| Bias | Bias: object | Bias: ground |"),
+        "{md}"
+    );
+    assert!(md.contains("| **-1.0%** | -30.0% | **+4.0%** |"), "{md}");
+    // A row from before the parts were measured shows dashes.
+    assert!(md.contains("| **-1.0%** | – | – |"), "{md}");
+    assert!(
+        md.contains("within 5% the object's on 0 of 1, the ground's on 1 of 1."),
+        "{md}"
+    );
+    // The parts survive results.json.
+    let back: Report = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
+    assert_eq!(back.accuracy.last().unwrap().bias_object, None);
+    assert_eq!(
+        back.accuracy[back.accuracy.len() - 2].bias_object,
+        Some(-0.30)
+    );
 }
 
 #[test]

@@ -52,6 +52,7 @@ pub(super) fn eval_effect(
             for k in 0..4 {
                 sums[mi][k] += row[k];
             }
+            let [bias_object, bias_ground] = part_bias(&reference, &f.effect, &f.parts)?;
             run.report.accuracy.push(AccuracyRow {
                 effect: ename.into(),
                 method: m.name().into(),
@@ -62,6 +63,8 @@ pub(super) fn eval_effect(
                 dssim: row[2],
                 flip: row[3],
                 bias: relative_bias(&reference, &f.effect, &mask)?,
+                bias_object,
+                bias_ground,
             });
             tiles.push(Tile {
                 label: m.name().into(),
@@ -144,6 +147,8 @@ pub(super) fn eval_effect(
             dssim: sums[mi][2] / n,
             flip: sums[mi][3] / n,
             bias: None,
+            bias_object: None,
+            bias_ground: None,
         });
     }
     Ok(())

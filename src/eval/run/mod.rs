@@ -24,7 +24,7 @@ use crate::eval::report::{
 use crate::eval::split_mse::{dataset_effect, split_mse};
 use crate::eval::tonemap::ToneMap;
 use crate::eval::{
-    dssim, flip, mse, mse_tonemapped, relative_bias, temporal_metrics, ImageRgb, Mask,
+    dssim, flip, mse, mse_tonemapped, part_bias, relative_bias, temporal_metrics, ImageRgb, Mask,
 };
 use crate::gpu::{live_gpu_bytes, Context, PassTime};
 use crate::headless::{new_renderer, render_with, HeadlessFrame, HeadlessOptions};
@@ -101,6 +101,8 @@ pub struct EvalOptions {
     pub spp: u32,
     /// Poisson radius of the learned methods (images, Table 1, 3D MSE).
     pub r0: f32,
+    /// Sample sets per frame of the learned methods (`--sample-sets`).
+    pub sample_sets: u32,
     /// r0 values of Table 2 and the speed/accuracy curve (comma-separated).
     pub r0_sweep: Vec<f32>,
     /// Frames timed per method (after the warm-up; median, min, max).
@@ -136,6 +138,8 @@ struct EffectRun<'a> {
 struct MethodFrame {
     effect: ImageRgb,
     mask: Mask,
+    /// `[object, ground]`: the mask's two parts.
+    parts: [Mask; 2],
     /// GPU ms of the method's own passes (direct light excluded).
     method_ms: f64,
     frame_ms: f64,
@@ -163,9 +167,11 @@ impl MethodFrame {
     fn new(f: HeadlessFrame, method: Method) -> Result<MethodFrame> {
         let effect = ImageRgb::from_rgba(f.width, f.height, &f.effect)?;
         let mask = Mask::from_position_id(f.width, f.height, &f.position_id)?;
+        let parts = Mask::parts_from_position_id(f.width, f.height, &f.position_id)?;
         Ok(MethodFrame {
             effect,
             mask,
+            parts,
             method_ms: method_gpu_ms(&f.pass_times, method),
             frame_ms: f.pass_times.iter().map(|p| p.ms).sum(),
             level_counts: f.level_counts,
@@ -198,7 +204,16 @@ fn method_gpu_ms(passes: &[PassTime], method: Method) -> f64 {
         .sum()
 }
 
-fn settings_for(effect: Effect, method: Method, r0: f32) -> RenderSettings {
+/// How the notes name the sample sets (nothing for the default one).
+fn sets_note(sets: u32) -> String {
+    if sets > 1 {
+        format!(", the mean over {sets} sample sets (`--sample-sets`)")
+    } else {
+        String::new()
+    }
+}
+
+fn settings_for(effect: Effect, method: Method, r0: f32, sample_sets: u32) -> RenderSettings {
     let e = effect;
     RenderSettings {
         learned: method.variant().map(|variant| LearnedSettings {
@@ -206,6 +221,8 @@ fn settings_for(effect: Effect, method: Method, r0: f32) -> RenderSettings {
             variant,
             r0,
             samples: LearnedSettings::DEFAULT_SAMPLES,
+            sample_seed: LearnedSettings::DEFAULT_SAMPLE_SEED,
+            sample_sets,
         }),
         screen_space: (method == Method::Ss).then_some((e, SsQuality::Paper)),
         ..RenderSettings::default()
@@ -454,9 +471,10 @@ pub fn run_eval(a: EvalOptions) -> Result<()> {
         (report.meta.width, report.meta.height) = (temporal_size.0.max(8), temporal_size.1.max(8));
         report.meta.notes.push(temporal_note);
         report.meta.notes.push(format!(
-            "Learned methods at r0 {} with {} surface samples; screen space at the paper's settings.",
+            "Learned methods at r0 {} with {} surface samples{}; screen space at the paper's settings.",
             a.r0,
-            LearnedSettings::DEFAULT_SAMPLES
+            LearnedSettings::DEFAULT_SAMPLES,
+            sets_note(a.sample_sets)
         ));
     } else {
         report.meta.notes.extend([
@@ -469,14 +487,15 @@ pub fn run_eval(a: EvalOptions) -> Result<()> {
             cache.dir.display()
         ),
             format!(
-            "Images of keyframe {} at {}x{}; learned methods at r0 {} with {} surface samples; \
+            "Images of keyframe {} at {}x{}; learned methods at r0 {} with {} surface samples{}; \
              screen space at the paper's settings (SSAO 16 directions x 32 steps, SSGI/SSSS \
              54 x 54 px).",
             a.frame,
             a.size.0,
             a.size.1,
             a.r0,
-            LearnedSettings::DEFAULT_SAMPLES
+            LearnedSettings::DEFAULT_SAMPLES,
+            sets_note(a.sample_sets)
         ),
             format!(
             "Table 1: GPU ms of each method's own passes (point cloud, hierarchy, f3D, f2D; or \
@@ -691,6 +710,7 @@ pub(super) struct Job<'a> {
     pub method: Method,
     pub r0: f32,
     pub size: (u32, u32),
+    pub sample_sets: u32,
 }
 
 impl<'a> Job<'a> {
@@ -702,6 +722,7 @@ impl<'a> Job<'a> {
             method,
             r0: a.r0,
             size: a.size,
+            sample_sets: a.sample_sets,
         }
     }
 
@@ -710,7 +731,7 @@ impl<'a> Job<'a> {
             width: self.size.0,
             height: self.size.1,
             time: self.scene.time_of_frame(frame),
-            settings: settings_for(self.effect, self.method, self.r0),
+            settings: settings_for(self.effect, self.method, self.r0, self.sample_sets),
             camera: None,
             weights: None,
         }
