@@ -478,8 +478,11 @@ fn a_static_scene_reuses_its_latents_until_something_changes() {
         let mut r = checked_renderer(ctx, &scene, &o);
         let f1 = render_with(ctx, &mut r, &scene, &o).unwrap();
         assert!(!f1.latents_reused);
+        // Every learned pass runs on the first frame; the sample-set mean
+        // only with several sets (one here).
+        let mean = deeplight::render::sample_set_mean::SampleSetMeanPass::NAME;
         for p in deeplight::render::learned::LearnedShading::PASSES {
-            assert!(has_pass(&f1, p), "{p} missing from frame 1");
+            assert_eq!(has_pass(&f1, p), p != mean, "{p} on frame 1");
         }
         // Same inputs, a later time (the scene is static).
         let o2 = HeadlessOptions {

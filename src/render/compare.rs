@@ -9,6 +9,7 @@ use super::learned::{LearnedSettings, LearnedShading};
 use super::point_cloud::PointCloudPass;
 use super::point_hierarchy::PointHierarchyPass;
 use super::point_light::PointLightPass;
+use super::sample_set_mean::SampleSetMeanPass;
 use super::screen_space::{ScreenSpacePass, SsQuality};
 use crate::core::{Effect, Variant};
 use crate::gpu::{Image, PassTime};
@@ -41,7 +42,7 @@ impl CompareMethod {
 
 /// Timing names of the second side's passes (the same passes as the first
 /// side's, so they need names of their own in the timing output).
-pub const COMPARE_ALIASES: [(&str, &str); 10] = [
+pub const COMPARE_ALIASES: [(&str, &str); 11] = [
     (PointCloudPass::NAME, "compare: point cloud"),
     (PointHierarchyPass::SELECT_NAME, "compare: point selection"),
     (PointHierarchyPass::NAME, "compare: point hierarchy"),
@@ -49,6 +50,7 @@ pub const COMPARE_ALIASES: [(&str, &str); 10] = [
     (BounceFarFieldPass::NAME, "compare: GI far field"),
     ("f3D", "compare: f3D"),
     ("f2D", "compare: f2D"),
+    (SampleSetMeanPass::NAME, "compare: sample-set mean"),
     (ScreenSpacePass::PASSES[0], "compare: SSAO"),
     (ScreenSpacePass::PASSES[1], "compare: SSGI"),
     (ScreenSpacePass::PASSES[2], "compare: SSSS"),

@@ -321,7 +321,8 @@ impl Report {
         if !parts.is_empty() {
             let _ = writeln!(
                 s,
-                "By part (the object's pixels alone, the ground's alone): within 5% {}.\n",
+                "By part (the object's pixels alone, the ground's alone, on the scenes whose rows \
+                 have them): within 5% {}.\n",
                 parts.join(", ")
             );
         }
