@@ -17,6 +17,16 @@ use deeplight::scene::Scene;
 const W: u32 = 48;
 const H: u32 = 32;
 
+/// One test's devices at a time: a CI run crashed this binary once
+/// (SIGSEGV, no message) while its four tests each held their own lavapipe
+/// device with validation on; 15 runs since did not repeat it. The tests
+/// are small, so running them in turn costs little.
+static GPU: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    GPU.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn learned(effect: Effect, variant: Variant) -> RenderSettings {
     RenderSettings {
         learned: Some(LearnedSettings {
@@ -48,6 +58,7 @@ fn render(
     settings: RenderSettings,
     compare: Option<(CompareMethod, u32)>,
 ) -> HeadlessFrame {
+    let _serial = serial();
     let ctx = context();
     let options = options(settings, 0.1);
     let mut renderer = new_renderer(&ctx, scene, &options).unwrap();
@@ -143,6 +154,7 @@ fn an_ablation_against_ours_and_the_effect_off_split_at_the_divider() {
 #[test]
 fn a_comparison_needs_an_effect_and_another_method() {
     let scene = scene("default.toml");
+    let _serial = serial();
     let ctx = context();
     let options = options(RenderSettings::default(), 0.0);
     let mut off = new_renderer(&ctx, &scene, &options).unwrap();
@@ -170,6 +182,7 @@ fn an_uploaded_reference_is_shaded_like_the_effect_buffer() {
     let scene = scene("default.toml");
     let settings = learned(Effect::Gi, Variant::Ours);
     let alone = render(&scene, settings, None);
+    let _serial = serial();
     let ctx = context();
     let options = options(settings, 0.1);
     let mut renderer = new_renderer(&ctx, &scene, &options).unwrap();
