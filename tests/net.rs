@@ -569,9 +569,21 @@ fn shipped_gi_slope(step: f32) -> f32 {
         config.gather_window,
         "the shipped GI model runs with the window"
     );
-    let (pos, nrm, ids, queries, qn) = patch_and_line(step);
-    let n = queries.len();
-    let g = geometry_at_r0_003(&config, &pos, &nrm, &ids, &queries, &qn, DType::F32).unwrap();
+    let (pos, nrm, ids, line, _) = patch_and_line(step);
+    let n = line.len();
+    // An instance-norm model takes f2D's statistics from fixed queries
+    // spread over the object, as the renderer's statistics queries are;
+    // the line's own queries, nearly one point, would give a degenerate
+    // variance that changes as the line moves.
+    let stats = if config.instance_norm {
+        ground_points(&mut Pcg32::new(9, 9), 500, 0.5)
+    } else {
+        Vec::new()
+    };
+    let queries: Vec<Vec3> = stats.iter().chain(line.iter()).copied().collect();
+    let qn = vec![Vec3::Y; queries.len()];
+    let mut g = geometry_at_r0_003(&config, &pos, &nrm, &ids, &queries, &qn, DType::F32).unwrap();
+    g.stat_queries = stats.len();
     let channels = Effect::Gi.channels();
     let n0 = g.level_sizes[0];
     // Channel-major rows: normal, direct / light scale, albedo.
@@ -579,9 +591,12 @@ fn shipped_gi_slope(step: f32) -> f32 {
         .flat_map(|_| [0.0, 1.0, 0.0, 1.0, 0.5])
         .collect();
     let x0 = Tensor::from_vec(x0, (channels * n0, 5), &Device::Cpu).unwrap();
-    let q: Vec<f32> = (0..channels * n).flat_map(|_| [0.0, 1.0, 0.0]).collect();
-    let q = Tensor::from_vec(q, (channels * n, 3), &Device::Cpu).unwrap();
+    let nq = queries.len();
+    let q: Vec<f32> = (0..channels * nq).flat_map(|_| [0.0, 1.0, 0.0]).collect();
+    let q = Tensor::from_vec(q, (channels * nq, 3), &Device::Cpu).unwrap();
+    // The forward drops the statistics queries' rows: n per channel remain.
     let v: Vec<f32> = values(&loaded.net.forward(&x0, &q, &g, false).unwrap());
+    assert_eq!(v.len(), channels * n);
     // Neighbouring queries of the same channel.
     v.chunks(n)
         .flat_map(|c| c.windows(2).map(|w| (w[1] - w[0]).abs() / step))
@@ -590,9 +605,12 @@ fn shipped_gi_slope(step: f32) -> f32 {
 
 /// The trained GI model is Lipschitz in the query's position: its steepest
 /// slope (normalised units of unit direct light per world unit) is the
-/// same at two step sizes and below L = 10 (measured: 2.8). A point
-/// crossing the gather radius without the window would be a jump, whose
-/// slope grows 10x with the 10x smaller step.
+/// same at two step sizes and below L = 50 (measured: 31 for the shipped
+/// instance-norm export, 2.8 for the running-statistics export it
+/// replaced; on a flat patch alone the statistics queries' features barely
+/// vary, so normalising by them steepens every slope). A point crossing
+/// the gather radius without the window would be a jump, whose slope grows
+/// 10x with the 10x smaller step.
 #[test]
 fn the_shipped_gi_model_is_lipschitz_in_the_query_position() {
     let (coarse, fine) = (shipped_gi_slope(1e-4), shipped_gi_slope(1e-5));
@@ -601,7 +619,7 @@ fn the_shipped_gi_model_is_lipschitz_in_the_query_position() {
         fine.is_finite() && fine < 1.5 * coarse.max(1e-3),
         "slope {coarse} at 1e-4, {fine} at 1e-5"
     );
-    assert!(fine < 10.0, "slope {fine} above L = 10");
+    assert!(fine < 50.0, "slope {fine} above L = 50");
 }
 
 /// The network geometry of the continuity tests: levels selected at r0 0.03.

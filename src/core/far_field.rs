@@ -205,26 +205,32 @@ impl FarField {
         bounce: Option<BounceGrid>,
     ) -> Option<FarField> {
         let (lo, hi) = bounds?;
+        let (reach, band) = Self::reach_and_band(effect, ao_radius)?;
+        // GI's far value comes from the bounce grid: without one, none.
+        if effect == Effect::Gi && bounce.is_none() {
+            return None;
+        }
+        Some(FarField {
+            lo,
+            hi,
+            reach,
+            band,
+            value: effect.empty_splat_value(),
+            bounce,
+        })
+    }
+
+    /// How far from the object the network alone shades, and the band over
+    /// which it is blended to the far value beyond; None where `effect` has
+    /// no far field (SSS: 0 on the whole ground already; AO with a zero
+    /// radius).
+    pub fn reach_and_band(effect: Effect, ao_radius: f32) -> Option<(f32, f32)> {
         match effect {
             // Rays of length ao_radius cannot reach the object from farther;
             // the band hides the seam where the network's value is not
             // exactly 1 at the reach.
-            Effect::Ao if ao_radius > 0.0 => Some(FarField {
-                lo,
-                hi,
-                reach: ao_radius,
-                band: ao_radius,
-                value: effect.empty_splat_value(),
-                bounce: None,
-            }),
-            Effect::Gi => bounce.map(|grid| FarField {
-                lo,
-                hi,
-                reach: GI_REACH,
-                band: GI_BAND,
-                value: effect.empty_splat_value(),
-                bounce: Some(grid),
-            }),
+            Effect::Ao if ao_radius > 0.0 => Some((ao_radius, ao_radius)),
+            Effect::Gi => Some((GI_REACH, GI_BAND)),
             _ => None,
         }
     }

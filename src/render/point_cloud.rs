@@ -4,7 +4,7 @@
 
 use super::point_layouts::{CloudPoint, SurfaceSample, PART_GROUND, PART_OBJECT};
 use super::scene_geometry::SceneGeometry;
-use crate::core::{FarField, NetConfig};
+use crate::core::{Effect, FarField, NetConfig};
 use crate::gpu::{Bind, Buffer, ComputeKernel, Context, GpuResult};
 use crate::graph::{Access, Items, Pass, PassIo, Scopes};
 use crate::points::sample_surface;
@@ -12,43 +12,57 @@ use crate::scene::Scene;
 use crate::shaders;
 use crate::util::rng::Pcg32;
 use ash::vk;
-use glam::Vec3;
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
 pub use crate::points::GROUND_PATCH;
 
 /// The side of the ground patch the learned pass samples for `config`'s
-/// network: the patch it was trained on, or — with instance norm and a far
-/// field (AO) — the square around the object's footprint over the whole
-/// clip plus the far field's reach and band on every side, within the
-/// patches training drew ([`MIN_TRAINED_PATCH`], the trained patch).
-/// Instance norm normalises by the object's own statistics, so the share of
-/// ground samples sets them: on the AO scenes the error falls from the
-/// trained 4x4 patch to this one, and the ground beyond it is the far
-/// field's (docs/training.md, "Instance norm").
+/// network: the patch it was trained on, or — with instance norm — a
+/// smaller one, within the patches training drew ([`MIN_TRAINED_PATCH`],
+/// the trained patch). Instance norm normalises by the object's own
+/// statistics, so the share of ground samples sets them, and the error
+/// falls from the trained 4x4 patch to a smaller one (docs/training.md,
+/// "Instance norm"):
+/// - AO: the square around the object's footprint over the whole clip plus
+///   the far field's reach and band on every side (the ground beyond is
+///   the far field's exact 1);
+/// - GI: [`GI_INSTANCE_PATCH`] (the bounce far field shades the ground
+///   beyond the reach; the object sees ground bounce from much farther
+///   than the reach, so a footprint patch is too small);
+/// - SSS (no far field): the trained patch.
 pub fn sampled_patch(scene: &Scene, config: &NetConfig) -> f32 {
     let trained = config.ground_patch;
     if !config.instance_norm {
         return trained;
     }
-    let mut footprint: f32 = 0.0;
-    for frame in 0..scene.frame_count() {
-        if let Some((lo, hi)) = scene.object_bounds_at(scene.time_of_frame(frame)) {
-            footprint = footprint.max(lo.x.abs().max(hi.x.abs()).max(lo.z.abs()).max(hi.z.abs()));
+    let side = match config.effect {
+        Effect::Gi => GI_INSTANCE_PATCH,
+        effect => {
+            let Some((reach, band)) = FarField::reach_and_band(effect, scene.ao_radius) else {
+                return trained;
+            };
+            let mut footprint: f32 = 0.0;
+            for frame in 0..scene.frame_count() {
+                if let Some((lo, hi)) = scene.object_bounds_at(scene.time_of_frame(frame)) {
+                    footprint =
+                        footprint.max(lo.x.abs().max(hi.x.abs()).max(lo.z.abs()).max(hi.z.abs()));
+                }
+            }
+            2.0 * (footprint + reach + band)
         }
-    }
-    let Some(far) = FarField::new(
-        config.effect,
-        scene.ao_radius,
-        Some((Vec3::ZERO, Vec3::ZERO)),
-        None,
-    ) else {
-        return trained;
     };
-    let side = 2.0 * (footprint + far.reach + far.band);
     side.clamp(MIN_TRAINED_PATCH.min(trained), trained)
 }
+
+/// The ground patch an instance-norm GI network samples: of 4, 2.83, 2,
+/// 1.5 and 1.2 on the four GI scenes (512², 4096-spp references, r0 0.03),
+/// 2 gave the lowest 2D MSE and DSSIM and the smallest worst-scene |bias|
+/// (docs/training.md, "GI with instance norm and its far field"); at 1.5
+/// the object loses ground bounce (deer: -48% on the object).
+pub const GI_INSTANCE_PATCH: f32 = 2.0;
+// Within the patches training drew.
+const _: () = assert!(GI_INSTANCE_PATCH > MIN_TRAINED_PATCH && GI_INSTANCE_PATCH < GROUND_PATCH);
 
 /// The smallest ground patch training draws (its ground sides start at 1).
 pub const MIN_TRAINED_PATCH: f32 = 1.0;
@@ -247,9 +261,10 @@ mod tests {
     }
 
     /// AO with instance norm: the footprint over the clip plus reach and
-    /// band on each side; everything else: the trained patch.
+    /// band on each side; GI with instance norm: its fixed patch;
+    /// everything else: the trained patch.
     #[test]
-    fn the_sampled_patch_follows_the_footprint_only_for_instance_norm_with_a_far_field() {
+    fn the_sampled_patch_shrinks_only_for_instance_norm_with_a_far_field() {
         let horse = shipped("default.toml");
         let mut footprint: f32 = 0.0;
         for f in 0..horse.frame_count() {
@@ -261,7 +276,23 @@ mod tests {
         let want = 2.0 * (footprint + 2.0 * horse.ao_radius);
         assert!((side - want).abs() < 1e-6, "{side} vs {want}");
         assert!(side < GROUND_PATCH);
-        for (effect, instance) in [(Effect::Ao, false), (Effect::Gi, true), (Effect::Sss, true)] {
+        assert_eq!(
+            sampled_patch(&horse, &config(Effect::Gi, true)),
+            GI_INSTANCE_PATCH
+        );
+        let mut small = config(Effect::Gi, true);
+        small.ground_patch = 1.5;
+        assert_eq!(
+            sampled_patch(&horse, &small),
+            1.5,
+            "never above the trained patch"
+        );
+        for (effect, instance) in [
+            (Effect::Ao, false),
+            (Effect::Gi, false),
+            (Effect::Sss, true),
+            (Effect::Sss, false),
+        ] {
             let trained = config(effect, instance).ground_patch;
             assert_eq!(sampled_patch(&horse, &config(effect, instance)), trained);
         }
