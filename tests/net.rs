@@ -575,11 +575,11 @@ fn shipped_gi_slope(step: f32) -> f32 {
     // spread over the object, as the renderer's statistics queries are;
     // the line's own queries, nearly one point, would give a degenerate
     // variance that changes as the line moves.
-    let stats = if config.instance_norm {
-        ground_points(&mut Pcg32::new(9, 9), 500, 0.5)
-    } else {
-        Vec::new()
-    };
+    assert!(
+        config.instance_norm,
+        "the shipped GI model uses instance norm"
+    );
+    let stats = ground_points(&mut Pcg32::new(9, 9), 500, 0.5);
     let queries: Vec<Vec3> = stats.iter().chain(line.iter()).copied().collect();
     let qn = vec![Vec3::Y; queries.len()];
     let mut g = geometry_at_r0_003(&config, &pos, &nrm, &ids, &queries, &qn, DType::F32).unwrap();
