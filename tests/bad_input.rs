@@ -439,6 +439,16 @@ fn weights_files() {
     let block = edited_weights(d, "block.safetensors", |_, m| {
         m.insert("block".into(), "lots".into());
     });
+    let patch_nan = edited_weights(d, "patch_nan.safetensors", |_, m| {
+        m.insert("render_patch".into(), "NaN".into());
+    });
+    let patch_big = edited_weights(d, "patch_big.safetensors", |_, m| {
+        m.insert("render_patch".into(), "9".into());
+    });
+    let patch_running = edited_weights(d, "patch_running.safetensors", |_, m| {
+        m.insert("render_patch".into(), "2".into());
+        m.insert("encoder_norm".into(), "running".into());
+    });
     let gi = asset("weights/gi.safetensors");
     let dataset_file = object_files(Path::new(&data))[0]
         .to_str()
@@ -491,6 +501,18 @@ fn weights_files() {
         (
             &block,
             vec!["block.safetensors: metadata 'block' is not a number"],
+        ),
+        (
+            &patch_nan,
+            vec!["patch_nan.safetensors: metadata 'render_patch' is not a positive number"],
+        ),
+        (
+            &patch_big,
+            vec!["patch_big.safetensors: metadata 'render_patch' 9 is larger than the trained ground patch 4"],
+        ),
+        (
+            &patch_running,
+            vec!["patch_running.safetensors: metadata 'render_patch' needs encoder_norm \"instance\""],
         ),
         (
             &dataset_file,

@@ -230,8 +230,12 @@ fn export_writes_a_checkpoint_with_either_normalisation() {
     let dir = TempDir::new("export");
     let (data, out) = trained(&dir);
     let ckpt = out.with_extension("ckpt");
-    for (flag, norm) in [("", "running"), (" --instance-norm", "instance")] {
-        let w = dir.path(&format!("{norm}.safetensors"));
+    for (flag, norm, patch) in [
+        ("", "running", None),
+        (" --instance-norm", "instance", None),
+        (" --instance-norm --render-patch 2", "instance", Some(2.0)),
+    ] {
+        let w = dir.path(&format!("{norm}-{patch:?}.safetensors"));
         assert_ok(&deeplight(&argv(
             &format!("export --checkpoint {{}} --out {{}}{flag}"),
             &[&ckpt, &w],
@@ -243,6 +247,8 @@ fn export_writes_a_checkpoint_with_either_normalisation() {
         assert_eq!(file.metadata["training_data"], data);
         assert!(file.metadata["exported_from"].ends_with("ao.ckpt"));
         assert_eq!(file.config.instance_norm, norm == "instance");
+        assert_eq!(file.config.render_patch, patch);
+        assert_eq!(file.metadata.get("render_patch").is_some(), patch.is_some());
         assert_eq!(
             file.tensors.contains_key("f3d.d0.bn.gamma"),
             norm == "instance"
@@ -258,6 +264,21 @@ fn export_writes_a_checkpoint_with_either_normalisation() {
         "checkpoint",
     );
     assert!(!bad.exists());
+    // A measured patch only for instance norm, and only within what training drew.
+    for (flags, says) in [
+        (" --render-patch 2", "--instance-norm"),
+        (" --instance-norm --render-patch 9", "outside"),
+        (" --instance-norm --render-patch 0.5", "outside"),
+    ] {
+        assert_clean_failure(
+            &deeplight(&argv(
+                &format!("export --checkpoint {{}} --out {{}}{flags}"),
+                &[&ckpt, &bad],
+            )),
+            says,
+        );
+        assert!(!bad.exists());
+    }
     let not_weights = dir.path("w.bin");
     assert_clean_failure(
         &deeplight(&argv(

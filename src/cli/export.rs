@@ -5,6 +5,7 @@ use crate::core::weights_file::{config_from_metadata, config_metadata};
 use crate::net::params::Params;
 use crate::net::weights::{export, load_checkpoint};
 use crate::net::Network;
+use crate::render::point_cloud::MIN_TRAINED_PATCH;
 use crate::util::tensorfile::read_tensors;
 use anyhow::{bail, Context as _};
 use candle_core::DType;
@@ -23,6 +24,12 @@ pub struct ExportArgs {
     /// statistics at inference (as `train --instance-norm`).
     #[arg(long)]
     pub instance_norm: bool,
+    /// With --instance-norm: the side of the ground patch the renderer
+    /// samples for this network, as measured (docs/training.md: GI ships
+    /// with 2). Without it AO samples its footprint patch, GI and SSS the
+    /// trained patch.
+    #[arg(long, value_name = "SIDE")]
+    pub render_patch: Option<f32>,
 }
 
 pub fn run_export(a: ExportArgs) -> anyhow::Result<()> {
@@ -39,6 +46,19 @@ pub fn run_export(a: ExportArgs) -> anyhow::Result<()> {
     }
     let mut config = config_from_metadata(&p, &meta, None)?;
     config.instance_norm = a.instance_norm;
+    if let Some(side) = a.render_patch {
+        if !a.instance_norm {
+            bail!("--render-patch {side}: only an --instance-norm network samples a patch other than its trained one; add --instance-norm or drop --render-patch");
+        }
+        let lo = MIN_TRAINED_PATCH.min(config.ground_patch);
+        if !(side.is_finite() && side >= lo && side <= config.ground_patch) {
+            bail!(
+                "--render-patch {side}: outside the ground patches training drew ({lo} to {}); pick a side in that range",
+                config.ground_patch
+            );
+        }
+    }
+    config.render_patch = a.render_patch;
     let mut params = Params::new(DType::F32, 0);
     let net = Network::new(config, &mut params)?;
     load_checkpoint(&net, &params, &a.checkpoint).with_context(|| format!("--checkpoint {p}"))?;
@@ -60,7 +80,7 @@ pub fn run_export(a: ExportArgs) -> anyhow::Result<()> {
     });
     export(&net, &params, &a.out, &extra)?;
     println!(
-        "wrote {} ({} {}, {} statistics) from {p}",
+        "wrote {} ({} {}, {} statistics{}) from {p}",
         a.out.display(),
         net.config.effect.name(),
         net.config.variant.name(),
@@ -68,7 +88,10 @@ pub fn run_export(a: ExportArgs) -> anyhow::Result<()> {
             "instance"
         } else {
             "running"
-        }
+        },
+        a.render_patch
+            .map(|s| format!(", {s}x{s} ground patch"))
+            .unwrap_or_default()
     );
     Ok(())
 }

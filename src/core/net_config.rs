@@ -83,6 +83,11 @@ pub struct NetConfig {
     /// ends of the r0 range: docs/training.md). Weights from before it fold
     /// the running statistics into the 1x1 layers (false).
     pub instance_norm: bool,
+    /// The ground patch the renderer samples for an instance-norm network,
+    /// chosen by measurement when the weights were exported (`export
+    /// --render-patch`; metadata `render_patch`). None: the renderer's rule
+    /// (`render::point_cloud::sampled_patch`).
+    pub render_patch: Option<f32>,
 }
 
 impl NetConfig {
@@ -102,6 +107,7 @@ impl NetConfig {
             ground_patch: GROUND_PATCH,
             bounded_output: true,
             instance_norm: false,
+            render_patch: None,
         }
     }
 }

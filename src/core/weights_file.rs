@@ -53,6 +53,9 @@ pub fn config_metadata(c: &NetConfig) -> BTreeMap<String, String> {
         }
         .into(),
     );
+    if let Some(patch) = c.render_patch {
+        m.insert("render_patch".into(), patch.to_string());
+    }
     m.insert(
         "input_normalisation".into(),
         "GI/SSS: direct irradiance and labels divided by the object's mean direct luminance; medium: ln(1+sigma_a), ln(1+sigma_s), ior-1".into(),
@@ -216,6 +219,27 @@ pub fn config_from_metadata(
         None | Some("running") => false,
         Some("instance") => true,
         Some(other) => bail!("{p}: unknown encoder_norm {other:?} (instance or running)"),
+    };
+    // Only an instance-norm network samples a patch other than its trained one.
+    config.render_patch = match metadata.get("render_patch") {
+        None => None,
+        Some(v) => {
+            let patch = v
+                .parse::<f32>()
+                .ok()
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .ok_or_else(|| anyhow!("{p}: metadata 'render_patch' is not a positive number"))?;
+            if !config.instance_norm {
+                bail!("{p}: metadata 'render_patch' needs encoder_norm \"instance\" (a running-statistics network samples its trained patch)");
+            }
+            if patch > config.ground_patch {
+                bail!(
+                    "{p}: metadata 'render_patch' {patch} is larger than the trained ground patch {}",
+                    config.ground_patch
+                );
+            }
+            Some(patch)
+        }
     };
     if config.block == 0 || config.latent == 0 {
         bail!("{p}: block and latent must be positive");

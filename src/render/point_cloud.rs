@@ -24,22 +24,24 @@ pub use crate::points::GROUND_PATCH;
 /// statistics, so the share of ground samples sets them, and the error
 /// falls from the trained 4x4 patch to a smaller one (docs/training.md,
 /// "Instance norm"):
-/// - AO: the square around the object's footprint over the whole clip plus
-///   the far field's reach and band on every side (the ground beyond is
-///   the far field's exact 1);
-/// - GI: [`GI_INSTANCE_PATCH`] (the bounce far field shades the ground
-///   beyond the reach; the object sees ground bounce from much farther
-///   than the reach, so a footprint patch is too small);
-/// - SSS (no far field): the trained patch.
+/// - the weights' own `render_patch`, where their export measured one
+///   (`export --render-patch`: shipped GI samples 2x2, the best of five
+///   patches; the bounce far field shades the ground beyond the reach, and
+///   the object sees ground bounce from much farther than the reach, so a
+///   footprint patch is too small);
+/// - else AO: the square around the object's footprint over the whole clip
+///   plus the far field's reach and band on every side (the ground beyond
+///   is the far field's exact 1);
+/// - else the trained patch (GI and SSS).
 pub fn sampled_patch(scene: &Scene, config: &NetConfig) -> f32 {
     let trained = config.ground_patch;
     if !config.instance_norm {
         return trained;
     }
-    let side = match config.effect {
-        Effect::Gi => GI_INSTANCE_PATCH,
-        effect => {
-            let Some((reach, band)) = FarField::reach_and_band(effect, scene.ao_radius) else {
+    let side = match (config.render_patch, config.effect) {
+        (Some(measured), _) => measured,
+        (None, Effect::Ao) => {
+            let Some((reach, band)) = FarField::reach_and_band(Effect::Ao, scene.ao_radius) else {
                 return trained;
             };
             let mut footprint: f32 = 0.0;
@@ -51,18 +53,10 @@ pub fn sampled_patch(scene: &Scene, config: &NetConfig) -> f32 {
             }
             2.0 * (footprint + reach + band)
         }
+        (None, _) => trained,
     };
     side.clamp(MIN_TRAINED_PATCH.min(trained), trained)
 }
-
-/// The ground patch an instance-norm GI network samples: of 4, 2.83, 2,
-/// 1.5 and 1.2 on the four GI scenes (512², 4096-spp references, r0 0.03),
-/// 2 gave the lowest 2D MSE and DSSIM and the smallest worst-scene |bias|
-/// (docs/training.md, "GI with instance norm and its far field"); at 1.5
-/// the object loses ground bounce (deer: -48% on the object).
-pub const GI_INSTANCE_PATCH: f32 = 2.0;
-// Within the patches training drew.
-const _: () = assert!(GI_INSTANCE_PATCH > MIN_TRAINED_PATCH && GI_INSTANCE_PATCH < GROUND_PATCH);
 
 /// The smallest ground patch training draws (its ground sides start at 1).
 pub const MIN_TRAINED_PATCH: f32 = 1.0;
@@ -260,8 +254,8 @@ mod tests {
         c
     }
 
-    /// AO with instance norm: the footprint over the clip plus reach and
-    /// band on each side; GI with instance norm: its fixed patch;
+    /// With instance norm: the weights' measured patch where they have one,
+    /// else AO the footprint over the clip plus reach and band on each side;
     /// everything else: the trained patch.
     #[test]
     fn the_sampled_patch_shrinks_only_for_instance_norm_with_a_far_field() {
@@ -276,11 +270,16 @@ mod tests {
         let want = 2.0 * (footprint + 2.0 * horse.ao_radius);
         assert!((side - want).abs() < 1e-6, "{side} vs {want}");
         assert!(side < GROUND_PATCH);
-        assert_eq!(
-            sampled_patch(&horse, &config(Effect::Gi, true)),
-            GI_INSTANCE_PATCH
-        );
-        let mut small = config(Effect::Gi, true);
+        let mut measured = config(Effect::Gi, true);
+        measured.render_patch = Some(2.0);
+        assert_eq!(sampled_patch(&horse, &measured), 2.0);
+        let mut ao_measured = config(Effect::Ao, true);
+        ao_measured.render_patch = Some(3.0);
+        assert_eq!(sampled_patch(&horse, &ao_measured), 3.0, "measured wins");
+        let mut running = measured.clone();
+        running.instance_norm = false;
+        assert_eq!(sampled_patch(&horse, &running), GROUND_PATCH);
+        let mut small = measured;
         small.ground_patch = 1.5;
         assert_eq!(
             sampled_patch(&horse, &small),
@@ -290,6 +289,7 @@ mod tests {
         for (effect, instance) in [
             (Effect::Ao, false),
             (Effect::Gi, false),
+            (Effect::Gi, true),
             (Effect::Sss, true),
             (Effect::Sss, false),
         ] {
