@@ -248,7 +248,7 @@ fn export_writes_a_checkpoint_with_either_normalisation() {
         assert!(file.metadata["exported_from"].ends_with("ao.ckpt"));
         assert_eq!(file.config.instance_norm, norm == "instance");
         assert_eq!(file.config.render_patch, patch);
-        assert_eq!(file.metadata.get("render_patch").is_some(), patch.is_some());
+        assert_eq!(file.metadata.contains_key("render_patch"), patch.is_some());
         assert_eq!(
             file.tensors.contains_key("f3d.d0.bn.gamma"),
             norm == "instance"
