@@ -38,9 +38,9 @@ fn miniature_eval_writes_a_complete_report() {
     )));
     let scene = assets().join("scenes/default.toml");
     // --grid-max 16: grids at half size; the metrics must still use the
-    // full images.
+    // full images. --scene-spp: this scene's references take 6 spp, not 4.
     let args = argv(
-        "eval --effect ao --scenes {} --data {} --size 32x32 --spp 4 --frames 2 \
+        "eval --effect ao --scenes {} --data {} --size 32x32 --spp 4 --scene-spp default=6 --frames 2 \
          --temporal-size 16x16 --timing-frames 2 --warmup 0 --r0-sweep 0.03,0.05 \
          --cache {} --out {} --markdown {} --grid-max 16",
         &[&scene, &data, &cache, &out, &md],
@@ -97,6 +97,7 @@ fn miniature_eval_writes_a_complete_report() {
         floor.mse_2d > 0.0 && floor.dssim > 0.0 && floor.flip > 0.0,
         "{floor:?}"
     );
+    assert_eq!(floor.spp, Some(6), "--scene-spp default=6");
     // Temporal: every method on the clip, deterministic renders (static
     // flicker 0), the reference's own floor (4 spp: noisy), the eps-flicker.
     assert_eq!(report.temporal.len(), 4);
@@ -112,11 +113,26 @@ fn miniature_eval_writes_a_complete_report() {
             .iter()
             .all(|e| e[1].is_finite() && e[1] >= 0.0));
     }
-    // Both seeds' references are cached.
+    // Both seeds' references are cached, all of them (still and clip) at
+    // the scene's 6 spp.
     assert!(
         cache_files(&cache).iter().any(|f| f.contains("-seed1-")),
         "{:?}",
         cache_files(&cache)
+    );
+    assert!(
+        cache_files(&cache).iter().all(|f| f.contains("-6spp")),
+        "{:?}",
+        cache_files(&cache)
+    );
+    assert!(
+        report
+            .meta
+            .notes
+            .iter()
+            .any(|n| n.contains("4 spp (default: 6)")),
+        "{:?}",
+        report.meta.notes
     );
     // The curve: 3 learned methods x 2 r0, 2 screen-space presets, up to
     // 3 sizes of ours (32/4 = 8 is the smallest allowed).
@@ -374,6 +390,26 @@ fn eval_rejects_bad_input_before_any_work() {
         (
             vec!["eval", "--effect", "ao", "--markdown", "x.txt", "--out", o],
             "x.txt",
+        ),
+        (
+            vec![
+                "eval",
+                "--effect",
+                "ao",
+                "--scene-spp",
+                "nosuch=64",
+                "--out",
+                o,
+            ],
+            "no scene of this run is called nosuch (these are: deer, default, fox, static)",
+        ),
+        (
+            vec!["eval", "--effect", "ao", "--scene-spp", "fox", "--out", o],
+            "expected NAME=SPP",
+        ),
+        (
+            vec!["eval", "--effect", "ao", "--scene-spp", "fox=0", "--out", o],
+            "positive whole number",
         ),
     ] {
         // One `error:` line naming the problem, no panic, nothing created.

@@ -65,6 +65,11 @@ pub struct EvalArgs {
     /// Reference samples per pixel.
     #[arg(long, default_value_t = 512)]
     pub spp: u32,
+    /// Reference samples per pixel for one scene (NAME=SPP, repeatable):
+    /// for a scene whose light needs more samples than --spp for the
+    /// reference's own floor to sit well below the methods' error.
+    #[arg(long, value_name = "NAME=SPP", value_parser = parse_scene_spp)]
+    pub scene_spp: Vec<(String, u32)>,
     /// Poisson radius of the learned methods (images, Table 1, 3D MSE).
     #[arg(long, default_value_t = LearnedSettings::DEFAULT_R0)]
     pub r0: f32,
@@ -115,6 +120,7 @@ impl From<EvalArgs> for EvalOptions {
             temporal_size: a.temporal_size,
             temporal_only: a.temporal_only,
             spp: a.spp,
+            scene_spp: a.scene_spp,
             r0: a.r0,
             sample_sets: a.sample_sets,
             r0_sweep: a.r0_sweep,
@@ -126,6 +132,21 @@ impl From<EvalArgs> for EvalOptions {
             markdown: a.markdown,
         }
     }
+}
+
+fn parse_scene_spp(s: &str) -> Result<(String, u32), String> {
+    let (name, spp) = s
+        .split_once('=')
+        .ok_or_else(|| format!("{s:?}: expected NAME=SPP, e.g. fox=16384"))?;
+    let spp: u32 = spp
+        .parse()
+        .ok()
+        .filter(|&n| n > 0)
+        .ok_or_else(|| format!("{s:?}: SPP must be a positive whole number"))?;
+    if name.is_empty() {
+        return Err(format!("{s:?}: the scene name is empty"));
+    }
+    Ok((name.to_string(), spp))
 }
 
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {

@@ -20,9 +20,10 @@ pub(super) fn eval_effect(
             continue;
         }
         progress.step(format!("{ename} {}: reference", sc.name));
+        let spp = a.spp_for(&sc.name);
         let (reference, second) = run
             .cache
-            .get_pair(&sc.scene, effect, a.frame, a.size, a.spp, progress)?;
+            .get_pair(&sc.scene, effect, a.frame, a.size, spp, progress)?;
         progress.done();
         let mut tiles = Vec::new();
         let mut mask0: Option<Mask> = None;
@@ -83,10 +84,10 @@ pub(super) fn eval_effect(
                 &mask,
                 crate::eval::FLIP_DEFAULT_PPD,
             )?,
-            spp: Some(a.spp),
+            spp: Some(spp),
         });
         tiles.push(Tile {
-            label: format!("reference ({} spp)", a.spp),
+            label: format!("reference ({spp} spp)"),
             image: tone(&reference, &reference, &mask)?,
         });
         let k = a.size.0.max(a.size.1).div_ceil(a.grid_max.max(8));

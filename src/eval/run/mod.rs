@@ -99,6 +99,8 @@ pub struct EvalOptions {
     pub temporal_only: bool,
     /// Reference samples per pixel.
     pub spp: u32,
+    /// Per-scene overrides of `spp` (`--scene-spp NAME=SPP`).
+    pub scene_spp: Vec<(String, u32)>,
     /// Poisson radius of the learned methods (images, Table 1, 3D MSE).
     pub r0: f32,
     /// Sample sets per frame of the learned methods (`--sample-sets`).
@@ -307,6 +309,33 @@ fn load_scenes(effect: Effect, explicit: &[PathBuf]) -> Result<Vec<EvalScene>> {
     Ok(out)
 }
 
+impl EvalOptions {
+    /// Reference samples per pixel for the scene called `name`.
+    pub fn spp_for(&self, name: &str) -> u32 {
+        self.scene_spp
+            .iter()
+            .rev()
+            .find(|(n, _)| n == name)
+            .map_or(self.spp, |&(_, spp)| spp)
+    }
+
+    /// "4096 spp" or "4096 spp (fox: 16384)" for the report's notes.
+    fn spp_note(&self) -> String {
+        let mut overrides: Vec<String> = Vec::new();
+        for (name, _) in &self.scene_spp {
+            let line = format!("{name}: {}", self.spp_for(name));
+            if !overrides.contains(&line) {
+                overrides.push(line);
+            }
+        }
+        if overrides.is_empty() {
+            format!("{} spp", self.spp)
+        } else {
+            format!("{} spp ({})", self.spp, overrides.join(", "))
+        }
+    }
+}
+
 fn check_args(a: &EvalOptions) -> Result<()> {
     ensure!(!a.methods.is_empty(), "--methods: give at least one method");
     ensure!(
@@ -372,6 +401,20 @@ pub fn run_eval(a: EvalOptions) -> Result<()> {
     let mut scenes = Vec::new();
     for &e in &effects {
         scenes.push(load_scenes(e, &a.scenes)?);
+    }
+    for (name, _) in &a.scene_spp {
+        ensure!(
+            scenes.iter().flatten().any(|s| &s.name == name),
+            "--scene-spp {name}=...: no scene of this run is called {name} (these are: {})",
+            scenes
+                .iter()
+                .flatten()
+                .map(|s| s.name.as_str())
+                .collect::<std::collections::BTreeSet<_>>()
+                .into_iter()
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
     }
     if a.temporal_only {
         ensure!(
@@ -455,12 +498,12 @@ pub fn run_eval(a: EvalOptions) -> Result<()> {
     let temporal_size = a.temporal_size.unwrap_or((a.size.0 / 2, a.size.1 / 2));
     let temporal_note = if temporal {
         format!(
-            "Temporal stability: keyframes {}..{} of every animated scene at {}x{}, references at {} spp. Reference floor: the temporal error of a second reference of the same frames (another seed) against the first — the reference's own noise, which adds to every method's temporal error alike. Eps-flicker: mean |change| of the method's output when only the animation time advances by {:?} keyframes (static camera and light; no reference needed).",
+            "Temporal stability: keyframes {}..{} of every animated scene at {}x{}, references at {}. Reference floor: the temporal error of a second reference of the same frames (another seed) against the first — the reference's own noise, which adds to every method's temporal error alike. Eps-flicker: mean |change| of the method's output when only the animation time advances by {:?} keyframes (static camera and light; no reference needed).",
             a.frame,
             a.frame + a.frames - 1,
             temporal_size.0,
             temporal_size.1,
-            a.spp,
+            a.spp_note(),
             EPS_KEYFRAMES
         )
     } else {
@@ -479,13 +522,13 @@ pub fn run_eval(a: EvalOptions) -> Result<()> {
     } else {
         report.meta.notes.extend([
             format!(
-            "Reference: the CPU path tracer (`deeplight reference`), {} spp per pixel, one ray \
+                "Reference: the CPU path tracer (`deeplight reference`), {} per pixel, one ray \
              through each pixel centre; {} rendered this run, {} from the cache {}.",
-            a.spp,
-            cache.rendered,
-            cache.reused,
-            cache.dir.display()
-        ),
+                a.spp_note(),
+                cache.rendered,
+                cache.reused,
+                cache.dir.display()
+            ),
             format!(
             "Images of keyframe {} at {}x{}; learned methods at r0 {} with {} surface samples{}; \
              screen space at the paper's settings (SSAO 16 directions x 32 steps, SSGI/SSSS \

@@ -22,9 +22,14 @@ pub(super) fn temporal_rows(run: &mut EffectRun<'_>, sc: &EvalScene) -> Result<(
     let mut refs = Vec::new();
     let mut refs_b = Vec::new();
     for k in 0..a.frames {
-        let (r, r_b) = run
-            .cache
-            .get_pair(&sc.scene, effect, a.frame + k, size, a.spp, progress)?;
+        let (r, r_b) = run.cache.get_pair(
+            &sc.scene,
+            effect,
+            a.frame + k,
+            size,
+            a.spp_for(&sc.name),
+            progress,
+        )?;
         refs.push(r);
         refs_b.push(r_b);
     }

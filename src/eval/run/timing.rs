@@ -165,7 +165,7 @@ pub(super) fn timings_and_sweeps(
                 a.frame,
                 size,
                 RefSamples {
-                    spp: a.spp,
+                    spp: a.spp_for(&sc.name),
                     seed: 0,
                 },
                 progress,
