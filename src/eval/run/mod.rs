@@ -309,6 +309,13 @@ fn load_scenes(effect: Effect, explicit: &[PathBuf]) -> Result<Vec<EvalScene>> {
     Ok(out)
 }
 
+/// The run's scene names, each once, sorted, comma-separated.
+fn scene_names(scenes: &[Vec<EvalScene>]) -> String {
+    let names: std::collections::BTreeSet<&str> =
+        scenes.iter().flatten().map(|s| s.name.as_str()).collect();
+    names.into_iter().collect::<Vec<_>>().join(", ")
+}
+
 impl EvalOptions {
     /// Reference samples per pixel for the scene called `name`.
     pub fn spp_for(&self, name: &str) -> u32 {
@@ -406,14 +413,7 @@ pub fn run_eval(a: EvalOptions) -> Result<()> {
         ensure!(
             scenes.iter().flatten().any(|s| &s.name == name),
             "--scene-spp {name}=...: no scene of this run is called {name} (these are: {})",
-            scenes
-                .iter()
-                .flatten()
-                .map(|s| s.name.as_str())
-                .collect::<std::collections::BTreeSet<_>>()
-                .into_iter()
-                .collect::<Vec<_>>()
-                .join(", ")
+            scene_names(&scenes)
         );
     }
     if a.temporal_only {
@@ -462,14 +462,7 @@ pub fn run_eval(a: EvalOptions) -> Result<()> {
     let mut report = Report {
         meta: ReportMeta {
             title: "deeplight evaluation".into(),
-            scene: scenes
-                .iter()
-                .flatten()
-                .map(|s| s.name.clone())
-                .collect::<std::collections::BTreeSet<_>>()
-                .into_iter()
-                .collect::<Vec<_>>()
-                .join(", "),
+            scene: scene_names(&scenes),
             device: ctx.device_name.clone(),
             width: a.size.0,
             height: a.size.1,
