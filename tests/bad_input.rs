@@ -445,6 +445,9 @@ fn weights_files() {
     let patch_big = edited_weights(d, "patch_big.safetensors", |_, m| {
         m.insert("render_patch".into(), "9".into());
     });
+    let patch_small = edited_weights(d, "patch_small.safetensors", |_, m| {
+        m.insert("render_patch".into(), "0.5".into());
+    });
     let patch_running = edited_weights(d, "patch_running.safetensors", |_, m| {
         m.insert("render_patch".into(), "2".into());
         m.insert("encoder_norm".into(), "running".into());
@@ -508,7 +511,11 @@ fn weights_files() {
         ),
         (
             &patch_big,
-            vec!["patch_big.safetensors: metadata 'render_patch' 9 is larger than the trained ground patch 4"],
+            vec!["patch_big.safetensors: metadata 'render_patch' 9 is outside the ground patches training drew (1 to 4)"],
+        ),
+        (
+            &patch_small,
+            vec!["patch_small.safetensors: metadata 'render_patch' 0.5 is outside the ground patches training drew (1 to 4)"],
         ),
         (
             &patch_running,

@@ -5,7 +5,6 @@ use crate::core::weights_file::{config_from_metadata, config_metadata};
 use crate::net::params::Params;
 use crate::net::weights::{export, load_checkpoint};
 use crate::net::Network;
-use crate::render::point_cloud::MIN_TRAINED_PATCH;
 use crate::util::tensorfile::read_tensors;
 use anyhow::{bail, Context as _};
 use candle_core::DType;
@@ -50,12 +49,9 @@ pub fn run_export(a: ExportArgs) -> anyhow::Result<()> {
         if !a.instance_norm {
             bail!("--render-patch {side}: only an --instance-norm network samples a patch other than its trained one; add --instance-norm or drop --render-patch");
         }
-        let lo = MIN_TRAINED_PATCH.min(config.ground_patch);
-        if !(side.is_finite() && side >= lo && side <= config.ground_patch) {
-            bail!(
-                "--render-patch {side}: outside the ground patches training drew ({lo} to {}); pick a side in that range",
-                config.ground_patch
-            );
+        let (lo, hi) = config.patch_range();
+        if !(side.is_finite() && side >= lo && side <= hi) {
+            bail!("--render-patch {side}: outside the ground patches training drew ({lo} to {hi}); pick a side in that range");
         }
     }
     config.render_patch = a.render_patch;

@@ -90,7 +90,17 @@ pub struct NetConfig {
     pub render_patch: Option<f32>,
 }
 
+/// The smallest ground patch training draws (its ground sides start at 1).
+pub const MIN_TRAINED_PATCH: f32 = 1.0;
+
 impl NetConfig {
+    /// The ground patches the renderer may sample for this network: from
+    /// the smallest training drew to the trained one (`render_patch` must
+    /// lie in it; the renderer's own rule is clamped to it).
+    pub fn patch_range(&self) -> (f32, f32) {
+        (MIN_TRAINED_PATCH.min(self.ground_patch), self.ground_patch)
+    }
+
     pub fn new(effect: Effect, variant: Variant) -> NetConfig {
         NetConfig {
             effect,

@@ -232,11 +232,9 @@ pub fn config_from_metadata(
             if !config.instance_norm {
                 bail!("{p}: metadata 'render_patch' needs encoder_norm \"instance\" (a running-statistics network samples its trained patch)");
             }
-            if patch > config.ground_patch {
-                bail!(
-                    "{p}: metadata 'render_patch' {patch} is larger than the trained ground patch {}",
-                    config.ground_patch
-                );
+            let (lo, hi) = config.patch_range();
+            if patch < lo || patch > hi {
+                bail!("{p}: metadata 'render_patch' {patch} is outside the ground patches training drew ({lo} to {hi})");
             }
             Some(patch)
         }

@@ -55,11 +55,11 @@ pub fn sampled_patch(scene: &Scene, config: &NetConfig) -> f32 {
         }
         (None, _) => trained,
     };
-    side.clamp(MIN_TRAINED_PATCH.min(trained), trained)
+    let (lo, hi) = config.patch_range();
+    side.clamp(lo, hi)
 }
 
-/// The smallest ground patch training draws (its ground sides start at 1).
-pub const MIN_TRAINED_PATCH: f32 = 1.0;
+pub use crate::core::net_config::MIN_TRAINED_PATCH;
 
 /// Areas of the object (rest pose) and of the ground patch of side `patch`
 /// (at most the ground) that the samples cover.
