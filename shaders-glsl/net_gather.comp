@@ -24,6 +24,7 @@
 // kernel MLP's weights loaded into private arrays once; no shared memory.
 #include "points.glsl"
 #include "hash_grid.glsl"
+#include "occlusion.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -58,6 +59,12 @@ layout(constant_id = 21) const bool STATS = false;
 layout(constant_id = 22) const bool INSTANCE = false;
 // core::STAT_QUERIES.
 layout(constant_id = 23) const uint STAT_MAX = 2000;
+// NetConfig::occlusion_radius (AO): the last query attribute is the
+// point-based occlusion of the surface samples (occlusion.glsl), their
+// values splatted from set 0 through its grid.
+layout(constant_id = 24) const bool OCCLUSION = false;
+// The effect's own query attributes: the normal, SSS the medium too.
+const uint FQ_OWN = OCCLUSION ? FQ - 1u : FQ;
 
 float net_output(float y) {
     if (OUTPUT == 1u) return 1.0 / (1.0 + exp(-y));
@@ -88,6 +95,10 @@ layout(set = 0, binding = 12, std430) writeonly buffer StatRows { float stat_row
 layout(set = 0, binding = 13, std430) readonly buffer Affine { float affine[]; };
 // GI: the bounce grid of far_field_bounce.comp (read when far_bounce = 1).
 layout(set = 0, binding = 14, std430) readonly buffer FarGrid { vec4 far_grid[]; };
+// OCCLUSION only: the grid over the surface samples (set 0).
+layout(set = 0, binding = 15, std430) readonly buffer SampleStarts { uint sample_starts[]; };
+layout(set = 0, binding = 16, std430) readonly buffer SampleEntries { uint sample_entries[]; };
+layout(set = 0, binding = 17, std430) readonly buffer SampleOcclusion { float sample_occ[]; };
 #define FAR_GRID_DECLARED
 #include "far_field.glsl"
 
@@ -104,6 +115,7 @@ layout(push_constant) uniform Constants {
     vec4 medium_s;          // xyz: ln(1 + sigma_s), w: ior - 1
     vec4 far_lo;            // xyz: the object's box min, w: reach
     vec4 far_hi;            // xyz: box max, w: blend band (0: no far field)
+    vec4 occlusion;         // x, y: set 0's grid cell and 1 / cell; z: the occlusion splat radius
 } pc;
 
 #define NET_B B
@@ -150,19 +162,41 @@ void gather_at(vec3 x) {
     })
 }
 
+// The occlusion attribute at x with normal n: the samples' values
+// (sample_occlusion.comp) within the splat radius, weighted by
+// occlusion_splat_weight, with the unoccluded 1 at a small weight (1 without
+// samples in reach, continuous as the last one leaves it).
+float sample_occlusion(vec3 x, vec3 n) {
+    // Set 0's grid: L0's buckets and capacity, its own cells.
+    GridParams g = GridParams(pc.occlusion.x, pc.occlusion.y, pc.grid.bucket_mask, pc.grid.capacity);
+    float rs = pc.occlusion.z;
+    float rs2 = rs * rs;
+    float sum = OCCLUSION_SPLAT_FALLBACK;
+    float weight = OCCLUSION_SPLAT_FALLBACK;
+    if (net_searchable(x, g))
+    NET_GRID_FOR_EACH(g, sample_starts, sample_entries, samples, x, rs, j, d2, {
+        float w = occlusion_splat_weight(d2, rs2, n, samples[j].normal.xyz);
+        sum += w * sample_occ[j];
+        weight += w;
+    })
+    return sum / weight;
+}
+
 // Query attributes per colour: the normal; SSS: ln(1 + sigma_a_k),
 // ln(1 + sigma_s_k), ior - 1 of the medium (a zero medium on the ground,
-// as in the dataset: 0, 0, -1).
+// as in the dataset: 0, 0, -1); OCCLUSION: the occlusion attribute.
 // (A global, like acc: arrays sized by specialisation constants cannot be
 // passed to functions.)
 float q[FQ * COL];
 
-void query_attributes(vec3 n, bool object) {
+void query_attributes(vec3 x, vec3 n, bool object) {
+    float occ = OCCLUSION ? sample_occlusion(x, n) : 0.0;
     [[unroll]] for (uint k = 0u; k < COL; ++k) {
         q[k * FQ + 0u] = n.x;
         q[k * FQ + 1u] = n.y;
         q[k * FQ + 2u] = n.z;
-        if (FQ > 3u) {
+        if (OCCLUSION) q[k * FQ + FQ_OWN] = occ;
+        if (FQ_OWN > 3u) {
             q[k * FQ + 3u] = object ? pc.medium_a[k] : 0.0;
             q[k * FQ + 4u] = object ? pc.medium_s[k] : 0.0;
             q[k * FQ + 5u] = object ? pc.medium_s.w : -1.0;
@@ -179,7 +213,7 @@ void stats_main() {
     if (i * stride >= n) return;
     CloudPoint s = samples[i * stride];
     gather_at(s.position.xyz);
-    query_attributes(s.normal.xyz, s.position.w < 0.5);
+    query_attributes(s.position.xyz, s.normal.xyz, s.position.w < 0.5);
     [[unroll]] for (uint k = 0u; k < COL; ++k) {
         uint row = (i * COL + k) * (C + FQ + 1u);
         [[unroll]] for (uint c = 0u; c < C; ++c) stat_rows[row + c] = acc[c * COL + k] + wt[BIAS + c];
@@ -203,7 +237,7 @@ void main() {
     bool object = pos.w < 1.5;
     // SSS happens in the medium: none on the ground (the reference's 0 by
     // construction; Network::forward's mask), so nothing to gather there.
-    if (FQ > 3u && !object) {
+    if (FQ_OWN > 3u && !object) {
         imageStore(result, p, vec4(0.0, 0.0, 0.0, 1.0));
         return;
     }
@@ -226,7 +260,7 @@ void main() {
     }
     vec3 n = imageLoad(query_normal, p).xyz;
     gather_at(x);
-    query_attributes(n, object);
+    query_attributes(x, n, object);
 
     float h[HID * COL];
     [[unroll]] for (uint a = 0u; a < HID * COL; ++a) h[a] = 0.0;

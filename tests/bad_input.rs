@@ -452,6 +452,13 @@ fn weights_files() {
         m.insert("render_patch".into(), "2".into());
         m.insert("encoder_norm".into(), "running".into());
     });
+    let occlusion_nan = edited_weights(d, "occlusion_nan.safetensors", |_, m| {
+        m.insert("occlusion_radius".into(), "NaN".into());
+    });
+    // The occlusion input without the head row it feeds.
+    let occlusion_rows = edited_weights(d, "occlusion_rows.safetensors", |_, m| {
+        m.insert("occlusion_radius".into(), "0.1".into());
+    });
     let gi = asset("weights/gi.safetensors");
     let dataset_file = object_files(Path::new(&data))[0]
         .to_str()
@@ -520,6 +527,14 @@ fn weights_files() {
         (
             &patch_running,
             vec!["patch_running.safetensors: metadata 'render_patch' needs encoder_norm \"instance\""],
+        ),
+        (
+            &occlusion_nan,
+            vec!["occlusion_nan.safetensors: metadata 'occlusion_radius' is not a positive number"],
+        ),
+        (
+            &occlusion_rows,
+            vec!["occlusion_rows.safetensors: tensor 'f2d.d.w' has shape [11, 8], expected [12, 8]"],
         ),
         (
             &dataset_file,

@@ -14,6 +14,7 @@ use deeplight::core::{stat_query_ids, FarField};
 use deeplight::gpu::{one_shot, Context};
 use deeplight::headless::{new_renderer, render_with, HeadlessOptions};
 use deeplight::net::{weights, Effect, NetConfig, NetGeometry, Network, Params, Variant};
+use deeplight::points::occlusion::OcclusionInput;
 use deeplight::points::{Level, PointHierarchy};
 use deeplight::reference::{SurfacePoint, TraceParams, TraceScene};
 use deeplight::render::learned::LearnedSettings;
@@ -38,16 +39,30 @@ fn random_weights_normalised(
     instance: bool,
     dir: &TempDir,
 ) -> PathBuf {
-    let mut p = Params::new(candle_core::DType::F32, 11);
     let mut config = NetConfig::new(effect, variant);
     config.instance_norm = instance;
-    let net = Network::new(config, &mut p).unwrap();
+    random_weights_of(config, dir)
+}
+
+/// [`random_weights`] of any configuration.
+fn random_weights_of(config: NetConfig, dir: &TempDir) -> PathBuf {
+    let mut p = Params::new(candle_core::DType::F32, 11);
     let path = dir.path(&format!(
-        "{}-{}{}.safetensors",
-        effect.name(),
-        variant.name(),
-        if instance { "-instance" } else { "" }
+        "{}-{}{}{}.safetensors",
+        config.effect.name(),
+        config.variant.name(),
+        if config.instance_norm {
+            "-instance"
+        } else {
+            ""
+        },
+        if config.occlusion_radius.is_some() {
+            "-occlusion"
+        } else {
+            ""
+        }
     ));
+    let net = Network::new(config, &mut p).unwrap();
     weights::export(&net, &p, &path, &Default::default()).unwrap();
     path
 }
@@ -300,6 +315,25 @@ fn effect_buffer_matches_the_cpu_network_on_the_same_inputs() {
                 let label = format!("{scene_file} instance norm");
                 assert_matches_cpu_network(ctx, &scene, effect, variant, 0.03, &w, 24, &label);
             }
+            // AO's occlusion input, over the renderer's own samples and
+            // sample area (set 0's grid then has cells of the radius).
+            if effect == Effect::Ao {
+                let mut config = NetConfig::new(effect, Variant::Ours);
+                config.instance_norm = true;
+                config.occlusion_radius = Some(scene.ao_radius);
+                let w = random_weights_of(config, &dir);
+                let label = format!("{scene_file} occlusion input");
+                assert_matches_cpu_network(
+                    ctx,
+                    &scene,
+                    effect,
+                    Variant::Ours,
+                    0.03,
+                    &w,
+                    24,
+                    &label,
+                );
+            }
         }
     });
 }
@@ -489,14 +523,40 @@ fn assert_matches_cpu_network(
         q_ground.splice(0..0, ids.iter().map(|i| stat(i).position[3] > 0.5));
     }
     let stat_queries = q_pos.len() - n_pixels;
+    // The occlusion input over this frame's surface samples (set 0).
+    let occlusion: Option<Vec<f32>> = config.occlusion_radius.map(|radius| {
+        let samples = surface_samples(ctx, &f.renderer);
+        let sp: Vec<Vec3> = samples
+            .iter()
+            .map(|s| Vec3::from_slice(&s.position[..3]))
+            .collect();
+        let sn: Vec<Vec3> = samples
+            .iter()
+            .map(|s| Vec3::from_slice(&s.normal[..3]))
+            .collect();
+        let area = learned.sample_area();
+        assert!(area > 0.0 && area < 1e-2, "sample area {area}");
+        let input = OcclusionInput::new(&sp, &sn, radius, area);
+        q_pos
+            .iter()
+            .zip(&q_nrm)
+            .map(|(&x, &n)| input.at(x, n))
+            .collect()
+    });
+    if let Some(o) = &occlusion {
+        // Pixels and statistics queries (surface samples) alike.
+        let occluded = o.iter().filter(|&&v| v < 0.95).count();
+        assert!(occluded > 20, "{label}: {occluded} occluded queries");
+    }
     let medium = scene.material.medium;
     let mut q = Vec::new();
     for k in 0..colours {
-        for (n, &ground) in q_nrm.iter().zip(&q_ground) {
+        for (j, (n, &ground)) in q_nrm.iter().zip(&q_ground).enumerate() {
             q.extend_from_slice(&n.to_array());
             if effect == Effect::Sss {
                 q.extend(medium_columns(ground, medium, k));
             }
+            q.extend(occlusion.as_ref().map(|o| o[j]));
         }
     }
     let pos: Vec<Vec3> = l0
@@ -523,7 +583,7 @@ fn assert_matches_cpu_network(
     geometry.stat_queries = stat_queries;
     let dev = candle_core::Device::Cpu;
     let x0 = candle_core::Tensor::from_vec(x0, (colours * l0.len(), fin), &dev).unwrap();
-    let qt = candle_core::Tensor::from_vec(q, (colours * q_pos.len(), effect.query_inputs()), &dev)
+    let qt = candle_core::Tensor::from_vec(q, (colours * q_pos.len(), config.query_inputs()), &dev)
         .unwrap();
     let out: Vec<f32> = loaded
         .net

@@ -24,12 +24,13 @@ use deeplight::gpu::{
     one_shot, transition, Buffer, Context, GpuTimer, Image, ImageDesc, Transition,
 };
 use deeplight::graph::FrameGraph;
-use deeplight::net::features::prepare;
+use deeplight::net::features::{prepare, record_sample_area};
 use deeplight::net::layers::{lrelu, Dense};
 use deeplight::net::mcconv::McConv;
 use deeplight::net::pairs::Pairs;
 use deeplight::net::weights::{export, load, LoadedWeights};
 use deeplight::net::{Effect, NetConfig, NetGeometry, Network, ObjectRecord, Params, Variant};
+use deeplight::points::occlusion::OcclusionInput;
 use deeplight::points::{sample_surface, PointHierarchy};
 use deeplight::render::network::{NetworkFrame, NetworkPass, QueryMedium, F2D, F3D};
 use deeplight::render::point_layouts::{CloudPoint, PART_GROUND, PART_OBJECT};
@@ -105,7 +106,8 @@ fn record(effect: Effect, cloud: &Cloud, zero: bool) -> ObjectRecord {
         medium: Vec::with_capacity(n),
         on_object: cloud.on_object.iter().map(|&o| o as u8 as f32).collect(),
         label: vec![[0.0; 3]; n],
-        metadata: BTreeMap::new(),
+        // The 2 x 2 ground patch (the occlusion input's sample area).
+        metadata: BTreeMap::from([("ground_size".to_string(), "2".to_string())]),
     };
     let light = Vec3::new(0.5, 0.8, -0.3).normalize();
     for i in 0..n {
@@ -295,6 +297,12 @@ fn random_network(
 ) -> LoadedWeights {
     let mut config = NetConfig::new(effect, variant);
     config.instance_norm = instance;
+    random_network_of(config, seed, rec)
+}
+
+/// [`random_network`] of any configuration.
+fn random_network_of(config: NetConfig, seed: u64, rec: &ObjectRecord) -> LoadedWeights {
+    let (effect, variant) = (config.effect, config.variant);
     let mut params = Params::new(DType::F32, seed);
     let net = Network::new(config.clone(), &mut params).unwrap();
     let mut r = Pcg32::new(seed, 77);
@@ -476,6 +484,38 @@ fn gi_and_sss_random_networks_match_the_cpu_network() {
                 let check_latent = variant == Variant::Ours;
                 compare(ctx, &w, c, &rec, 0.03, Queries::Mixed, false, check_latent);
             }
+        }
+    });
+}
+
+/// AO with the occlusion input (NetConfig::occlusion_radius): the GPU's sum
+/// over set 0 through its grid (cells at the radius) against
+/// `points::occlusion` at every query, in ours and 2D-only, with running
+/// statistics and instance norm (whose statistics queries take it too), at
+/// a small, the default and a large r0.
+#[test]
+fn ao_occlusion_input_matches_the_cpu_network() {
+    with_context(|ctx| {
+        let c = cloud();
+        let rec = record(Effect::Ao, c, false);
+        for (seed, variant, instance, r0) in [
+            (21, Variant::Ours, false, 0.03),
+            (22, Variant::Ours, true, 0.03),
+            (23, Variant::TwoDOnly, true, 0.03),
+            (24, Variant::Ours, true, 0.01),
+            (25, Variant::Ours, true, 0.5),
+        ] {
+            let mut config = NetConfig::new(Effect::Ao, variant);
+            config.instance_norm = instance;
+            config.occlusion_radius = Some(0.1);
+            let w = random_network_of(config, seed, &rec);
+            assert_eq!(w.net.config.occlusion_radius, Some(0.1));
+            let o = compare(ctx, &w, c, &rec, r0, Queries::Mixed, false, false);
+            assert!(
+                o.occluded_queries > 50,
+                "{} occluded queries",
+                o.occluded_queries
+            );
         }
     });
 }

@@ -289,3 +289,50 @@ fn export_writes_a_checkpoint_with_either_normalisation() {
     );
     assert!(!not_weights.exists());
 }
+
+/// `--occlusion-input --init-from`: an AO run that adds the occlusion
+/// attribute starts from a checkpoint without it (the head's new input row
+/// at 0), exports with `occlusion_radius` (the dataset's AO radius) and
+/// runs in `infer`; resuming it without the flag and starting from a
+/// checkpoint of another variant are clean errors.
+#[test]
+fn the_occlusion_input_starts_from_a_checkpoint_without_it() {
+    let dir = TempDir::new("train-occlusion");
+    let (data, out) = trained(&dir);
+    let ckpt = out.with_extension("ckpt");
+    let occ = dir.path("ao-occ.safetensors");
+    let occ_s = occ.to_str().unwrap();
+    let mut args = train_args(&data, occ_s, "1");
+    let ckpt_s = ckpt.to_str().unwrap();
+    args.extend_from_slice(&["--occlusion-input", "--init-from", ckpt_s]);
+    let o = deeplight(&args);
+    assert_ok(&o);
+    assert!(
+        stderr(&o).contains("new input rows at 0 in f2d.d.w"),
+        "{}",
+        stderr(&o)
+    );
+    let file = deeplight::core::weights_file::load(&occ, None).unwrap();
+    assert_eq!(file.config.occlusion_radius, Some(0.1));
+    assert_eq!(file.metadata["occlusion_radius"], "0.1");
+    assert_eq!(file.tensors["f2d.d.w"].shape, vec![12, 8]);
+    assert_ok(&deeplight(&argv(
+        "infer --weights {} --data {}",
+        &[&occ, &data],
+    )));
+    // Resuming the occlusion run without the flag.
+    let occ_ckpt = occ.with_extension("ckpt");
+    let mut resume = train_args(&data, occ_s, "2");
+    resume.extend_from_slice(&["--resume", occ_ckpt.to_str().unwrap()]);
+    assert_clean_failure(
+        &deeplight(&resume),
+        "checkpoint occlusion_radius is 0.1, this run needs none",
+    );
+    // A checkpoint of another variant.
+    let mut other = train_args(&data, occ_s, "1");
+    other.extend_from_slice(&["--variant", "3d-only", "--init-from", ckpt_s]);
+    assert_clean_failure(
+        &deeplight(&other),
+        "checkpoint variant is ours, this run needs 3d-only",
+    );
+}

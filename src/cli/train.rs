@@ -3,7 +3,7 @@
 
 use crate::bake::dataset::{load_split, read_manifest_of};
 use crate::core::is_valid_r0;
-use crate::net::weights::{export, load_checkpoint, save_checkpoint};
+use crate::net::weights::{export, init_from_checkpoint, load_checkpoint, save_checkpoint};
 use crate::net::{Effect, NetConfig, ObjectRecord, TrainOptions, Trainer, Variant};
 use crate::util::cancel::cancel_flag;
 use crate::util::plot::{write_line_plot, Plot, Series, PALETTE};
@@ -55,6 +55,16 @@ pub struct TrainArgs {
     /// Continue from a checkpoint written by an earlier run (`<out>.ckpt`).
     #[arg(long)]
     pub resume: Option<PathBuf>,
+    /// Start from this checkpoint's weights instead of random ones (a new
+    /// run: epoch 0, fresh curve). Tensors must match, except input rows a
+    /// new attribute adds (they start at 0), e.g. an AO checkpoint without
+    /// `--occlusion-input` for a run with it.
+    #[arg(long, conflicts_with = "resume")]
+    pub init_from: Option<PathBuf>,
+    /// AO: f2D also takes the point-based occlusion of the raw samples
+    /// within the dataset's AO radius (docs/training.md).
+    #[arg(long)]
+    pub occlusion_input: bool,
     /// Latent channels of the network (the capacity knob; f2D's cost grows with it).
     #[arg(long, default_value_t = 8)]
     pub latent: usize,
@@ -201,7 +211,35 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
     config.latent = a.latent;
     config.instance_norm = a.instance_norm;
     config.ground_patch = m.ground_patch.unwrap_or(crate::points::LEGACY_GROUND_PATCH);
+    if a.occlusion_input {
+        if a.model.effect != Effect::Ao {
+            bail!(
+                "--occlusion-input: an AO input; {} networks have none",
+                a.model.effect.name()
+            );
+        }
+        if !(m.ao_radius.is_finite() && m.ao_radius > 0.0) {
+            bail!(
+                "{}: the manifest's ao_radius {} is not positive",
+                a.model.data.display(),
+                m.ao_radius
+            );
+        }
+        config.occlusion_radius = Some(m.ao_radius);
+    }
     let mut t = Trainer::new(config, options, DType::F32)?;
+    if let Some(init) = &a.init_from {
+        let widened = init_from_checkpoint(&t.net, &t.params, init)?;
+        eprintln!(
+            "starting from {}{}",
+            init.display(),
+            if widened.is_empty() {
+                String::new()
+            } else {
+                format!(" (new input rows at 0 in {})", widened.join(", "))
+            }
+        );
+    }
     let ckpt = a.out.with_extension("ckpt");
     let mut progress = Progress::default();
     let mut curve: Vec<(usize, f32, f32, f32, f32, f64)> = Vec::new();

@@ -88,6 +88,11 @@ pub struct NetConfig {
     /// --render-patch`; metadata `render_patch`). None: the renderer's rule
     /// (`render::point_cloud::sampled_patch`).
     pub render_patch: Option<f32>,
+    /// AO only: f2D's query attributes end with the point-based occlusion
+    /// of the raw surface samples within this radius (the AO radius the
+    /// network was trained at; `points::occlusion`, metadata
+    /// `occlusion_radius`). None: no such attribute (every earlier file).
+    pub occlusion_radius: Option<f32>,
 }
 
 /// The smallest ground patch training draws (its ground sides start at 1).
@@ -118,7 +123,14 @@ impl NetConfig {
             bounded_output: true,
             instance_norm: false,
             render_patch: None,
+            occlusion_radius: None,
         }
+    }
+
+    /// Per-query attributes f2D concatenates: the effect's, plus the
+    /// occlusion attribute where the network takes it.
+    pub fn query_inputs(&self) -> usize {
+        self.effect.query_inputs() + usize::from(self.occlusion_radius.is_some())
     }
 }
 

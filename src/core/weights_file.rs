@@ -56,6 +56,9 @@ pub fn config_metadata(c: &NetConfig) -> BTreeMap<String, String> {
     if let Some(patch) = c.render_patch {
         m.insert("render_patch".into(), patch.to_string());
     }
+    if let Some(r) = c.occlusion_radius {
+        m.insert("occlusion_radius".into(), r.to_string());
+    }
     m.insert(
         "input_normalisation".into(),
         "GI/SSS: direct irradiance and labels divided by the object's mean direct luminance; medium: ln(1+sigma_a), ln(1+sigma_s), ior-1".into(),
@@ -237,6 +240,25 @@ pub fn config_from_metadata(
                 bail!("{p}: metadata 'render_patch' {patch} is outside the ground patches training drew ({lo} to {hi})");
             }
             Some(patch)
+        }
+    };
+    config.occlusion_radius = match metadata.get("occlusion_radius") {
+        None => None,
+        Some(v) => {
+            let r = v
+                .parse::<f32>()
+                .ok()
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .ok_or_else(|| {
+                    anyhow!("{p}: metadata 'occlusion_radius' is not a positive number")
+                })?;
+            if effect != Effect::Ao {
+                bail!(
+                    "{p}: metadata 'occlusion_radius' is an AO input; a {} network has none",
+                    effect.name()
+                );
+            }
+            Some(r)
         }
     };
     if config.block == 0 || config.latent == 0 {

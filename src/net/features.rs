@@ -10,6 +10,7 @@
 use super::dataset::ObjectRecord;
 use super::model::{Effect, NetConfig, NetGeometry};
 use super::pairs::Pairs;
+use crate::points::occlusion::{sample_area, OcclusionInput};
 use crate::points::poisson_disk;
 use crate::util::luminance;
 use candle_core::{DType, Device, Result, Tensor};
@@ -64,11 +65,60 @@ fn medium_row(rec: &ObjectRecord, i: usize, c: usize, out: &mut Vec<f32>) {
     out.push(m[6] - 1.0);
 }
 
-fn query_row(rec: &ObjectRecord, i: usize, c: usize, normal: Vec3, out: &mut Vec<f32>) {
+fn query_row(
+    rec: &ObjectRecord,
+    i: usize,
+    c: usize,
+    normal: Vec3,
+    occlusion: Option<f32>,
+    out: &mut Vec<f32>,
+) {
     out.extend_from_slice(&normal.to_array());
     if rec.effect == Effect::Sss {
         medium_row(rec, i, c, out);
     }
+    out.extend(occlusion);
+}
+
+/// The area each of `rec`'s samples stands for (the bake's samples are
+/// area-uniform over the object and the ground patch): the patch's area,
+/// side min(ground size, `ground_patch`), over the ground samples.
+pub fn record_sample_area(rec: &ObjectRecord, ground_patch: f32) -> Result<f32> {
+    let ground = rec.on_object.iter().filter(|&&o| o < 0.5).count();
+    let size = rec
+        .metadata
+        .get("ground_size")
+        .and_then(|v| v.parse::<f32>().ok())
+        .filter(|v| v.is_finite() && *v > 0.0);
+    let Some(size) = size else {
+        candle_core::bail!(
+            "object {:?}: no ground_size in its metadata, so no sample area for the occlusion input: re-bake the dataset",
+            rec.metadata.get("name").map_or("?", String::as_str)
+        );
+    };
+    let side = size.min(ground_patch) as f64;
+    match sample_area(side * side, ground) {
+        Some(a) => Ok(a),
+        None => candle_core::bail!(
+            "object {:?}: no ground samples, so no sample area for the occlusion input",
+            rec.metadata.get("name").map_or("?", String::as_str)
+        ),
+    }
+}
+
+/// The occlusion attribute (`points::occlusion`) at each of `queries`.
+fn query_occlusion(
+    config: &NetConfig,
+    rec: &ObjectRecord,
+    queries: &[u32],
+    radius: f32,
+) -> Result<Vec<f32>> {
+    let area = record_sample_area(rec, config.ground_patch)?;
+    let input = OcclusionInput::new(&rec.positions, &rec.normals, radius, area);
+    Ok(queries
+        .iter()
+        .map(|&i| input.at(rec.positions[i as usize], rec.normals[i as usize]))
+        .collect())
 }
 
 /// The rotation-independent part of a prepared forward pass: the L0 /
@@ -82,6 +132,9 @@ pub struct PreparedGeometry {
     pub target: Tensor,
     pub l0: Vec<u32>,
     pub queries: Vec<u32>,
+    /// The occlusion attribute per query (`NetConfig::occlusion_radius`;
+    /// None without it): rotation-invariant, so computed once.
+    pub occlusion: Option<Vec<f32>>,
     /// The light scale (1 for AO); outputs times it are in the label's units.
     pub scale: f32,
     pub r0: f32,
@@ -152,6 +205,10 @@ pub fn prepare_geometry(
     let levels = NetGeometry::levels_on_l0(config, &l0_pos, &l0, r0);
     let geometry =
         NetGeometry::from_hierarchy(config, &levels, &l0_pos, &l0_nrm, r0, &q_pos, &q_nrm, dtype)?;
+    let occlusion = match config.occlusion_radius {
+        Some(radius) => Some(query_occlusion(config, rec, &queries, radius)?),
+        None => None,
+    };
     let channels = rec.effect.channels();
     let mut target = Vec::with_capacity(channels * queries.len());
     for c in 0..channels {
@@ -165,6 +222,7 @@ pub fn prepare_geometry(
         geometry,
         l0,
         queries,
+        occlusion,
         scale,
         r0,
     })
@@ -194,14 +252,15 @@ impl PreparedGeometry {
                 let n = q_rot * rec.normals[i as usize];
                 point_row(rec, i as usize, ch, n, divisor, &mut x0);
             }
-            for &i in &self.queries {
+            for (k, &i) in self.queries.iter().enumerate() {
                 let n = q_rot * rec.normals[i as usize];
-                query_row(rec, i as usize, ch, n, &mut q);
+                let occlusion = self.occlusion.as_ref().map(|o| o[k]);
+                query_row(rec, i as usize, ch, n, occlusion, &mut q);
             }
         }
         let dev = Device::Cpu;
         let fin = rec.effect.point_inputs();
-        let fq = rec.effect.query_inputs();
+        let fq = rec.effect.query_inputs() + usize::from(self.occlusion.is_some());
         Ok(Prepared {
             x0: Tensor::from_vec(x0, (channels * self.l0.len(), fin), &dev)?.to_dtype(dtype)?,
             q: Tensor::from_vec(q, (channels * self.queries.len(), fq), &dev)?.to_dtype(dtype)?,
@@ -215,6 +274,10 @@ impl PreparedGeometry {
 
     /// Bytes the geometry holds (the trainer's cache budget counts them).
     pub fn bytes(&self) -> usize {
-        self.geometry.bytes() + 4 * (self.l0.len() + self.queries.len() + self.target.elem_count())
+        self.geometry.bytes()
+            + 4 * (self.l0.len()
+                + self.queries.len()
+                + self.occlusion.as_ref().map_or(0, Vec::len)
+                + self.target.elem_count())
     }
 }

@@ -467,7 +467,7 @@ impl Network {
 
     pub fn new(config: NetConfig, p: &mut Params) -> Result<Network> {
         let fin = config.effect.point_inputs();
-        let fq = config.effect.query_inputs();
+        let fq = config.query_inputs();
         let b = config.block;
         let nc = config.latent;
         let f3d = match config.variant {

@@ -241,6 +241,18 @@ pub fn load_checkpoint(
             );
         }
     }
+    // Checkpoints from before the occlusion input have no such key: none.
+    let want = config_metadata(&net.config)
+        .get("occlusion_radius")
+        .cloned();
+    let have = meta.get("occlusion_radius").cloned();
+    if have != want {
+        bail!(
+            "{p}: checkpoint occlusion_radius is {}, this run needs {}: resume with the options it was trained with (--occlusion-input), or start anew (--init-from)",
+            have.as_deref().unwrap_or("none"),
+            want.as_deref().unwrap_or("none")
+        );
+    }
     let set = |name: &str, dims: &[usize]| -> anyhow::Result<Tensor> {
         Ok(stored_tensor(&tensors, path, name, dims)?.to_dtype(params.dtype)?)
     };
@@ -253,4 +265,64 @@ pub fn load_checkpoint(
         *bn.running_var.borrow_mut() = set(&format!("{}.running_var", bn.name), &dims)?;
     }
     Ok(meta)
+}
+
+/// Starts a network from another checkpoint's parameters and batch-norm
+/// statistics (`train --init-from`): every tensor of the same name and
+/// shape is copied; a weight matrix that gained input rows (a new query
+/// attribute, e.g. the occlusion input) keeps the stored rows and gets
+/// zeros in the new ones, so the network starts as the stored one and
+/// learns to use the new input. Any other mismatch is an error. Returns
+/// the names that were widened.
+pub fn init_from_checkpoint(
+    net: &Network,
+    params: &Params,
+    path: &Path,
+) -> anyhow::Result<Vec<String>> {
+    let p = path.display();
+    let (tensors, meta) = read_tensors(path)?;
+    if meta.get("format").map(String::as_str) != Some("deeplight-checkpoint") {
+        bail!("{p}: not a deeplight checkpoint");
+    }
+    for key in ["effect", "variant", "latent"] {
+        let want = config_metadata(&net.config)[key].clone();
+        if meta.get(key) != Some(&want) {
+            bail!(
+                "{p}: checkpoint {key} is {}, this run needs {want}: --init-from takes a checkpoint of the same effect, variant and latent size",
+                meta.get(key).map_or("missing", String::as_str)
+            );
+        }
+    }
+    let mut widened = Vec::new();
+    let mut load = |name: &str, dims: &[usize]| -> anyhow::Result<Tensor> {
+        let t = tensors
+            .get(name)
+            .ok_or_else(|| anyhow!("{p}: tensor '{name}' missing"))?;
+        if t.shape == dims {
+            return Ok(
+                Tensor::from_vec(t.data.clone(), dims, &Device::Cpu)?.to_dtype(params.dtype)?
+            );
+        }
+        let grows_rows =
+            t.shape.len() == 2 && dims.len() == 2 && t.shape[1] == dims[1] && t.shape[0] < dims[0];
+        if !grows_rows {
+            bail!(
+                "{p}: tensor '{name}' has shape {:?}, this network needs {dims:?} (only new input rows can be added)",
+                t.shape
+            );
+        }
+        let mut data = t.data.clone();
+        data.resize(dims[0] * dims[1], 0.0);
+        widened.push(name.to_string());
+        Ok(Tensor::from_vec(data, dims, &Device::Cpu)?.to_dtype(params.dtype)?)
+    };
+    for (name, var) in params.named() {
+        var.set(&load(name, var.as_tensor().dims())?)?;
+    }
+    for bn in net.batch_norms() {
+        let dims = bn.running_mean.borrow().dims().to_vec();
+        *bn.running_mean.borrow_mut() = load(&format!("{}.running_mean", bn.name), &dims)?;
+        *bn.running_var.borrow_mut() = load(&format!("{}.running_var", bn.name), &dims)?;
+    }
+    Ok(widened)
 }

@@ -1,12 +1,14 @@
 //! Point-cloud operators, CPU reference versions (the GPU passes are tested
 //! against them): area-uniform surface samples, the stable priority of a
 //! sample, radius neighbour search over a hash of the occupied grid cells,
-//! Poisson-disk subsampling, the nested level hierarchy and the per-point
-//! kernel density. docs/point-cloud.md describes the algorithms.
+//! Poisson-disk subsampling, the nested level hierarchy, the per-point
+//! kernel density and the point-based occlusion AO networks take as an
+//! input. docs/point-cloud.md describes the algorithms.
 
 pub mod density;
 pub mod grid;
 pub mod hierarchy;
+pub mod occlusion;
 pub mod poisson;
 pub mod surface;
 

@@ -22,6 +22,7 @@ use crate::core::sample_sets::{check_sample_sets, set_seed};
 use crate::core::{weights_file, Effect, FarField, NetConfig, Variant};
 use crate::gpu::{Buffer, Context, GpuError, GpuResult, Image};
 use crate::graph::FrameGraph;
+use crate::points::occlusion::sample_area;
 use crate::scene::Scene;
 use ash::vk;
 use gpu_allocator::MemoryLocation;
@@ -91,6 +92,8 @@ struct SampleSet {
     /// This set's own effect image (None for the first set, which writes
     /// the frame's effect buffer).
     output: Option<Image>,
+    /// The area each sample stands for (the occlusion input's disks).
+    sample_area: f32,
 }
 
 pub struct LearnedShading {
@@ -226,6 +229,7 @@ impl LearnedShading {
                 selected: None,
                 counts_readback,
                 output,
+                sample_area: sample_area(object_area + patch_area, samples.len()).unwrap_or(0.0),
             });
         }
         let mean = Self::mean_pass(ctx, &sets, effect)?;
@@ -342,6 +346,12 @@ impl LearnedShading {
             .r0
             .clamp(LearnedSettings::R0_RANGE.0 * 0.1, 1.0)
             .max(self.min_r0.min(1.0))
+    }
+
+    /// The area each surface sample of the first set stands for (the
+    /// occlusion input's disks; every set has the same density).
+    pub fn sample_area(&self) -> f32 {
+        self.sets[0].sample_area
     }
 
     /// Whether the last recorded frame re-used the latent codes (skipped
@@ -492,6 +502,7 @@ impl SampleSet {
             query_position: &run.gbuffer.position,
             query_normal: &run.gbuffer.normal,
             output: run.output,
+            sample_area: self.sample_area,
         };
         self.network.run(graph, cmd, frame, !run.reused);
         let levels = self.hierarchy.levels();

@@ -92,11 +92,15 @@ pub fn grid_bucket(c: IVec3, mask: u32) -> u32 {
 
 /// Cell sizes of the grids over the five sets for Poisson radius `r0`:
 /// each set's grid serves the searches that run over it (set 0: L0's
-/// Poisson disk at r0; L0: L1's Poisson disk and the gather; L1..L3: their
+/// Poisson disk at r0 and the occlusion input; L0: L1's Poisson disk and the gather; L1..L3: their
 /// convolutions and the next level's Poisson disk).
 pub fn grid_cell_sizes(r0: f32, config: &NetConfig) -> [f32; POINT_SETS] {
     [
-        r0,
+        // The occlusion input's per-sample sum searches set 0 within its
+        // radius: cells of at least half of it keep that search to 5³
+        // cells (fewer after culling) at any r0 (measured against a third
+        // and the whole radius: docs/training.md).
+        config.occlusion_radius.map_or(r0, |r| r0.max(r / 2.0)),
         config.gather_radius.max(config.level_radii[0]),
         config.conv_radii[1],
         config.conv_radii[3],

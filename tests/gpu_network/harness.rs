@@ -118,6 +118,10 @@ pub(super) struct Setup {
     pub(super) scale: f32,
     pub(super) n0: usize,
     pub(super) level_sizes: [usize; POINT_SETS],
+    /// The area a sample stands for (the occlusion input's).
+    pub(super) sample_area: f32,
+    /// CPU queries whose occlusion attribute is below 0.95.
+    pub(super) occluded_queries: usize,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -197,12 +201,21 @@ pub(super) fn setup(
     )
     .unwrap();
     geometry.stat_queries = stat_ids.len();
+    // The occlusion attribute (points::occlusion) over every sample.
+    let sample_area = record_sample_area(rec, config.ground_patch).unwrap();
+    let occlusion: Option<Vec<f32>> = config.occlusion_radius.map(|radius| {
+        let input = OcclusionInput::new(&cloud.positions, &cloud.normals, radius, sample_area);
+        queries.iter().map(|&(x, n, _)| input.at(x, n)).collect()
+    });
+    let occluded_queries = occlusion
+        .as_ref()
+        .map_or(0, |o| o.iter().filter(|&&v| v < 0.95).count());
     // Query rows as features::query_row: normal; SSS: the medium (zeros on
-    // the ground).
+    // the ground); the occlusion attribute.
     let (ma, ms) = (MEDIUM.sigma_a, MEDIUM.sigma_s);
     let mut q = Vec::new();
     for k in 0..colours {
-        for &(_, n, object) in &queries {
+        for (j, &(_, n, object)) in queries.iter().enumerate() {
             q.extend_from_slice(&n.to_array());
             if effect == Effect::Sss {
                 let m = if object {
@@ -214,11 +227,12 @@ pub(super) fn setup(
                 q.push((1.0 + m[1].max(0.0)).ln());
                 q.push(m[2] - 1.0);
             }
+            q.extend(occlusion.as_ref().map(|o| o[j]));
         }
     }
     let q_cpu = Tensor::from_vec(
         q,
-        (colours * queries.len(), effect.query_inputs()),
+        (colours * queries.len(), config.query_inputs()),
         &Device::Cpu,
     )
     .unwrap();
@@ -307,6 +321,8 @@ pub(super) fn setup(
         scale,
         n0,
         level_sizes,
+        sample_area,
+        occluded_queries,
     }
 }
 
@@ -343,6 +359,7 @@ pub(super) fn run_gpu(
             query_position: &s.query_position,
             query_normal: &s.query_normal,
             output: &s.output,
+            sample_area: s.sample_area,
         };
         pass.run(&mut graph, cmd, frame, true);
         graph.finish(cmd);
@@ -415,6 +432,7 @@ pub(super) struct Outcome {
     pub(super) output_error: f32,
     pub(super) n0: usize,
     pub(super) empty_queries: usize,
+    pub(super) occluded_queries: usize,
 }
 
 /// Runs `w` on the GPU and the CPU over `cloud` at `r0` and compares.
@@ -564,5 +582,6 @@ pub(super) fn compare_far(
         output_error,
         n0: s.n0,
         empty_queries,
+        occluded_queries: s.occluded_queries,
     }
 }

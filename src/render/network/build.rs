@@ -20,6 +20,8 @@ pub(super) struct Builder<'a> {
     pub predictions: Option<&'a Buffer>,
     pub densities: &'a Buffer,
     pub far_grid: &'a Buffer,
+    /// The occlusion input's per-sample values (None without it).
+    pub sample_occlusion: Option<&'a Buffer>,
     pub config: &'a NetConfig,
     pub tag: &'a str,
     pub colours: u32,
@@ -365,6 +367,7 @@ impl<'a> Builder<'a> {
             predictions,
             densities,
             far_grid,
+            sample_occlusion,
             config,
             colours,
             fq,
@@ -464,6 +467,7 @@ impl<'a> Builder<'a> {
                 stats: 0,
                 instance: instance as u32,
                 stat_max: STAT_QUERIES,
+                occlusion: config.occlusion_radius.is_some() as u32,
             };
             let stat_buffers = if instance {
                 let floats = |n: u32| n as u64 * 4;
@@ -493,7 +497,7 @@ impl<'a> Builder<'a> {
                 None => (densities, densities),
             };
             let mut bindings = compute_bindings(7, 3);
-            bindings.extend((10..15).map(|i| (i, STORAGE, vk::ShaderStageFlags::COMPUTE)));
+            bindings.extend((10..18).map(|i| (i, STORAGE, vk::ShaderStageFlags::COMPUTE)));
             let pool = DescriptorSets::new(ctx, "network f2D gather", &bindings, 1)?;
             let (pipeline, set) = self.bound_kernel(
                 &pool,
@@ -509,6 +513,10 @@ impl<'a> Builder<'a> {
                     (12, rows_binding),
                     (13, affine_binding),
                     (14, far_grid),
+                    (15, &levels.sets[0].grid_starts),
+                    (16, &levels.sets[0].grid_entries),
+                    // Without the occlusion input: bound, never read.
+                    (17, sample_occlusion.unwrap_or(densities)),
                 ],
                 Some((3, base)),
                 Kernel::new::<GatherConstants, _>(

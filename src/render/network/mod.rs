@@ -18,6 +18,7 @@
 
 mod build;
 pub mod layers;
+mod occlusion;
 mod record;
 
 pub use record::{F2d, F3d, NetworkFrame};
@@ -118,6 +119,7 @@ crate::gpu_struct! {
         medium_s: [f32; 4],
         far_lo: [f32; 4],
         far_hi: [f32; 4],
+        occlusion: [f32; 4],
     }
 }
 
@@ -235,6 +237,7 @@ crate::gpu_struct! {
         stats: u32,
         instance: u32,
         stat_max: u32,
+        occlusion: u32,
     }
 }
 
@@ -377,6 +380,8 @@ pub struct NetworkPass {
     /// GI's bounce grid (written by the far field's pass, read by f2D);
     /// one header texel for the other effects.
     far_grid: Buffer,
+    /// AO's occlusion input: every sample's value (with f3D), read by f2D.
+    occlusion: Option<occlusion::SampleOcclusion>,
     layer_timing: bool,
     ctx: Arc<Context>,
 }
@@ -411,7 +416,7 @@ impl NetworkPass {
         let tag = format!("{} {}", effect.name(), variant.name());
         let colours = effect.channels() as u32;
         let fin = effect.point_inputs() as u32;
-        let fq = effect.query_inputs() as u32;
+        let fq = config.query_inputs() as u32;
         let nc = config.latent as u32;
         let b = config.block;
         let capacity = levels.capacity;
@@ -498,6 +503,11 @@ impl NetworkPass {
             MemoryLocation::GpuOnly,
         )?;
 
+        let occlusion = config
+            .occlusion_radius
+            .map(|radius| occlusion::SampleOcclusion::create(ctx, levels, radius))
+            .transpose()?;
+
         // Density: one descriptor set per level.
         let density_pool = DescriptorSets::new(ctx, "network density", &compute_bindings(5, 0), 4)?;
         let mut density_sets = [vk::DescriptorSet::null(); 4];
@@ -551,6 +561,7 @@ impl NetworkPass {
             predictions: predictions.as_ref(),
             densities: &densities,
             far_grid: &far_grid,
+            sample_occlusion: occlusion.as_ref().map(|o| &o.values),
             config: &config,
             tag: &tag,
             colours,
@@ -603,6 +614,7 @@ impl NetworkPass {
             latent,
             predictions,
             far_grid,
+            occlusion,
             layer_timing: false,
             ctx: ctx.clone(),
         };
@@ -737,6 +749,9 @@ pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
         Block::of::<GatherConstants>(&["net_gather.comp"]),
         Block::of::<SplatConstants>(&["net_splat.comp"]),
     ]
+    .into_iter()
+    .chain(occlusion::push_constant_blocks())
+    .collect()
 }
 
 /// The specialisation constants of the network's shaders (tests/gpu_layouts.rs).

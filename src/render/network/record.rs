@@ -7,6 +7,7 @@ use super::*;
 use crate::core::FarField;
 use crate::gpu::Image;
 use crate::graph::{Access, Contents, FrameGraph, Items, Pass, PassIo, Scopes};
+use crate::points::occlusion::splat_radius;
 
 /// What the network reads this frame: the levels it was created with
 /// (their points, grids and counts written before), x0 and the light scale
@@ -23,6 +24,9 @@ pub struct NetworkFrame<'a> {
     pub query_normal: &'a Image,
     /// The effect buffer the pass writes (the one bound by `set_images`).
     pub output: &'a Image,
+    /// The area each surface sample stands for (`points::occlusion`; read
+    /// only by a network with the occlusion input).
+    pub sample_area: f32,
 }
 
 /// f3D of a frame ([`F3D`]): the densities, the encoder-decoder and the
@@ -85,6 +89,10 @@ impl Pass<F3d<'_>> for NetworkPass {
         for b in [&self.latent].into_iter().chain(&self.predictions) {
             io.check_buffer(&b.name, b, self.per_point_words(b), Items::Set(1));
         }
+        if let Some(o) = &self.occlusion {
+            io.buffer(&o.values, Access::ComputeWrite);
+            io.check_buffer(&o.values.name, &o.values, 1, Items::Set(0));
+        }
     }
 
     /// With layer timing the layers open their own scopes.
@@ -96,6 +104,14 @@ impl Pass<F3d<'_>> for NetworkPass {
         let grids: [GridParams; POINT_SETS] = std::array::from_fn(|s| f.levels.sets[s].grid);
         let (slots, uses) = self.density_plan(f.r0);
         self.cmd_f3d(cmd, &grids, &slots, &uses, f.r0, scopes);
+        if let Some(o) = &self.occlusion {
+            // Independent of f3D's layers; the graph's barrier after the
+            // pass makes it visible to f2D.
+            if self.layer_timing {
+                scopes.begin(cmd, "sample occlusion");
+            }
+            o.cmd_dispatch(cmd, self.counts, grids[0], f.sample_area);
+        }
     }
 }
 
@@ -108,7 +124,11 @@ impl Pass<F2d<'_>> for NetworkPass {
         let general = vk::ImageLayout::GENERAL;
         f.levels.declare_read(io);
         io.buffer(&self.densities, Access::ComputeRead);
-        for b in [&self.latent].into_iter().chain(&self.predictions) {
+        for b in [&self.latent]
+            .into_iter()
+            .chain(&self.predictions)
+            .chain(self.occlusion.as_ref().map(|o| &o.values))
+        {
             io.buffer(b, Access::ComputeRead);
         }
         for q in [f.query_position, f.query_normal] {
@@ -124,7 +144,14 @@ impl Pass<F2d<'_>> for NetworkPass {
     fn record(&mut self, cmd: vk::CommandBuffer, F2d(f): &F2d<'_>, _: &mut Scopes<'_>) {
         let grids: [GridParams; POINT_SETS] = std::array::from_fn(|s| f.levels.sets[s].grid);
         let (_, uses) = self.density_plan(f.r0);
-        self.cmd_f2d(cmd, &grids, &uses, f.medium, f.far_field.as_ref());
+        self.cmd_f2d(
+            cmd,
+            &grids,
+            &uses,
+            f.medium,
+            f.far_field.as_ref(),
+            f.sample_area,
+        );
     }
 }
 
@@ -269,6 +296,7 @@ impl NetworkPass {
         uses: &[usize],
         medium: QueryMedium,
         far_field: Option<&FarField>,
+        sample_area: f32,
     ) {
         let (far_lo, far_hi, far_value, far_bounce) = FarField::push(far_field);
         let capacity = self.capacity;
@@ -305,6 +333,12 @@ impl NetworkPass {
                 medium_s,
                 far_lo,
                 far_hi,
+                occlusion: [
+                    grids[0].cell_size,
+                    grids[0].inv_cell,
+                    splat_radius(sample_area),
+                    0.0,
+                ],
             };
             if let Some(stats) = &self.instance_stats {
                 stats.gather_pipeline.dispatch(
