@@ -60,8 +60,8 @@ layout(constant_id = 22) const bool INSTANCE = false;
 // core::STAT_QUERIES.
 layout(constant_id = 23) const uint STAT_MAX = 2000;
 // NetConfig::occlusion_radius (AO): the last query attribute is the
-// point-based occlusion of the surface samples (occlusion.glsl), their
-// values splatted from set 0 through its grid.
+// point-based occlusion of the surface samples (occlusion.glsl), summed over
+// set 0 through its grid (its cells at least half the radius).
 layout(constant_id = 24) const bool OCCLUSION = false;
 // The effect's own query attributes: the normal, SSS the medium too.
 const uint FQ_OWN = OCCLUSION ? FQ - 1u : FQ;
@@ -98,7 +98,6 @@ layout(set = 0, binding = 14, std430) readonly buffer FarGrid { vec4 far_grid[];
 // OCCLUSION only: the grid over the surface samples (set 0).
 layout(set = 0, binding = 15, std430) readonly buffer SampleStarts { uint sample_starts[]; };
 layout(set = 0, binding = 16, std430) readonly buffer SampleEntries { uint sample_entries[]; };
-layout(set = 0, binding = 17, std430) readonly buffer SampleOcclusion { float sample_occ[]; };
 #define FAR_GRID_DECLARED
 #include "far_field.glsl"
 
@@ -115,7 +114,7 @@ layout(push_constant) uniform Constants {
     vec4 medium_s;          // xyz: ln(1 + sigma_s), w: ior - 1
     vec4 far_lo;            // xyz: the object's box min, w: reach
     vec4 far_hi;            // xyz: box max, w: blend band (0: no far field)
-    vec4 occlusion;         // x, y: set 0's grid cell and 1 / cell; z: the occlusion splat radius
+    vec4 occlusion;         // x, y: set 0's grid cell and 1 / cell; z: the occlusion radius; w: a sample's area
 } pc;
 
 #define NET_B B
@@ -162,24 +161,19 @@ void gather_at(vec3 x) {
     })
 }
 
-// The occlusion attribute at x with normal n: the samples' values
-// (sample_occlusion.comp) within the splat radius, weighted by
-// occlusion_splat_weight, with the unoccluded 1 at a small weight (1 without
-// samples in reach, continuous as the last one leaves it).
+// The occlusion attribute at x with normal n: exp(-F), F the windowed disk
+// form factor of the surface samples within the radius (occlusion.glsl),
+// summed through set 0's grid.
 float sample_occlusion(vec3 x, vec3 n) {
     // Set 0's grid: L0's buckets and capacity, its own cells.
     GridParams g = GridParams(pc.occlusion.x, pc.occlusion.y, pc.grid.bucket_mask, pc.grid.capacity);
-    float rs = pc.occlusion.z;
-    float rs2 = rs * rs;
-    float sum = OCCLUSION_SPLAT_FALLBACK;
-    float weight = OCCLUSION_SPLAT_FALLBACK;
+    float radius = pc.occlusion.z;
+    float sum = 0.0;
     if (net_searchable(x, g))
-    NET_GRID_FOR_EACH(g, sample_starts, sample_entries, samples, x, rs, j, d2, {
-        float w = occlusion_splat_weight(d2, rs2, n, samples[j].normal.xyz);
-        sum += w * sample_occ[j];
-        weight += w;
+    NET_GRID_FOR_EACH(g, sample_starts, sample_entries, samples, x, radius, j, d2, {
+        sum += occlusion_term(samples[j].position.xyz - x, d2, n, samples[j].normal.xyz, radius, pc.occlusion.w);
     })
-    return sum / weight;
+    return occlusion_attribute(sum);
 }
 
 // Query attributes per colour: the normal; SSS: ln(1 + sigma_a_k),

@@ -455,9 +455,10 @@ fn weights_files() {
     let occlusion_nan = edited_weights(d, "occlusion_nan.safetensors", |_, m| {
         m.insert("occlusion_radius".into(), "NaN".into());
     });
-    // The occlusion input without the head row it feeds.
+    // The head's occlusion row without the occlusion input (the shipped
+    // AO ours takes it).
     let occlusion_rows = edited_weights(d, "occlusion_rows.safetensors", |_, m| {
-        m.insert("occlusion_radius".into(), "0.1".into());
+        assert!(m.remove("occlusion_radius").is_some());
     });
     let gi = asset("weights/gi.safetensors");
     let dataset_file = object_files(Path::new(&data))[0]
@@ -534,7 +535,7 @@ fn weights_files() {
         ),
         (
             &occlusion_rows,
-            vec!["occlusion_rows.safetensors: tensor 'f2d.d.w' has shape [11, 8], expected [12, 8]"],
+            vec!["occlusion_rows.safetensors: tensor 'f2d.d.w' has shape [12, 8], expected [11, 8]"],
         ),
         (
             &dataset_file,

@@ -274,7 +274,7 @@ fn every_push_constant_block_agrees_with_its_rust_struct() {
             assert!(shaders.iter().any(|x| x == s), "{}: no shader {s}", b.rust);
         }
     }
-    assert_eq!(checked, 33, "shaders with push constants");
+    assert_eq!(checked, 32, "shaders with push constants");
 }
 
 /// (constant_id, name, type) of every `layout(constant_id = N) const T

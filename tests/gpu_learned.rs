@@ -14,7 +14,7 @@ use deeplight::core::{stat_query_ids, FarField};
 use deeplight::gpu::{one_shot, Context};
 use deeplight::headless::{new_renderer, render_with, HeadlessOptions};
 use deeplight::net::{weights, Effect, NetConfig, NetGeometry, Network, Params, Variant};
-use deeplight::points::occlusion::OcclusionInput;
+use deeplight::points::occlusion::OcclusionField;
 use deeplight::points::{Level, PointHierarchy};
 use deeplight::reference::{SurfacePoint, TraceParams, TraceScene};
 use deeplight::render::learned::LearnedSettings;
@@ -536,11 +536,11 @@ fn assert_matches_cpu_network(
             .collect();
         let area = learned.sample_area();
         assert!(area > 0.0 && area < 1e-2, "sample area {area}");
-        let input = OcclusionInput::new(&sp, &sn, radius, area);
+        let input = OcclusionField::new(&sp, &sn, radius, area);
         q_pos
             .iter()
             .zip(&q_nrm)
-            .map(|(&x, &n)| input.at(x, n))
+            .map(|(&x, &n)| input.attribute(x, n))
             .collect()
     });
     if let Some(o) = &occlusion {

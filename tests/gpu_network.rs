@@ -30,7 +30,7 @@ use deeplight::net::mcconv::McConv;
 use deeplight::net::pairs::Pairs;
 use deeplight::net::weights::{export, load, LoadedWeights};
 use deeplight::net::{Effect, NetConfig, NetGeometry, Network, ObjectRecord, Params, Variant};
-use deeplight::points::occlusion::OcclusionInput;
+use deeplight::points::occlusion::OcclusionField;
 use deeplight::points::{sample_surface, PointHierarchy};
 use deeplight::render::network::{NetworkFrame, NetworkPass, QueryMedium, F2D, F3D};
 use deeplight::render::point_layouts::{CloudPoint, PART_GROUND, PART_OBJECT};

@@ -21,7 +21,9 @@ pub fn synthetic_object(effect: Effect, n: usize, seed: u64) -> ObjectRecord {
         medium: vec![],
         on_object: vec![],
         label: vec![],
-        metadata: BTreeMap::new(),
+        // The ground patch's side, as the baker records it (the occlusion
+        // input's sample area).
+        metadata: BTreeMap::from([("ground_size".to_string(), "1.2".to_string())]),
     };
     for i in 0..n {
         let (p, nrm, obj) = if i % 3 != 0 {

@@ -1,8 +1,6 @@
 // The point-based occlusion attribute of AO networks (src/points/occlusion.rs,
-// the CPU oracle): per surface sample exp(-F), F the windowed disk form
-// factor of the other samples within the AO radius (sample_occlusion.comp);
-// at a query the normal-aware windowed mean of the samples' values within the
-// splat radius (net_gather.comp).
+// the CPU oracle): a windowed disk form factor of the surface samples within
+// the AO radius, seen from the query, and exp(-F) of its sum (net_gather.comp).
 #ifndef DEEPLIGHT_OCCLUSION_GLSL
 #define DEEPLIGHT_OCCLUSION_GLSL
 
@@ -17,19 +15,6 @@ float occlusion_term(vec3 offset, float d2, vec3 n, vec3 sample_normal, float ra
 
 float occlusion_attribute(float form_factor) {
     return exp(-max(form_factor, 0.0));
-}
-
-// points::occlusion SPLAT_SPACINGS and SPLAT_FALLBACK.
-#define OCCLUSION_SPLAT_SPACINGS 2.0
-#define OCCLUSION_SPLAT_FALLBACK 1e-3
-
-// A sample's weight in the splat at squared distance d2 (> 0) within the
-// splat radius (rs2 = its square): (1 - d2 / rs2)² max(0, n . n_j)².
-float occlusion_splat_weight(float d2, float rs2, vec3 n, vec3 sample_normal) {
-    float t = 1.0 - d2 / rs2;
-    if (d2 <= 0.0 || t <= 0.0) return 0.0;
-    float c = max(dot(n, sample_normal), 0.0);
-    return t * t * c * c;
 }
 
 #endif

@@ -10,7 +10,7 @@
 use super::dataset::ObjectRecord;
 use super::model::{Effect, NetConfig, NetGeometry};
 use super::pairs::Pairs;
-use crate::points::occlusion::{sample_area, OcclusionInput};
+use crate::points::occlusion::{sample_area, OcclusionField};
 use crate::points::poisson_disk;
 use crate::util::luminance;
 use candle_core::{DType, Device, Result, Tensor};
@@ -114,10 +114,10 @@ fn query_occlusion(
     radius: f32,
 ) -> Result<Vec<f32>> {
     let area = record_sample_area(rec, config.ground_patch)?;
-    let input = OcclusionInput::new(&rec.positions, &rec.normals, radius, area);
+    let field = OcclusionField::new(&rec.positions, &rec.normals, radius, area);
     Ok(queries
         .iter()
-        .map(|&i| input.at(rec.positions[i as usize], rec.normals[i as usize]))
+        .map(|&i| field.attribute(rec.positions[i as usize], rec.normals[i as usize]))
         .collect())
 }
 

@@ -1,8 +1,6 @@
 //! The point-based occlusion estimate that AO networks take as one more
-//! query attribute (`NetConfig::occlusion_radius`): per surface sample, a
-//! disk form factor of the other raw samples within the AO radius, seen
-//! from it; at a query, the normal-aware windowed mean of the values of
-//! the samples within the splat radius (two sample spacings).
+//! query attribute (`NetConfig::occlusion_radius`): a disk form factor of
+//! the raw surface samples within the AO radius, seen from the query.
 //!
 //! The network's gather sees L0's latent codes, 0.03 apart and 8 channels
 //! deep, while contact occlusion is decided by geometry finer than that;
@@ -11,11 +9,10 @@
 //! stands for a disk of the same area (the samples are area-uniform over
 //! the object and the ground patch). A term is continuous in the query's
 //! position: the window (1 - d²/R²)² takes it to 0 at the radius and the
-//! receiver's cosine is clamped at 0, not thresholded; so is the splat.
-//! Summing per sample and splatting costs a pixel about 15 neighbours
-//! instead of the 200 within the AO radius (at 20,000 samples), for a fit to
-//! the labels within 10% of the per-query sum's (docs/training.md). The
-//! GPU's `sample_occlusion.comp` and `net_gather.comp` evaluate the same.
+//! receiver's cosine is clamped at 0, not thresholded. The GPU's
+//! `net_gather.comp` evaluates the same sum at every pixel (a per-sample
+//! sum splatted to the pixels was 8x cheaper and lost most of the gain in
+//! the images: docs/training.md).
 
 use super::HashGrid;
 use glam::Vec3;
@@ -52,29 +49,6 @@ pub fn occlusion_attribute(form_factor: f32) -> f32 {
 pub fn sample_area(sampled_area: f64, samples: usize) -> Option<f32> {
     let a = sampled_area / samples as f64;
     (samples > 0 && a.is_finite() && a > 0.0).then_some(a as f32)
-}
-
-/// The splat radius in sample spacings (√ of a sample's area).
-pub const SPLAT_SPACINGS: f32 = 2.0;
-/// The weight of the unoccluded value 1 in the splat's mean, against sample
-/// weights of at most 1 (1 with no sample in reach, continuous as the last
-/// one leaves it).
-pub const SPLAT_FALLBACK: f32 = 1e-3;
-
-/// The splat radius for samples that each stand for `area`.
-pub fn splat_radius(area: f32) -> f32 {
-    SPLAT_SPACINGS * area.sqrt()
-}
-
-/// A sample's weight in the splat at squared distance `d2` (> 0) within the
-/// splat radius (`rs2` its square): (1 - d2 / rs2)² max(0, n·n_j)².
-pub fn splat_weight(d2: f32, rs2: f32, normal: Vec3, sample_normal: Vec3) -> f32 {
-    let t = 1.0 - d2 / rs2;
-    if d2 <= 0.0 || t <= 0.0 {
-        return 0.0;
-    }
-    let c = normal.dot(sample_normal).max(0.0);
-    t * t * c * c
 }
 
 /// The raw samples of one object (and its ground patch) with a grid over
@@ -122,60 +96,6 @@ impl<'a> OcclusionField<'a> {
     /// [`occlusion_attribute`] at `x`, `n`.
     pub fn attribute(&self, x: Vec3, n: Vec3) -> f32 {
         occlusion_attribute(self.form_factor(x, n))
-    }
-
-    /// [`Self::attribute`] of every sample at its own position and normal.
-    pub fn sample_attributes(&self) -> Vec<f32> {
-        use rayon::prelude::*;
-        (0..self.positions.len())
-            .into_par_iter()
-            .map(|j| self.attribute(self.positions[j], self.normals[j]))
-            .collect()
-    }
-}
-
-/// The occlusion input of one object: every sample's attribute and a grid
-/// at the splat radius to interpolate them at a query.
-pub struct OcclusionInput<'a> {
-    positions: &'a [Vec3],
-    normals: &'a [Vec3],
-    per_sample: Vec<f32>,
-    grid: HashGrid,
-    splat_radius: f32,
-}
-
-impl<'a> OcclusionInput<'a> {
-    /// `radius`: the AO radius; `area`: [`sample_area`] (> 0).
-    pub fn new(positions: &'a [Vec3], normals: &'a [Vec3], radius: f32, area: f32) -> Self {
-        let per_sample = OcclusionField::new(positions, normals, radius, area).sample_attributes();
-        let splat_radius = splat_radius(area);
-        OcclusionInput {
-            positions,
-            normals,
-            per_sample,
-            grid: HashGrid::build(positions, splat_radius),
-            splat_radius,
-        }
-    }
-
-    /// Every sample's attribute (what the GPU's per-sample pass writes).
-    pub fn per_sample(&self) -> &[f32] {
-        &self.per_sample
-    }
-
-    /// The attribute at `x` with normal `n`: the samples' values within the
-    /// splat radius by [`splat_weight`], with 1 at [`SPLAT_FALLBACK`]. A
-    /// sample at exactly `x` (the query's own) does not count.
-    pub fn at(&self, x: Vec3, n: Vec3) -> f32 {
-        let rs2 = self.splat_radius * self.splat_radius;
-        let (mut sum, mut weight) = (SPLAT_FALLBACK, SPLAT_FALLBACK);
-        self.grid
-            .for_each_within(self.positions, x, self.splat_radius, |j, d2| {
-                let w = splat_weight(d2, rs2, n, self.normals[j as usize]);
-                sum += w * self.per_sample[j as usize];
-                weight += w;
-            });
-        sum / weight
     }
 }
 
@@ -260,29 +180,5 @@ mod tests {
         assert_eq!(sample_area(16.0, 0), None);
         assert_eq!(sample_area(0.0, 10), None);
         assert_eq!(sample_area(16.0, 16_000), Some(1e-3));
-    }
-
-    #[test]
-    fn the_splat_interpolates_the_samples_and_is_one_far_from_them() {
-        // A ground with a wall standing on it along x = 0 (normal -X, at
-        // x = 0 facing the receivers at x < 0).
-        let (mut p, mut n) = plane(6000, 1.0, 0.0, 4);
-        let (wall, _) = plane(3000, 0.5, 0.0, 6);
-        p.extend(wall.iter().map(|q| Vec3::new(0.0, q.x + 0.25, q.z)));
-        n.extend(std::iter::repeat_n(-Vec3::X, 3000));
-        let area = 1.0 / 6000.0;
-        let input = OcclusionInput::new(&p, &n, 0.1, area);
-        let ground_at = |x: f32| input.at(Vec3::new(x, 0.0, 0.0), Vec3::Y);
-        // Darker towards the wall's foot, 1 beyond the radius.
-        let v: Vec<f32> = [-0.01, -0.03, -0.06, -0.2].map(ground_at).to_vec();
-        assert!(v[0] < v[1] && v[1] < v[2] && v[2] < v[3], "{v:?}");
-        assert!(v[0] < 0.9 && (v[3] - 1.0).abs() < 1e-6, "{v:?}");
-        // Nothing in reach: exactly 1; opposite normals do not count.
-        assert_eq!(input.at(Vec3::new(5.0, 5.0, 5.0), Vec3::Y), 1.0);
-        assert_eq!(input.at(Vec3::new(-0.01, 0.0, 0.0), -Vec3::Y), 1.0);
-        // At a sample, its neighbours' values (its own does not count).
-        assert!((0.0..=1.0).contains(&input.at(p[3], n[3])));
-        assert_eq!(input.per_sample().len(), p.len());
-        assert!((splat_radius(area) - 2.0 * area.sqrt()).abs() < 1e-9);
     }
 }

@@ -204,8 +204,11 @@ pub(super) fn setup(
     // The occlusion attribute (points::occlusion) over every sample.
     let sample_area = record_sample_area(rec, config.ground_patch).unwrap();
     let occlusion: Option<Vec<f32>> = config.occlusion_radius.map(|radius| {
-        let input = OcclusionInput::new(&cloud.positions, &cloud.normals, radius, sample_area);
-        queries.iter().map(|&(x, n, _)| input.at(x, n)).collect()
+        let input = OcclusionField::new(&cloud.positions, &cloud.normals, radius, sample_area);
+        queries
+            .iter()
+            .map(|&(x, n, _)| input.attribute(x, n))
+            .collect()
     });
     let occluded_queries = occlusion
         .as_ref()

@@ -20,8 +20,6 @@ pub(super) struct Builder<'a> {
     pub predictions: Option<&'a Buffer>,
     pub densities: &'a Buffer,
     pub far_grid: &'a Buffer,
-    /// The occlusion input's per-sample values (None without it).
-    pub sample_occlusion: Option<&'a Buffer>,
     pub config: &'a NetConfig,
     pub tag: &'a str,
     pub colours: u32,
@@ -367,7 +365,6 @@ impl<'a> Builder<'a> {
             predictions,
             densities,
             far_grid,
-            sample_occlusion,
             config,
             colours,
             fq,
@@ -497,7 +494,7 @@ impl<'a> Builder<'a> {
                 None => (densities, densities),
             };
             let mut bindings = compute_bindings(7, 3);
-            bindings.extend((10..18).map(|i| (i, STORAGE, vk::ShaderStageFlags::COMPUTE)));
+            bindings.extend((10..17).map(|i| (i, STORAGE, vk::ShaderStageFlags::COMPUTE)));
             let pool = DescriptorSets::new(ctx, "network f2D gather", &bindings, 1)?;
             let (pipeline, set) = self.bound_kernel(
                 &pool,
@@ -515,8 +512,6 @@ impl<'a> Builder<'a> {
                     (14, far_grid),
                     (15, &levels.sets[0].grid_starts),
                     (16, &levels.sets[0].grid_entries),
-                    // Without the occlusion input: bound, never read.
-                    (17, sample_occlusion.unwrap_or(densities)),
                 ],
                 Some((3, base)),
                 Kernel::new::<GatherConstants, _>(

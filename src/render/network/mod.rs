@@ -18,7 +18,6 @@
 
 mod build;
 pub mod layers;
-mod occlusion;
 mod record;
 
 pub use record::{F2d, F3d, NetworkFrame};
@@ -380,8 +379,6 @@ pub struct NetworkPass {
     /// GI's bounce grid (written by the far field's pass, read by f2D);
     /// one header texel for the other effects.
     far_grid: Buffer,
-    /// AO's occlusion input: every sample's value (with f3D), read by f2D.
-    occlusion: Option<occlusion::SampleOcclusion>,
     layer_timing: bool,
     ctx: Arc<Context>,
 }
@@ -503,11 +500,6 @@ impl NetworkPass {
             MemoryLocation::GpuOnly,
         )?;
 
-        let occlusion = config
-            .occlusion_radius
-            .map(|radius| occlusion::SampleOcclusion::create(ctx, levels, radius))
-            .transpose()?;
-
         // Density: one descriptor set per level.
         let density_pool = DescriptorSets::new(ctx, "network density", &compute_bindings(5, 0), 4)?;
         let mut density_sets = [vk::DescriptorSet::null(); 4];
@@ -561,7 +553,6 @@ impl NetworkPass {
             predictions: predictions.as_ref(),
             densities: &densities,
             far_grid: &far_grid,
-            sample_occlusion: occlusion.as_ref().map(|o| &o.values),
             config: &config,
             tag: &tag,
             colours,
@@ -614,7 +605,6 @@ impl NetworkPass {
             latent,
             predictions,
             far_grid,
-            occlusion,
             layer_timing: false,
             ctx: ctx.clone(),
         };
@@ -749,9 +739,6 @@ pub(crate) fn push_constant_blocks() -> Vec<crate::gpu::PushConstantBlock> {
         Block::of::<GatherConstants>(&["net_gather.comp"]),
         Block::of::<SplatConstants>(&["net_splat.comp"]),
     ]
-    .into_iter()
-    .chain(occlusion::push_constant_blocks())
-    .collect()
 }
 
 /// The specialisation constants of the network's shaders (tests/gpu_layouts.rs).

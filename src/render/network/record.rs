@@ -7,7 +7,6 @@ use super::*;
 use crate::core::FarField;
 use crate::gpu::Image;
 use crate::graph::{Access, Contents, FrameGraph, Items, Pass, PassIo, Scopes};
-use crate::points::occlusion::splat_radius;
 
 /// What the network reads this frame: the levels it was created with
 /// (their points, grids and counts written before), x0 and the light scale
@@ -89,10 +88,6 @@ impl Pass<F3d<'_>> for NetworkPass {
         for b in [&self.latent].into_iter().chain(&self.predictions) {
             io.check_buffer(&b.name, b, self.per_point_words(b), Items::Set(1));
         }
-        if let Some(o) = &self.occlusion {
-            io.buffer(&o.values, Access::ComputeWrite);
-            io.check_buffer(&o.values.name, &o.values, 1, Items::Set(0));
-        }
     }
 
     /// With layer timing the layers open their own scopes.
@@ -104,14 +99,6 @@ impl Pass<F3d<'_>> for NetworkPass {
         let grids: [GridParams; POINT_SETS] = std::array::from_fn(|s| f.levels.sets[s].grid);
         let (slots, uses) = self.density_plan(f.r0);
         self.cmd_f3d(cmd, &grids, &slots, &uses, f.r0, scopes);
-        if let Some(o) = &self.occlusion {
-            // Independent of f3D's layers; the graph's barrier after the
-            // pass makes it visible to f2D.
-            if self.layer_timing {
-                scopes.begin(cmd, "sample occlusion");
-            }
-            o.cmd_dispatch(cmd, self.counts, grids[0], f.sample_area);
-        }
     }
 }
 
@@ -124,11 +111,7 @@ impl Pass<F2d<'_>> for NetworkPass {
         let general = vk::ImageLayout::GENERAL;
         f.levels.declare_read(io);
         io.buffer(&self.densities, Access::ComputeRead);
-        for b in [&self.latent]
-            .into_iter()
-            .chain(&self.predictions)
-            .chain(self.occlusion.as_ref().map(|o| &o.values))
-        {
+        for b in [&self.latent].into_iter().chain(&self.predictions) {
             io.buffer(b, Access::ComputeRead);
         }
         for q in [f.query_position, f.query_normal] {
@@ -336,8 +319,8 @@ impl NetworkPass {
                 occlusion: [
                     grids[0].cell_size,
                     grids[0].inv_cell,
-                    splat_radius(sample_area),
-                    0.0,
+                    self.config.occlusion_radius.unwrap_or(0.0),
+                    sample_area,
                 ],
             };
             if let Some(stats) = &self.instance_stats {
