@@ -109,7 +109,7 @@ layout(push_constant) uniform Constants {
     uint density_offset;    // L0's density slot for the gather's sigma
     float far_value;        // the ground-alone effect (far_field.glsl)
     uint far_bounce;        // 1: the far value is GI's bounce grid instead
-    uint pad2;
+    uint ground_from;       // OCCLUSION: set 0's first ground sample (the object's come first)
     vec4 medium_a;          // xyz: ln(1 + sigma_a) of the object's medium
     vec4 medium_s;          // xyz: ln(1 + sigma_s), w: ior - 1
     vec4 far_lo;            // xyz: the object's box min, w: reach
@@ -163,14 +163,18 @@ void gather_at(vec3 x) {
 
 // The occlusion attribute at x with normal n: exp(-F), F the windowed disk
 // form factor of the surface samples within the radius (occlusion.glsl),
-// summed through set 0's grid.
-float sample_occlusion(vec3 x, vec3 n) {
+// summed through set 0's grid. A ground query sums the object's samples
+// only (the ground's lie in its plane and add nothing; OcclusionField): they
+// come first in set 0 (indices below ground_from) and each bucket's entries
+// are sorted by index, so its loop stops at the first ground sample.
+float sample_occlusion(vec3 x, vec3 n, bool ground) {
     // Set 0's grid: L0's buckets and capacity, its own cells.
     GridParams g = GridParams(pc.occlusion.x, pc.occlusion.y, pc.grid.bucket_mask, pc.grid.capacity);
     float radius = pc.occlusion.z;
+    uint end = ground ? pc.ground_from : 0xffffffffu;
     float sum = 0.0;
     if (net_searchable(x, g))
-    NET_GRID_FOR_EACH(g, sample_starts, sample_entries, samples, x, radius, j, d2, {
+    NET_GRID_FOR_EACH_BELOW(g, sample_starts, sample_entries, samples, x, radius, end, j, d2, {
         sum += occlusion_term(samples[j].position.xyz - x, d2, n, samples[j].normal.xyz, radius, pc.occlusion.w);
     })
     return occlusion_attribute(sum);
@@ -184,7 +188,7 @@ float sample_occlusion(vec3 x, vec3 n) {
 float q[FQ * COL];
 
 void query_attributes(vec3 x, vec3 n, bool object) {
-    float occ = OCCLUSION ? sample_occlusion(x, n) : 0.0;
+    float occ = OCCLUSION ? sample_occlusion(x, n, !object) : 0.0;
     [[unroll]] for (uint k = 0u; k < COL; ++k) {
         q[k * FQ + 0u] = n.x;
         q[k * FQ + 1u] = n.y;

@@ -536,11 +536,13 @@ fn assert_matches_cpu_network(
             .collect();
         let area = learned.sample_area();
         assert!(area > 0.0 && area < 1e-2, "sample area {area}");
-        let input = OcclusionField::new(&sp, &sn, radius, area);
+        let ground: Vec<bool> = samples.iter().map(|s| s.position[3] > 0.5).collect();
+        let field = OcclusionField::new(&sp, &sn, ground, radius, area);
         q_pos
             .iter()
             .zip(&q_nrm)
-            .map(|(&x, &n)| input.attribute(x, n))
+            .zip(&q_ground)
+            .map(|((&x, &n), &g)| field.attribute(x, n, g))
             .collect()
     });
     if let Some(o) = &occlusion {

@@ -451,11 +451,15 @@ fn ao_shipped_weights_match_the_cpu_network() {
             ("ao-3d-only.safetensors", Variant::ThreeDOnly),
             // The capacity candidate: 16 latent channels, two kernel blocks.
             ("runs/ao-ours-latent16.safetensors", Variant::Ours),
+            // The fast one: AO ours without the occlusion input.
+            ("runs/ao-ours-no-occlusion.safetensors", Variant::Ours),
         ] {
             let w = shipped(file, variant);
             if file.contains("latent16") {
                 assert_eq!(w.net.config.latent, 16, "{file}");
             }
+            let occlusion = file == "ao.safetensors";
+            assert_eq!(w.net.config.occlusion_radius.is_some(), occlusion, "{file}");
             let check_latent = variant != Variant::ThreeDOnly;
             let o = compare(ctx, &w, c, &rec, 0.03, Queries::Mixed, false, check_latent);
             assert!(o.n0 > 1000, "{} L0 points", o.n0);

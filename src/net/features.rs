@@ -114,10 +114,14 @@ fn query_occlusion(
     radius: f32,
 ) -> Result<Vec<f32>> {
     let area = record_sample_area(rec, config.ground_patch)?;
-    let field = OcclusionField::new(&rec.positions, &rec.normals, radius, area);
+    let ground: Vec<bool> = rec.on_object.iter().map(|&o| o < 0.5).collect();
+    let field = OcclusionField::new(&rec.positions, &rec.normals, ground.clone(), radius, area);
     Ok(queries
         .iter()
-        .map(|&i| field.attribute(rec.positions[i as usize], rec.normals[i as usize]))
+        .map(|&i| {
+            let i = i as usize;
+            field.attribute(rec.positions[i], rec.normals[i], ground[i])
+        })
         .collect())
 }
 

@@ -56,18 +56,29 @@ pub fn sample_area(sampled_area: f64, samples: usize) -> Option<f32> {
 pub struct OcclusionField<'a> {
     positions: &'a [Vec3],
     normals: &'a [Vec3],
+    /// Per sample: on the ground (flat, normal +Y).
+    ground: Vec<bool>,
     grid: HashGrid,
     radius: f32,
     area: f32,
 }
 
 impl<'a> OcclusionField<'a> {
-    /// `radius` (> 0): the AO radius; `area`: [`sample_area`].
-    pub fn new(positions: &'a [Vec3], normals: &'a [Vec3], radius: f32, area: f32) -> Self {
+    /// `ground[j]`: sample j is on the ground; `radius` (> 0): the AO
+    /// radius; `area`: [`sample_area`].
+    pub fn new(
+        positions: &'a [Vec3],
+        normals: &'a [Vec3],
+        ground: Vec<bool>,
+        radius: f32,
+        area: f32,
+    ) -> Self {
         assert_eq!(positions.len(), normals.len());
+        assert_eq!(positions.len(), ground.len());
         OcclusionField {
             positions,
             normals,
+            ground,
             grid: HashGrid::build(positions, radius),
             radius,
             area,
@@ -75,11 +86,18 @@ impl<'a> OcclusionField<'a> {
     }
 
     /// The summed form factor at `x` with normal `n`. A sample at exactly
-    /// `x` (the query's own sample) has no direction and adds nothing.
-    pub fn form_factor(&self, x: Vec3, n: Vec3) -> f32 {
+    /// `x` (the query's own sample) has no direction and adds nothing; a
+    /// query on the ground (`ground_query`) sums the object's samples
+    /// only: the ground's lie in its plane and add nothing (exactly 0 on
+    /// the baked ground; the renderer's pixels sit within rounding of it,
+    /// and skipping them halves the GPU's cost: docs/training.md).
+    pub fn form_factor(&self, x: Vec3, n: Vec3, ground_query: bool) -> f32 {
         let mut sum = 0.0f32;
         self.grid
             .for_each_within(self.positions, x, self.radius, |j, d2| {
+                if ground_query && self.ground[j as usize] {
+                    return;
+                }
                 let offset = self.positions[j as usize] - x;
                 sum += form_factor_term(
                     offset,
@@ -94,8 +112,8 @@ impl<'a> OcclusionField<'a> {
     }
 
     /// [`occlusion_attribute`] at `x`, `n`.
-    pub fn attribute(&self, x: Vec3, n: Vec3) -> f32 {
-        occlusion_attribute(self.form_factor(x, n))
+    pub fn attribute(&self, x: Vec3, n: Vec3, ground_query: bool) -> f32 {
+        occlusion_attribute(self.form_factor(x, n, ground_query))
     }
 }
 
@@ -117,9 +135,12 @@ mod tests {
     #[test]
     fn a_flat_ground_does_not_occlude_itself() {
         let (p, n) = plane(4000, 2.0, 0.0, 1);
-        let field = OcclusionField::new(&p, &n, 0.1, 4.0 / 4000.0);
-        assert_eq!(field.form_factor(Vec3::ZERO, Vec3::Y), 0.0);
-        assert_eq!(field.attribute(p[17], Vec3::Y), 1.0);
+        // Summed over every sample (as an object's) and as the ground.
+        for (ground, query) in [(false, false), (true, true)] {
+            let field = OcclusionField::new(&p, &n, vec![ground; p.len()], 0.1, 4.0 / 4000.0);
+            assert_eq!(field.form_factor(Vec3::ZERO, Vec3::Y, query), 0.0);
+            assert_eq!(field.attribute(p[17], Vec3::Y, query), 1.0);
+        }
     }
 
     #[test]
@@ -142,7 +163,11 @@ mod tests {
             .collect();
         let normals = vec![-Vec3::Y; n];
         let area = std::f32::consts::PI * a * a / n as f32;
-        let f = OcclusionField::new(&p, &normals, radius, area).form_factor(Vec3::ZERO, Vec3::Y);
+        let f = OcclusionField::new(&p, &normals, vec![false; n], radius, area).form_factor(
+            Vec3::ZERO,
+            Vec3::Y,
+            true,
+        );
         let exact = a * a / (a * a + h * h);
         // The window at d ≤ 0.036 over R = 0.1 is ≥ 0.75.
         assert!(f <= exact * 1.01 && f >= 0.75 * exact, "{f} vs {exact}");
@@ -156,7 +181,11 @@ mod tests {
             let p: Vec<Vec3> = p.iter().map(|q| Vec3::new(x, q.x, q.z)).collect();
             let n = vec![-Vec3::X; p.len()];
             let area = 0.16 / 3000.0;
-            OcclusionField::new(&p, &n, 0.1, area).form_factor(Vec3::ZERO, Vec3::X)
+            OcclusionField::new(&p, &n, vec![false; 3000], 0.1, area).form_factor(
+                Vec3::ZERO,
+                Vec3::X,
+                false,
+            )
         };
         let f: Vec<f32> = [0.02, 0.05, 0.08, 0.0999, 0.1].map(wall).to_vec();
         assert!(f[0] > f[1] && f[1] > f[2] && f[2] > f[3], "{f:?}");
@@ -180,5 +209,28 @@ mod tests {
         assert_eq!(sample_area(16.0, 0), None);
         assert_eq!(sample_area(0.0, 10), None);
         assert_eq!(sample_area(16.0, 16_000), Some(1e-3));
+    }
+
+    #[test]
+    fn a_ground_query_sums_the_object_alone_and_loses_nothing() {
+        // Ground samples at y = 0 (+Y) and an object's underside, a
+        // 0.2 x 0.2 square at height 0.03 facing down.
+        let (mut p, mut n) = plane(5000, 1.0, 0.0, 8);
+        let mut ground = vec![true; p.len()];
+        let (roof, _) = plane(2000, 0.2, 0.03, 9);
+        p.extend(roof);
+        n.extend(std::iter::repeat_n(-Vec3::Y, 2000));
+        ground.extend(std::iter::repeat_n(false, 2000));
+        let all = OcclusionField::new(&p, &n, vec![false; p.len()], 0.1, 1.0 / 5000.0);
+        let split = OcclusionField::new(&p, &n, ground, 0.1, 1.0 / 5000.0);
+        for x in [-0.02, 0.0, 0.03, 0.2] {
+            let q = Vec3::new(x, 0.0, 0.01);
+            let (a, b) = (
+                all.form_factor(q, Vec3::Y, true),
+                split.form_factor(q, Vec3::Y, true),
+            );
+            assert_eq!(a, b, "at x = {x}");
+        }
+        assert!(split.form_factor(Vec3::new(0.0, 0.0, 0.01), Vec3::Y, true) > 0.3);
     }
 }

@@ -11,6 +11,7 @@ use super::gbuffer::GBuffer;
 use super::network::{NetworkFrame, NetworkPass, QueryMedium};
 use super::point_cloud::{min_r0, rest_cloud, sampled_areas, scene_samples, PointCloudPass};
 use super::point_hierarchy::{PointHierarchyPass, Refresh, Select};
+use super::point_layouts::{SurfaceSample, PART_OBJECT};
 use super::point_levels::{SetCounts, POINT_SETS};
 use super::point_light::{LightArgs, PointLightPass};
 use super::sample_set_mean::{MeanArgs, SampleSetMeanPass};
@@ -58,6 +59,14 @@ impl LearnedSettings {
     pub const DEFAULT_SAMPLE_SETS: u32 = 1;
 }
 
+/// How many of `samples` lie on the object: they come first, the ground's
+/// after them (`scene_samples`), which the occlusion input relies on.
+fn object_samples(samples: &[SurfaceSample]) -> u32 {
+    let n = samples.iter().take_while(|s| s.part == PART_OBJECT).count();
+    debug_assert!(samples[n..].iter().all(|s| s.part != PART_OBJECT));
+    n as u32
+}
+
 /// The shipped weights file of an effect and variant.
 pub fn weights_path(effect: Effect, variant: Variant) -> PathBuf {
     let dir = match std::env::var_os("DEEPLIGHT_ASSETS") {
@@ -94,6 +103,8 @@ struct SampleSet {
     output: Option<Image>,
     /// The area each sample stands for (the occlusion input's disks).
     sample_area: f32,
+    /// The samples on the object (the first ones; the ground's follow).
+    object_samples: u32,
 }
 
 pub struct LearnedShading {
@@ -230,6 +241,7 @@ impl LearnedShading {
                 counts_readback,
                 output,
                 sample_area: sample_area(object_area + patch_area, samples.len()).unwrap_or(0.0),
+                object_samples: object_samples(&samples),
             });
         }
         let mean = Self::mean_pass(ctx, &sets, effect)?;
@@ -503,6 +515,7 @@ impl SampleSet {
             query_normal: &run.gbuffer.normal,
             output: run.output,
             sample_area: self.sample_area,
+            object_samples: self.object_samples,
         };
         self.network.run(graph, cmd, frame, !run.reused);
         let levels = self.hierarchy.levels();

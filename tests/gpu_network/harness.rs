@@ -122,6 +122,8 @@ pub(super) struct Setup {
     pub(super) sample_area: f32,
     /// CPU queries whose occlusion attribute is below 0.95.
     pub(super) occluded_queries: usize,
+    /// The cloud's object samples (they come first).
+    pub(super) object_samples: u32,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -204,10 +206,17 @@ pub(super) fn setup(
     // The occlusion attribute (points::occlusion) over every sample.
     let sample_area = record_sample_area(rec, config.ground_patch).unwrap();
     let occlusion: Option<Vec<f32>> = config.occlusion_radius.map(|radius| {
-        let input = OcclusionField::new(&cloud.positions, &cloud.normals, radius, sample_area);
+        let ground: Vec<bool> = cloud.on_object.iter().map(|&o| !o).collect();
+        let field = OcclusionField::new(
+            &cloud.positions,
+            &cloud.normals,
+            ground,
+            radius,
+            sample_area,
+        );
         queries
             .iter()
-            .map(|&(x, n, _)| input.attribute(x, n))
+            .map(|&(x, n, object)| field.attribute(x, n, !object))
             .collect()
     });
     let occluded_queries = occlusion
@@ -326,6 +335,7 @@ pub(super) fn setup(
         level_sizes,
         sample_area,
         occluded_queries,
+        object_samples: cloud.on_object.iter().take_while(|&&o| o).count() as u32,
     }
 }
 
@@ -363,6 +373,7 @@ pub(super) fn run_gpu(
             query_normal: &s.query_normal,
             output: &s.output,
             sample_area: s.sample_area,
+            object_samples: s.object_samples,
         };
         pass.run(&mut graph, cmd, frame, true);
         graph.finish(cmd);

@@ -113,7 +113,7 @@ crate::gpu_struct! {
         density_offset: u32,
         far_value: f32,
         far_bounce: u32,
-        pad2: u32,
+        ground_from: u32,
         medium_a: [f32; 4],
         medium_s: [f32; 4],
         far_lo: [f32; 4],

@@ -26,6 +26,10 @@ pub struct NetworkFrame<'a> {
     /// The area each surface sample stands for (`points::occlusion`; read
     /// only by a network with the occlusion input).
     pub sample_area: f32,
+    /// Set 0's samples on the object, which come before the ground's
+    /// (`point_cloud::scene_samples`): the occlusion input's ground pixels
+    /// sum these only.
+    pub object_samples: u32,
 }
 
 /// f3D of a frame ([`F3D`]): the densities, the encoder-decoder and the
@@ -127,14 +131,7 @@ impl Pass<F2d<'_>> for NetworkPass {
     fn record(&mut self, cmd: vk::CommandBuffer, F2d(f): &F2d<'_>, _: &mut Scopes<'_>) {
         let grids: [GridParams; POINT_SETS] = std::array::from_fn(|s| f.levels.sets[s].grid);
         let (_, uses) = self.density_plan(f.r0);
-        self.cmd_f2d(
-            cmd,
-            &grids,
-            &uses,
-            f.medium,
-            f.far_field.as_ref(),
-            f.sample_area,
-        );
+        self.cmd_f2d(cmd, &grids, &uses, f, f.sample_area);
     }
 }
 
@@ -277,10 +274,10 @@ impl NetworkPass {
         cmd: vk::CommandBuffer,
         grids: &[GridParams; POINT_SETS],
         uses: &[usize],
-        medium: QueryMedium,
-        far_field: Option<&FarField>,
+        f: &NetworkFrame<'_>,
         sample_area: f32,
     ) {
+        let (medium, far_field) = (f.medium, f.far_field.as_ref());
         let (far_lo, far_hi, far_value, far_bounce) = FarField::push(far_field);
         let capacity = self.capacity;
         let groups = [
@@ -311,7 +308,7 @@ impl NetworkPass {
                 density_offset: *uses.last().unwrap() as u32 * capacity,
                 far_value,
                 far_bounce,
-                pad2: 0,
+                ground_from: f.object_samples,
                 medium_a,
                 medium_s,
                 far_lo,
