@@ -2,6 +2,7 @@
 //! under a hash of everything they depend on, rendered once and reused.
 
 use super::*;
+use crate::scene::Light;
 
 /// Bump when the reference images change meaning (cache invalidation).
 pub(super) const REFERENCE_CACHE_VERSION: u32 = 1;
@@ -93,7 +94,7 @@ impl ReferenceCache {
         }
         h.write(bytemuck::cast_slice(&scene.indices));
         h.write(&scene.fps.to_le_bytes());
-        h.write(format!("{:?}", scene.light).as_bytes());
+        write_light(&mut h, &scene.light);
         h.write(format!("{:?}", scene.camera).as_bytes());
         h.write(format!("{:?}", scene.material).as_bytes());
         h.write(format!("{:?} {}", scene.ground, scene.ao_radius).as_bytes());
@@ -217,4 +218,27 @@ pub fn read_rgb_exr(path: &Path) -> Result<ImageRgb> {
     let size = image.layer_data.size;
     let (_, data) = image.layer_data.channel_data.pixels;
     ImageRgb::new(size.width() as u32, size.height() as u32, data)
+}
+
+/// The light as the path tracer sees it: a point light by its fields, an
+/// environment map by its texels, scale and rotation — not by the path it
+/// was read from, so one scene reached through a relative path, an
+/// absolute one or `DEEPLIGHT_ASSETS` shares its references.
+fn write_light(h: &mut Fnv64, light: &Light) {
+    match light {
+        Light::Point { .. } => h.write(format!("{light:?}").as_bytes()),
+        Light::EnvMap {
+            map,
+            scale,
+            rotation_deg,
+            ..
+        } => {
+            h.write(b"envmap");
+            h.write(&map.width.to_le_bytes());
+            h.write(&map.height.to_le_bytes());
+            h.write(bytemuck::cast_slice(&map.texels));
+            h.write(&scale.to_le_bytes());
+            h.write(&rotation_deg.to_le_bytes());
+        }
+    }
 }

@@ -1,6 +1,7 @@
 //! Unit tests of the evaluation run's helpers.
 
 use super::*;
+use crate::scene::Light;
 
 #[test]
 fn method_time_leaves_out_direct_light_and_raster_passes() {
@@ -39,6 +40,38 @@ fn cache_keys_change_with_every_input() {
         base,
         ReferenceCache::key(&moved, Effect::Ao, 0.0, (32, 32), 16, 0)
     );
+}
+
+/// An env-lit scene reached through another path to the same map keeps
+/// its key; another scale or rotation of the map does not.
+#[test]
+fn cache_keys_follow_the_env_map_not_its_path() {
+    let fox = Scene::default_path().with_file_name("fox.toml");
+    let scene = Scene::load(&fox).unwrap();
+    let key = |s: &Scene| ReferenceCache::key(s, Effect::Gi, 0.0, (16, 16), 4, 0);
+    let Light::EnvMap { path, .. } = &scene.light else {
+        panic!("fox.toml is env-lit");
+    };
+    let mut elsewhere = scene.clone();
+    if let Light::EnvMap { path: p, .. } = &mut elsewhere.light {
+        *p = std::path::Path::new("/some/other/dir/../..").join(path.file_name().unwrap());
+    }
+    assert_eq!(key(&scene), key(&elsewhere));
+    for edit in [
+        |s: &mut f32, _: &mut f32| *s *= 1.5,
+        |_: &mut f32, r: &mut f32| *r += 10.0,
+    ] {
+        let mut other = scene.clone();
+        if let Light::EnvMap {
+            scale,
+            rotation_deg,
+            ..
+        } = &mut other.light
+        {
+            edit(scale, rotation_deg);
+        }
+        assert_ne!(key(&scene), key(&other));
+    }
 }
 
 #[test]
