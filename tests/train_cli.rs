@@ -293,8 +293,9 @@ fn export_writes_a_checkpoint_with_either_normalisation() {
 /// `--occlusion-input --init-from`: an AO run that adds the occlusion
 /// attribute starts from a checkpoint without it (the head's new input row
 /// at 0), exports with `occlusion_radius` (the dataset's AO radius) and
-/// runs in `infer`; resuming it without the flag and starting from a
-/// checkpoint of another variant are clean errors.
+/// runs in `infer`; resuming it without the flag, starting from a
+/// checkpoint of another variant and the input on 3D-only are clean
+/// errors.
 #[test]
 fn the_occlusion_input_starts_from_a_checkpoint_without_it() {
     let dir = TempDir::new("train-occlusion");
@@ -335,4 +336,8 @@ fn the_occlusion_input_starts_from_a_checkpoint_without_it() {
         &deeplight(&other),
         "checkpoint variant is ours, this run needs 3d-only",
     );
+    // The input on a variant without f2D.
+    let mut three = train_args(&data, occ_s, "1");
+    three.extend_from_slice(&["--variant", "3d-only", "--occlusion-input"]);
+    assert_clean_failure(&deeplight(&three), "the 3D-only variant has no f2D");
 }

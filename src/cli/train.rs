@@ -218,6 +218,9 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
                 a.model.effect.name()
             );
         }
+        if a.model.variant == Variant::ThreeDOnly {
+            bail!("--occlusion-input: an f2D query attribute, and the 3D-only variant has no f2D; drop the flag or train ours / 2d-only");
+        }
         if !(m.ao_radius.is_finite() && m.ao_radius > 0.0) {
             bail!(
                 "{}: the manifest's ao_radius {} is not positive",
