@@ -87,35 +87,12 @@ bool net_searchable(vec3 q, GridParams gp) {
 // above the rounding of the cell coordinates). With the radius twice the
 // cell size that is about half of them; an empty cell costs two loads.
 #define NET_GRID_FOR_EACH(GP, STARTS, ENTRIES, POINTS, Q, RADIUS, J, D2, BODY)               \
-    {                                                                                      \
-        precise float net_r2_ = (RADIUS) * (RADIUS);                                       \
-        ivec3 net_lo_ = grid_cell((Q) - vec3(RADIUS), (GP).inv_cell);                      \
-        ivec3 net_hi_ = grid_cell((Q) + vec3(RADIUS), (GP).inv_cell);                      \
-        vec3 net_q_ = (Q) * (GP).inv_cell;                                                 \
-        float net_rc_ = (RADIUS) * (GP).inv_cell;                                          \
-        float net_rc2_ = net_rc_ * net_rc_ * 1.001 + 1e-3;                                 \
-        for (int net_z_ = net_lo_.z; net_z_ <= net_hi_.z; ++net_z_) {                      \
-            float net_dz_ = max(max(float(net_z_) - net_q_.z, net_q_.z - float(net_z_ + 1)), 0.0); \
-            for (int net_y_ = net_lo_.y; net_y_ <= net_hi_.y; ++net_y_) {                  \
-                float net_dy_ = max(max(float(net_y_) - net_q_.y, net_q_.y - float(net_y_ + 1)), 0.0); \
-                float net_dyz_ = net_dy_ * net_dy_ + net_dz_ * net_dz_;                    \
-                if (net_dyz_ > net_rc2_) continue;                                         \
-                for (int net_x_ = net_lo_.x; net_x_ <= net_hi_.x; ++net_x_) {              \
-                    float net_dx_ = max(max(float(net_x_) - net_q_.x, net_q_.x - float(net_x_ + 1)), 0.0); \
-                    if (net_dx_ * net_dx_ + net_dyz_ > net_rc2_) continue;                 \
-                    ivec3 net_c_ = ivec3(net_x_, net_y_, net_z_);                          \
-                    GRID_FOR_EACH_IN_BUCKET(GP, STARTS, ENTRIES, POINTS, net_c_, J, net_p_, { \
-                        float D2 = grid_distance2(net_p_, (Q));                            \
-                        if (D2 < net_r2_ && grid_cell(net_p_, (GP).inv_cell) == net_c_) { BODY } \
-                    })                                                                     \
-                }                                                                          \
-            }                                                                              \
-        }                                                                                  \
-    }
+    NET_GRID_FOR_EACH_BELOW(GP, STARTS, ENTRIES, POINTS, Q, RADIUS, 0xffffffffu, J, D2, BODY)
 
-// NET_GRID_FOR_EACH over the entries of each bucket with an index below
-// END only: the entries are sorted by index, so the bucket's loop stops at
-// the first J >= END (a set whose points from END on can be left out).
+// NET_GRID_FOR_EACH (above) over the entries of each bucket with an index
+// below END only: the entries are sorted by index, so the bucket's loop
+// stops at the first J >= END (a set whose points from END on can be left
+// out). NET_GRID_FOR_EACH is this with no END.
 #define NET_GRID_FOR_EACH_BELOW(GP, STARTS, ENTRIES, POINTS, Q, RADIUS, END, J, D2, BODY)    \
     {                                                                                      \
         precise float net_r2_ = (RADIUS) * (RADIUS);                                       \

@@ -193,14 +193,20 @@ pub fn config_from_metadata(
     config.conv_radii = nums("conv_radii")?
         .try_into()
         .map_err(|_| anyhow!("{p}: conv_radii needs 9 values"))?;
-    config.ground_patch = match metadata.get("ground_patch") {
-        None => super::net_config::LEGACY_GROUND_PATCH,
-        Some(v) => v
-            .parse::<f32>()
-            .ok()
-            .filter(|x| x.is_finite() && *x > 0.0)
-            .ok_or_else(|| anyhow!("{p}: metadata 'ground_patch' is not a positive number"))?,
+    // An optional metadata number that must be finite and positive.
+    let positive = |key: &str| -> anyhow::Result<Option<f32>> {
+        metadata
+            .get(key)
+            .map(|v| {
+                v.parse::<f32>()
+                    .ok()
+                    .filter(|x| x.is_finite() && *x > 0.0)
+                    .ok_or_else(|| anyhow!("{p}: metadata '{key}' is not a positive number"))
+            })
+            .transpose()
     };
+    config.ground_patch =
+        positive("ground_patch")?.unwrap_or(super::net_config::LEGACY_GROUND_PATCH);
     // Files from before the bounded output have no such key: linear.
     config.bounded_output = match metadata.get("output").map(String::as_str) {
         None | Some("linear") => false,
@@ -224,14 +230,9 @@ pub fn config_from_metadata(
         Some(other) => bail!("{p}: unknown encoder_norm {other:?} (instance or running)"),
     };
     // Only an instance-norm network samples a patch other than its trained one.
-    config.render_patch = match metadata.get("render_patch") {
+    config.render_patch = match positive("render_patch")? {
         None => None,
-        Some(v) => {
-            let patch = v
-                .parse::<f32>()
-                .ok()
-                .filter(|x| x.is_finite() && *x > 0.0)
-                .ok_or_else(|| anyhow!("{p}: metadata 'render_patch' is not a positive number"))?;
+        Some(patch) => {
             if !config.instance_norm {
                 bail!("{p}: metadata 'render_patch' needs encoder_norm \"instance\" (a running-statistics network samples its trained patch)");
             }
@@ -242,16 +243,9 @@ pub fn config_from_metadata(
             Some(patch)
         }
     };
-    config.occlusion_radius = match metadata.get("occlusion_radius") {
+    config.occlusion_radius = match positive("occlusion_radius")? {
         None => None,
-        Some(v) => {
-            let r = v
-                .parse::<f32>()
-                .ok()
-                .filter(|x| x.is_finite() && *x > 0.0)
-                .ok_or_else(|| {
-                    anyhow!("{p}: metadata 'occlusion_radius' is not a positive number")
-                })?;
+        Some(r) => {
             if effect != Effect::Ao {
                 bail!(
                     "{p}: metadata 'occlusion_radius' is an AO input; a {} network has none",
