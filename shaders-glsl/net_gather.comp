@@ -63,8 +63,11 @@ layout(constant_id = 23) const uint STAT_MAX = 2000;
 // point-based occlusion of the surface samples (occlusion.glsl), summed over
 // set 0 through its grid (its cells at least half the radius).
 layout(constant_id = 24) const bool OCCLUSION = false;
+// NetConfig::occlusion_horizon (with OCCLUSION): one more attribute after
+// it, the horizon of the same samples (occlusion.glsl).
+layout(constant_id = 25) const bool HORIZON = false;
 // The effect's own query attributes: the normal, SSS the medium too.
-const uint FQ_OWN = OCCLUSION ? FQ - 1u : FQ;
+const uint FQ_OWN = FQ - (OCCLUSION ? 1u : 0u) - (OCCLUSION && HORIZON ? 1u : 0u);
 
 float net_output(float y) {
     if (OUTPUT == 1u) return 1.0 / (1.0 + exp(-y));
@@ -167,33 +170,42 @@ void gather_at(vec3 x) {
 // only (the ground's lie in its plane and add nothing; OcclusionField): they
 // come first in set 0 (indices below ground_from) and each bucket's entries
 // are sorted by index, so its loop stops at the first ground sample.
-float sample_occlusion(vec3 x, vec3 n, bool ground) {
+// x: the occlusion attribute; y: the horizon (HORIZON only).
+vec2 sample_occlusion(vec3 x, vec3 n, bool ground) {
     // Set 0's grid: L0's buckets and capacity, its own cells.
     GridParams g = GridParams(pc.occlusion.x, pc.occlusion.y, pc.grid.bucket_mask, pc.grid.capacity);
     float radius = pc.occlusion.z;
     uint end = ground ? pc.ground_from : 0xffffffffu;
     float sum = 0.0;
+    float bins[HORIZON_BINS];
+    [[unroll]] for (uint c = 0u; c < HORIZON_BINS; ++c) bins[c] = 0.0;
+    vec3 t, b;
+    tangent_frame(n, t, b);
     if (net_searchable(x, g))
     NET_GRID_FOR_EACH_BELOW(g, sample_starts, sample_entries, samples, x, radius, end, j, d2, {
-        sum += occlusion_term(samples[j].position.xyz - x, d2, n, samples[j].normal.xyz, radius, pc.occlusion.w);
+        vec3 offset = samples[j].position.xyz - x;
+        sum += occlusion_term(offset, d2, n, samples[j].normal.xyz, radius, pc.occlusion.w);
+        if (HORIZON) horizon_term(offset, d2, n, t, b, radius, bins);
     })
-    return occlusion_attribute(sum);
+    return vec2(occlusion_attribute(sum), HORIZON ? horizon_attribute(bins) : 1.0);
 }
 
 // Query attributes per colour: the normal; SSS: ln(1 + sigma_a_k),
 // ln(1 + sigma_s_k), ior - 1 of the medium (a zero medium on the ground,
-// as in the dataset: 0, 0, -1); OCCLUSION: the occlusion attribute.
+// as in the dataset: 0, 0, -1); OCCLUSION: the occlusion attribute, then
+// with HORIZON the horizon.
 // (A global, like acc: arrays sized by specialisation constants cannot be
 // passed to functions.)
 float q[FQ * COL];
 
 void query_attributes(vec3 x, vec3 n, bool object) {
-    float occ = OCCLUSION ? sample_occlusion(x, n, !object) : 0.0;
+    vec2 occ = OCCLUSION ? sample_occlusion(x, n, !object) : vec2(0.0);
     [[unroll]] for (uint k = 0u; k < COL; ++k) {
         q[k * FQ + 0u] = n.x;
         q[k * FQ + 1u] = n.y;
         q[k * FQ + 2u] = n.z;
-        if (OCCLUSION) q[k * FQ + FQ_OWN] = occ;
+        if (OCCLUSION) q[k * FQ + FQ_OWN] = occ.x;
+        if (OCCLUSION && HORIZON) q[k * FQ + FQ_OWN + 1u] = occ.y;
         if (FQ_OWN > 3u) {
             q[k * FQ + 3u] = object ? pc.medium_a[k] : 0.0;
             q[k * FQ + 4u] = object ? pc.medium_s[k] : 0.0;

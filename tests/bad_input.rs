@@ -460,6 +460,14 @@ fn weights_files() {
     let occlusion_rows = edited_weights(d, "occlusion_rows.safetensors", |_, m| {
         assert!(m.remove("occlusion_radius").is_some());
     });
+    // A horizon in another bin count; a horizon without the sum.
+    let horizon_bins = edited_weights(d, "horizon_bins.safetensors", |_, m| {
+        m.insert("occlusion_horizon_bins".into(), "6".into());
+    });
+    let horizon_alone = edited_weights(d, "horizon_alone.safetensors", |_, m| {
+        assert!(m.remove("occlusion_radius").is_some());
+        m.insert("occlusion_horizon_bins".into(), "8".into());
+    });
     let gi = asset("weights/gi.safetensors");
     let dataset_file = object_files(Path::new(&data))[0]
         .to_str()
@@ -536,6 +544,14 @@ fn weights_files() {
         (
             &occlusion_rows,
             vec!["occlusion_rows.safetensors: tensor 'f2d.d.w' has shape [12, 8], expected [11, 8]"],
+        ),
+        (
+            &horizon_bins,
+            vec!["horizon_bins.safetensors: metadata 'occlusion_horizon_bins' is \"6\"; this build computes the horizon in 8 bins"],
+        ),
+        (
+            &horizon_alone,
+            vec!["horizon_alone.safetensors: metadata 'occlusion_horizon_bins' (8) needs 'occlusion_radius'"],
         ),
         (
             &dataset_file,
@@ -665,6 +681,14 @@ fn dataset_files() {
         &stats(&nan),
         "tensor 'label' has a non-finite value at element 3",
     );
+    // An exposure flag that is neither 0 nor 1.
+    let exposed = dataset_copy(&d.join("exposed"));
+    let f = &object_files(&exposed)[0];
+    let (mut t, m) = read_tensors(f).unwrap();
+    t.get_mut("exposed").unwrap().data[5] = 0.5;
+    write_tensors(f, &t, &m).unwrap();
+    assert_clean_failure(&stats(&exposed), "exposed 5 = 0.5 (expected 0 or 1)");
+    assert_clean_failure(&train(&exposed), "exposed 5 = 0.5 (expected 0 or 1)");
     let shape = dataset_copy(&d.join("shape"));
     let f = &object_files(&shape)[0];
     let (mut t, m) = read_tensors(f).unwrap();

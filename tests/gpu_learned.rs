@@ -56,10 +56,10 @@ fn random_weights_of(config: NetConfig, dir: &TempDir) -> PathBuf {
         } else {
             ""
         },
-        if config.occlusion_radius.is_some() {
-            "-occlusion"
-        } else {
-            ""
+        match (config.occlusion_radius, config.occlusion_horizon) {
+            (Some(_), true) => "-horizon",
+            (Some(_), false) => "-occlusion",
+            (None, _) => "",
         }
     ));
     let net = Network::new(config, &mut p).unwrap();
@@ -321,18 +321,21 @@ fn effect_buffer_matches_the_cpu_network_on_the_same_inputs() {
                 let mut config = NetConfig::new(effect, Variant::Ours);
                 config.instance_norm = true;
                 config.occlusion_radius = Some(scene.ao_radius);
-                let w = random_weights_of(config, &dir);
-                let label = format!("{scene_file} occlusion input");
-                assert_matches_cpu_network(
-                    ctx,
-                    &scene,
-                    effect,
-                    Variant::Ours,
-                    0.03,
-                    &w,
-                    24,
-                    &label,
-                );
+                for horizon in [false, true] {
+                    config.occlusion_horizon = horizon;
+                    let w = random_weights_of(config.clone(), &dir);
+                    let label = format!("{scene_file} occlusion input, horizon {horizon}");
+                    assert_matches_cpu_network(
+                        ctx,
+                        &scene,
+                        effect,
+                        Variant::Ours,
+                        0.03,
+                        &w,
+                        24,
+                        &label,
+                    );
+                }
             }
         }
     });
@@ -524,7 +527,7 @@ fn assert_matches_cpu_network(
     }
     let stat_queries = q_pos.len() - n_pixels;
     // The occlusion input over this frame's surface samples (set 0).
-    let occlusion: Option<Vec<f32>> = config.occlusion_radius.map(|radius| {
+    let occlusion: Option<Vec<Vec<f32>>> = config.occlusion_radius.map(|radius| {
         let samples = surface_samples(ctx, &f.renderer);
         let sp: Vec<Vec3> = samples
             .iter()
@@ -542,12 +545,18 @@ fn assert_matches_cpu_network(
             .iter()
             .zip(&q_nrm)
             .zip(&q_ground)
-            .map(|((&x, &n), &g)| field.attribute(x, n, g))
+            .map(|((&x, &n), &g)| {
+                let mut a = vec![field.attribute(x, n, g)];
+                if config.occlusion_horizon {
+                    a.push(field.horizon(x, n, g));
+                }
+                a
+            })
             .collect()
     });
     if let Some(o) = &occlusion {
         // Pixels and statistics queries (surface samples) alike.
-        let occluded = o.iter().filter(|&&v| v < 0.95).count();
+        let occluded = o.iter().filter(|a| a.iter().all(|&v| v < 0.95)).count();
         assert!(occluded > 20, "{label}: {occluded} occluded queries");
     }
     let medium = scene.material.medium;
@@ -558,7 +567,9 @@ fn assert_matches_cpu_network(
             if effect == Effect::Sss {
                 q.extend(medium_columns(ground, medium, k));
             }
-            q.extend(occlusion.as_ref().map(|o| o[j]));
+            if let Some(o) = &occlusion {
+                q.extend_from_slice(&o[j]);
+            }
         }
     }
     let pos: Vec<Vec3> = l0

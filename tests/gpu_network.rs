@@ -106,6 +106,7 @@ fn record(effect: Effect, cloud: &Cloud, zero: bool) -> ObjectRecord {
         medium: Vec::with_capacity(n),
         on_object: cloud.on_object.iter().map(|&o| o as u8 as f32).collect(),
         label: vec![[0.0; 3]; n],
+        exposed: vec![1.0; n],
         // The 2 x 2 ground patch (the occlusion input's sample area).
         metadata: BTreeMap::from([("ground_size".to_string(), "2".to_string())]),
     };
@@ -460,6 +461,7 @@ fn ao_shipped_weights_match_the_cpu_network() {
             }
             let occlusion = file == "ao.safetensors";
             assert_eq!(w.net.config.occlusion_radius.is_some(), occlusion, "{file}");
+            assert_eq!(w.net.config.occlusion_horizon, occlusion, "{file}");
             let check_latent = variant != Variant::ThreeDOnly;
             let o = compare(ctx, &w, c, &rec, 0.03, Queries::Mixed, false, check_latent);
             assert!(o.n0 > 1000, "{} L0 points", o.n0);
@@ -496,22 +498,27 @@ fn gi_and_sss_random_networks_match_the_cpu_network() {
 /// over set 0 through its grid (cells at the radius) against
 /// `points::occlusion` at every query, in ours and 2D-only, with running
 /// statistics and instance norm (whose statistics queries take it too), at
-/// a small, the default and a large r0.
+/// a small, the default and a large r0; with and without the horizon.
 #[test]
 fn ao_occlusion_input_matches_the_cpu_network() {
     with_context(|ctx| {
         let c = cloud();
         let rec = record(Effect::Ao, c, false);
-        for (seed, variant, instance, r0) in [
-            (21, Variant::Ours, false, 0.03),
-            (22, Variant::Ours, true, 0.03),
-            (23, Variant::TwoDOnly, true, 0.03),
-            (24, Variant::Ours, true, 0.01),
-            (25, Variant::Ours, true, 0.5),
+        for (seed, variant, instance, r0, horizon) in [
+            (21, Variant::Ours, false, 0.03, false),
+            (22, Variant::Ours, true, 0.03, false),
+            (23, Variant::TwoDOnly, true, 0.03, false),
+            (24, Variant::Ours, true, 0.01, false),
+            (25, Variant::Ours, true, 0.5, false),
+            // With the horizon attribute after the sum.
+            (26, Variant::Ours, false, 0.03, true),
+            (27, Variant::Ours, true, 0.03, true),
+            (28, Variant::TwoDOnly, true, 0.01, true),
         ] {
             let mut config = NetConfig::new(Effect::Ao, variant);
             config.instance_norm = instance;
             config.occlusion_radius = Some(0.1);
+            config.occlusion_horizon = horizon;
             let w = random_network_of(config, seed, &rec);
             assert_eq!(w.net.config.occlusion_radius, Some(0.1));
             let o = compare(ctx, &w, c, &rec, r0, Queries::Mixed, false, false);

@@ -354,6 +354,42 @@ fn sss_sphere(m: Material, light: TraceLight) -> (TraceScene, Vec<SurfacePoint>)
 }
 
 #[test]
+fn exposure_finds_the_points_hidden_inside_the_geometry() {
+    // A closed sphere with a smaller one inside (interpenetrating parts, as
+    // in many meshes): no camera outside sees the inner sphere or the outer
+    // one's inner face, so those are hidden; the outside is exposed.
+    let outer = icosphere(3, 0.5, Vec3::ZERO);
+    let inner = icosphere(2, 0.15, Vec3::new(0.1, 0.0, 0.0));
+    let s = scene(
+        outer.clone(),
+        inner.clone(),
+        diffuse(0.5),
+        0.5,
+        TraceLight::None,
+    );
+    let params = TraceParams::new(1, 5);
+    let outside = face_points(&outer, 32);
+    let inside: Vec<SurfacePoint> = outside
+        .iter()
+        .map(|p| SurfacePoint {
+            normal: -p.normal,
+            ..*p
+        })
+        .chain(face_points(&inner, 32))
+        .collect();
+    let e_out = s.exposure(&outside, 64, &params).unwrap();
+    let e_in = s.exposure(&inside, 64, &params).unwrap();
+    assert!(e_out.iter().all(|&e| e == 1.0), "{e_out:?}");
+    assert!(e_in.iter().all(|&e| e == 0.0), "{e_in:?}");
+    // A point on an open floor next to the sphere escapes too.
+    assert_eq!(
+        s.exposure(&[up(Vec3::new(2.0, -0.5, 0.0))], 64, &params)
+            .unwrap(),
+        [1.0]
+    );
+}
+
+#[test]
 fn sss_without_absorption_conserves_energy() {
     // A closed convex sphere under a constant sky L, sigma_a = 0: all light
     // that enters leaves, uniformly by symmetry, so L_sss = L (1 - Fbar_ext):

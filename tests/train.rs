@@ -21,6 +21,7 @@ pub fn synthetic_object(effect: Effect, n: usize, seed: u64) -> ObjectRecord {
         medium: vec![],
         on_object: vec![],
         label: vec![],
+        exposed: vec![],
         // The ground patch's side, as the baker records it (the occlusion
         // input's sample area).
         metadata: BTreeMap::from([("ground_size".to_string(), "1.2".to_string())]),
@@ -50,6 +51,7 @@ pub fn synthetic_object(effect: Effect, n: usize, seed: u64) -> ObjectRecord {
         rec.direct.push(direct);
         rec.medium.push([0.1, 0.2, 0.3, 1.0, 1.0, 1.0, 1.3]);
         rec.on_object.push(obj);
+        rec.exposed.push(1.0);
         rec.label.push(match effect {
             Effect::Ao => [ao, 0.0, 0.0],
             _ => [ao * 0.8, ao * 0.5, ao * 0.2],
@@ -95,6 +97,55 @@ fn a_single_object_is_fitted() {
             losses[0]
         );
     }
+}
+
+#[test]
+fn hidden_points_are_queries_but_not_targets() {
+    // Points hidden inside the geometry keep their place in the cloud and
+    // among the queries (the batch statistics see them, as the renderer's
+    // do), but their labels do not count: scrambling them changes neither
+    // the loss nor the first step's update.
+    let rec = synthetic_object(Effect::Ao, 1500, 3);
+    let mut hidden = rec.clone();
+    for i in (0..hidden.len()).step_by(3) {
+        hidden.exposed[i] = 0.0;
+    }
+    let mut scrambled = hidden.clone();
+    for i in (0..scrambled.len()).step_by(3) {
+        scrambled.label[i][0] = 1.0 - scrambled.label[i][0];
+    }
+    let options = TrainOptions {
+        r0_range: (0.04, 0.04),
+        max_queries: 400,
+        ..Default::default()
+    };
+    let trainer = || {
+        Trainer::new(
+            NetConfig::new(Effect::Ao, Variant::Ours),
+            options.clone(),
+            DType::F32,
+        )
+        .unwrap()
+    };
+    let loss = |r: &ObjectRecord| trainer().evaluate(std::slice::from_ref(r), 0.04).unwrap();
+    // Equal up to the order of the parallel sums (threads shared with
+    // other tests); a counted scramble moves the loss by far more.
+    let close = |a: f32, b: f32| (a - b).abs() <= 1e-4 * a.abs().max(b.abs());
+    let (l_hidden, l_scrambled) = (loss(&hidden), loss(&scrambled));
+    assert!(close(l_hidden, l_scrambled), "{l_hidden} vs {l_scrambled}");
+    // The same scramble on exposed points does count.
+    let mut scrambled_exposed = scrambled.clone();
+    scrambled_exposed.exposed = rec.exposed.clone();
+    assert!(loss(&scrambled_exposed) > loss(&rec));
+    let (mut a, mut b) = (trainer(), trainer());
+    a.step(&hidden).unwrap();
+    b.step(&scrambled).unwrap();
+    let (after_a, after_b) = (a.step(&hidden).unwrap(), b.step(&hidden).unwrap());
+    assert!(close(after_a, after_b), "{after_a} vs {after_b}");
+    // Every point hidden: nothing to fit, a zero loss (not NaN).
+    let mut none = rec.clone();
+    none.exposed.iter_mut().for_each(|e| *e = 0.0);
+    assert_eq!(loss(&none), 0.0);
 }
 
 mod weights_file {

@@ -295,7 +295,7 @@ fn export_writes_a_checkpoint_with_either_normalisation() {
 /// at 0), exports with `occlusion_radius` (the dataset's AO radius) and
 /// runs in `infer`; resuming it without the flag, starting from a
 /// checkpoint of another variant and the input on 3D-only are clean
-/// errors.
+/// errors. The same for the horizon attribute after it.
 #[test]
 fn the_occlusion_input_starts_from_a_checkpoint_without_it() {
     let dir = TempDir::new("train-occlusion");
@@ -340,4 +340,37 @@ fn the_occlusion_input_starts_from_a_checkpoint_without_it() {
     let mut three = train_args(&data, occ_s, "1");
     three.extend_from_slice(&["--variant", "3d-only", "--occlusion-input"]);
     assert_clean_failure(&deeplight(&three), "the 3D-only variant has no f2D");
+
+    // The horizon after the sum: from the occlusion run's checkpoint, one
+    // more input row at 0; its resume check; the flag alone is refused.
+    let hor = dir.path("ao-horizon.safetensors");
+    let hor_s = hor.to_str().unwrap();
+    let mut args = train_args(&data, hor_s, "1");
+    let occ_ckpt_s = occ_ckpt.to_str().unwrap();
+    args.extend_from_slice(&[
+        "--occlusion-input",
+        "--occlusion-horizon",
+        "--init-from",
+        occ_ckpt_s,
+    ]);
+    let o = deeplight(&args);
+    assert_ok(&o);
+    let file = deeplight::core::weights_file::load(&hor, None).unwrap();
+    assert!(file.config.occlusion_horizon);
+    assert_eq!(file.metadata["occlusion_horizon_bins"], "8");
+    assert_eq!(file.tensors["f2d.d.w"].shape, vec![13, 8]);
+    assert_ok(&deeplight(&argv(
+        "infer --weights {} --data {}",
+        &[&hor, &data],
+    )));
+    let hor_ckpt = hor.with_extension("ckpt");
+    let mut resume = train_args(&data, hor_s, "2");
+    resume.extend_from_slice(&["--occlusion-input", "--resume", hor_ckpt.to_str().unwrap()]);
+    assert_clean_failure(
+        &deeplight(&resume),
+        "checkpoint occlusion_horizon_bins is 8, this run needs none",
+    );
+    let mut alone = train_args(&data, hor_s, "1");
+    alone.push("--occlusion-horizon");
+    assert_clean_failure(&deeplight(&alone), "--occlusion-input");
 }

@@ -120,6 +120,8 @@ pub struct BakeSummary {
     pub rays: u64,
     pub label_mean: f32,
     pub label_max: f32,
+    /// Points hidden inside the geometry (`ObjectRecord::exposed` 0).
+    pub hidden_points: usize,
 }
 
 fn list_meshes(dirs: &[PathBuf], max: usize) -> anyhow::Result<Vec<PathBuf>> {
@@ -298,6 +300,10 @@ fn draw_setup(
     (Material { albedo, medium }, ground, light, meta)
 }
 
+/// Rays per point of the exposure test (`TraceScene::exposure`). A visible
+/// point usually escapes on its first rays; a hidden one takes them all.
+pub const EXPOSURE_RAYS: u32 = 64;
+
 fn bake_one(
     opts: &BakeOptions,
     index: u64,
@@ -385,6 +391,9 @@ fn bake_one(
             )
         }
     };
+    let exposed = scene
+        .exposure(&points, EXPOSURE_RAYS, &params)
+        .map_err(|e| e.to_string())?;
     let stats = scene.stats();
     rays.fetch_add(stats.rays + stats.shadow_rays, Ordering::Relaxed);
     meta.insert("name".into(), name.clone());
@@ -408,6 +417,7 @@ fn bake_one(
         },
     );
     meta.insert("spp".into(), opts.spp.to_string());
+    meta.insert("exposure_rays".into(), EXPOSURE_RAYS.to_string());
     meta.insert("seed".into(), opts.seed.to_string());
     meta.insert("tool_version".into(), env!("CARGO_PKG_VERSION").into());
     let record = ObjectRecord {
@@ -431,6 +441,7 @@ fn bake_one(
             .map(|p| if p.on_object { 1.0 } else { 0.0 })
             .collect(),
         label,
+        exposed,
         metadata: meta,
     };
     Ok((name, record))
@@ -460,8 +471,9 @@ fn splits(count: usize, fractions: [f32; 3], seed: u64) -> Vec<&'static str> {
     out
 }
 
-/// An object's manifest entry, whether it was reused, and its label mean and max.
-type Baked = (ManifestObject, bool, f32, f32);
+/// An object's manifest entry, whether it was reused, its label mean and
+/// max, and its hidden points.
+type Baked = (ManifestObject, bool, f32, f32, usize);
 
 pub fn bake(opts: &BakeOptions, cancel: &AtomicBool) -> anyhow::Result<BakeSummary> {
     if opts.points == 0 || opts.spp == 0 {
@@ -522,6 +534,7 @@ pub fn bake(opts: &BakeOptions, cancel: &AtomicBool) -> anyhow::Result<BakeSumma
             r.effect == opts.effect
                 && r.metadata.get("spp") == Some(&opts.spp.to_string())
                 && r.metadata.get("seed") == Some(&opts.seed.to_string())
+                && r.metadata.get("exposure_rays") == Some(&EXPOSURE_RAYS.to_string())
         });
         let outcome = match reused {
             Some(r) => Ok((r, true, String::new())),
@@ -545,6 +558,7 @@ pub fn bake(opts: &BakeOptions, cancel: &AtomicBool) -> anyhow::Result<BakeSumma
                 .collect();
             let mean = labels.iter().sum::<f32>() / labels.len().max(1) as f32;
             let max = labels.iter().copied().fold(0.0, f32::max);
+            let hidden = r.exposed.iter().filter(|&&e| e == 0.0).count();
             (
                 ManifestObject {
                     file: file.clone(),
@@ -556,6 +570,7 @@ pub fn bake(opts: &BakeOptions, cancel: &AtomicBool) -> anyhow::Result<BakeSumma
                 was_reused,
                 mean,
                 max,
+                hidden,
             )
         });
         progress.inc(1);
@@ -582,7 +597,8 @@ pub fn bake(opts: &BakeOptions, cancel: &AtomicBool) -> anyhow::Result<BakeSumma
     let mut label_sum = 0.0;
     for (i, r) in results {
         match r {
-            Ok((o, reused, mean, max)) => {
+            Ok((o, reused, mean, max, hidden)) => {
+                summary.hidden_points += hidden;
                 if reused {
                     summary.reused += 1
                 } else {

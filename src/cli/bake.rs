@@ -114,11 +114,12 @@ pub fn run_bake(a: BakeArgs) -> anyhow::Result<()> {
     let cancel = cancel_flag();
     let s = with_jobs(a.jobs, || bake(&opts, cancel))??;
     println!(
-        "baked {} objects ({} reused, {} skipped), {} points in {:.1} s, {:.2} Mrays/s; label mean {:.4}, max {:.4}",
+        "baked {} objects ({} reused, {} skipped), {} points ({:.1}% hidden inside the geometry: not targets) in {:.1} s, {:.2} Mrays/s; label mean {:.4}, max {:.4}",
         s.baked,
         s.reused,
         s.skipped.len(),
         s.points,
+        100.0 * s.hidden_points as f64 / s.points.max(1) as f64,
         s.seconds,
         s.rays as f64 / s.seconds.max(1e-9) / 1e6,
         s.label_mean,

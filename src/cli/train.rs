@@ -65,6 +65,10 @@ pub struct TrainArgs {
     /// within the dataset's AO radius (docs/training.md).
     #[arg(long)]
     pub occlusion_input: bool,
+    /// With --occlusion-input: one more attribute, the horizon of the same
+    /// samples in 8 azimuth bins (docs/training.md, "AO's horizon input").
+    #[arg(long, requires = "occlusion_input")]
+    pub occlusion_horizon: bool,
     /// Latent channels of the network (the capacity knob; f2D's cost grows with it).
     #[arg(long, default_value_t = 8)]
     pub latent: usize,
@@ -229,6 +233,7 @@ pub fn run_train(a: TrainArgs) -> anyhow::Result<()> {
             );
         }
         config.occlusion_radius = Some(m.ao_radius);
+        config.occlusion_horizon = a.occlusion_horizon;
     }
     let mut t = Trainer::new(config, options, DType::F32)?;
     if let Some(init) = &a.init_from {

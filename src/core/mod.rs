@@ -13,5 +13,5 @@ pub use effect::{Effect, Method, Variant};
 pub use far_field::FarField;
 pub use net_config::{
     gather_window, is_valid_r0, kernel_width, stat_query_ids, NetConfig, OutputActivation,
-    GROUND_PATCH, LEGACY_GROUND_PATCH, SPLAT_FALLBACK_WEIGHT, STAT_QUERIES,
+    GROUND_PATCH, HORIZON_BINS, LEGACY_GROUND_PATCH, SPLAT_FALLBACK_WEIGHT, STAT_QUERIES,
 };

@@ -93,7 +93,14 @@ pub struct NetConfig {
     /// network was trained at; `points::occlusion`, metadata
     /// `occlusion_radius`). None: no such attribute (every earlier file).
     pub occlusion_radius: Option<f32>,
+    /// AO with `occlusion_radius` only: one more attribute after it, the
+    /// horizon estimate over the same samples (`points::occlusion`,
+    /// [`HORIZON_BINS`] azimuth bins; metadata `occlusion_horizon_bins`).
+    pub occlusion_horizon: bool,
 }
+
+/// Azimuth bins of the occlusion input's horizon estimate.
+pub const HORIZON_BINS: usize = 8;
 
 /// The smallest ground patch training draws (its ground sides start at 1).
 pub const MIN_TRAINED_PATCH: f32 = 1.0;
@@ -124,13 +131,21 @@ impl NetConfig {
             instance_norm: false,
             render_patch: None,
             occlusion_radius: None,
+            occlusion_horizon: false,
         }
     }
 
     /// Per-query attributes f2D concatenates: the effect's, plus the
-    /// occlusion attribute where the network takes it.
+    /// occlusion attributes where the network takes them.
     pub fn query_inputs(&self) -> usize {
-        self.effect.query_inputs() + usize::from(self.occlusion_radius.is_some())
+        self.effect.query_inputs() + self.occlusion_inputs()
+    }
+
+    /// The occlusion attributes at the end of the query's: the form-factor
+    /// sum, then the horizon (0, 1 or 2).
+    pub fn occlusion_inputs(&self) -> usize {
+        usize::from(self.occlusion_radius.is_some())
+            + usize::from(self.occlusion_radius.is_some() && self.occlusion_horizon)
     }
 }
 

@@ -6,7 +6,7 @@
 //! here, the trainer (`net::weights`) builds its candle network from it.
 
 use super::effect::{Effect, Variant};
-use super::net_config::NetConfig;
+use super::net_config::{NetConfig, HORIZON_BINS};
 use crate::util::tensorfile::{read_tensors, TensorMap};
 use anyhow::{anyhow, bail};
 use std::borrow::Cow;
@@ -58,6 +58,9 @@ pub fn config_metadata(c: &NetConfig) -> BTreeMap<String, String> {
     }
     if let Some(r) = c.occlusion_radius {
         m.insert("occlusion_radius".into(), r.to_string());
+        if c.occlusion_horizon {
+            m.insert("occlusion_horizon_bins".into(), HORIZON_BINS.to_string());
+        }
     }
     m.insert(
         "input_normalisation".into(),
@@ -254,6 +257,16 @@ pub fn config_from_metadata(
             }
             Some(r)
         }
+    };
+    config.occlusion_horizon = match metadata.get("occlusion_horizon_bins").map(String::as_str) {
+        None => false,
+        Some(bins) if bins == HORIZON_BINS.to_string() && config.occlusion_radius.is_some() => true,
+        Some(bins) if config.occlusion_radius.is_none() => bail!(
+            "{p}: metadata 'occlusion_horizon_bins' ({bins}) needs 'occlusion_radius': the horizon is part of the occlusion input"
+        ),
+        Some(bins) => bail!(
+            "{p}: metadata 'occlusion_horizon_bins' is {bins:?}; this build computes the horizon in {HORIZON_BINS} bins"
+        ),
     };
     if config.block == 0 || config.latent == 0 {
         bail!("{p}: block and latent must be positive");

@@ -44,7 +44,7 @@ pub fn split_mse(weights: &Path, data: &Path, split: &str, r0: f32) -> anyhow::R
         let p = prepare(&loaded.net.config, &rec, r0, usize::MAX, 0.0, DType::F32)?;
         let pred = loaded.net.forward(&p.x0, &p.q, &p.geometry, false)?;
         // Back to label units.
-        let e = mse(&pred, &p.target)?.to_scalar::<f32>()? * p.scale * p.scale;
+        let e = mse(&pred, &p.target, &p.weight)?.to_scalar::<f32>()? * p.scale * p.scale;
         objects.push((
             f.file_name()
                 .unwrap_or_default()

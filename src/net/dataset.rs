@@ -27,6 +27,11 @@ pub struct ObjectRecord {
     pub on_object: Vec<f32>,
     /// AO: [N][1]; GI: E_indirect [N][3]; SSS: SSS radiance [N][3].
     pub label: Vec<[f32; 3]>,
+    /// 1 where a ray from the point escapes the scene, 0 where the point is
+    /// hidden inside the geometry (interpenetrating parts, faces on the
+    /// ground): no camera sees those, so training and the 3D MSE leave their
+    /// labels out. A dataset without the tensor counts every point exposed.
+    pub exposed: Vec<f32>,
     pub metadata: BTreeMap<String, String>,
 }
 
@@ -63,6 +68,10 @@ impl ObjectRecord {
         t.insert(
             "on_object".into(),
             NamedTensor::new(vec![n], self.on_object.clone()),
+        );
+        t.insert(
+            "exposed".into(),
+            NamedTensor::new(vec![n], self.exposed.clone()),
         );
         t.insert(
             "label".into(),
@@ -142,6 +151,10 @@ impl ObjectRecord {
                     l
                 })
                 .collect(),
+            exposed: match t.get("exposed") {
+                Some(_) => get("exposed", 0)?.data.clone(),
+                None => vec![1.0; n],
+            },
             positions,
             metadata,
         };
@@ -152,6 +165,7 @@ impl ObjectRecord {
             record.medium.len(),
             record.on_object.len(),
             record.label.len(),
+            record.exposed.len(),
         ];
         if lens.iter().any(|&l| l != n) {
             bail!("{p}: tensors disagree on the point count ({n} positions, others {lens:?})");
@@ -168,6 +182,9 @@ impl ObjectRecord {
                 "{p}: normal {i} has length {} (expected unit)",
                 record.normals[i].length()
             );
+        }
+        if let Some(i) = record.exposed.iter().position(|&e| e != 0.0 && e != 1.0) {
+            bail!("{p}: exposed {i} = {} (expected 0 or 1)", record.exposed[i]);
         }
         let bad_label = match effect {
             Effect::Ao => record

@@ -70,14 +70,14 @@ fn query_row(
     i: usize,
     c: usize,
     normal: Vec3,
-    occlusion: Option<f32>,
+    occlusion: &[f32],
     out: &mut Vec<f32>,
 ) {
     out.extend_from_slice(&normal.to_array());
     if rec.effect == Effect::Sss {
         medium_row(rec, i, c, out);
     }
-    out.extend(occlusion);
+    out.extend_from_slice(occlusion);
 }
 
 /// The area each of `rec`'s samples stands for (the bake's samples are
@@ -106,7 +106,8 @@ pub fn record_sample_area(rec: &ObjectRecord, ground_patch: f32) -> Result<f32> 
     }
 }
 
-/// The occlusion attribute (`points::occlusion`) at each of `queries`.
+/// The occlusion attributes (`points::occlusion`: the sum, then with
+/// `occlusion_horizon` the horizon) at each of `queries`, query-major.
 fn query_occlusion(
     config: &NetConfig,
     rec: &ObjectRecord,
@@ -116,13 +117,19 @@ fn query_occlusion(
     let area = record_sample_area(rec, config.ground_patch)?;
     let ground: Vec<bool> = rec.on_object.iter().map(|&o| o < 0.5).collect();
     let field = OcclusionField::new(&rec.positions, &rec.normals, ground.clone(), radius, area);
-    Ok(queries
-        .iter()
-        .map(|&i| {
-            let i = i as usize;
-            field.attribute(rec.positions[i], rec.normals[i], ground[i])
-        })
-        .collect())
+    let mut out = Vec::with_capacity(queries.len() * config.occlusion_inputs());
+    for &i in queries {
+        let (x, n, g) = (
+            rec.positions[i as usize],
+            rec.normals[i as usize],
+            ground[i as usize],
+        );
+        out.push(field.attribute(x, n, g));
+        if config.occlusion_horizon {
+            out.push(field.horizon(x, n, g));
+        }
+    }
+    Ok(out)
 }
 
 /// The rotation-independent part of a prepared forward pass: the L0 /
@@ -134,11 +141,17 @@ pub struct PreparedGeometry {
     pub geometry: NetGeometry,
     /// Normalised labels [channels * Nq, 1] (channel-major).
     pub target: Tensor,
+    /// Per target row 1 (an exposed point) or 0 (hidden inside the
+    /// geometry: a query, so batch statistics see it as the renderer's do,
+    /// but not a target); the loss is the weighted mean.
+    pub weight: Tensor,
     pub l0: Vec<u32>,
     pub queries: Vec<u32>,
-    /// The occlusion attribute per query (`NetConfig::occlusion_radius`;
-    /// None without it): rotation-invariant, so computed once.
-    pub occlusion: Option<Vec<f32>>,
+    /// The occlusion attributes per query (`NetConfig::occlusion_inputs`
+    /// of them, query-major; empty without): rotation-invariant, so
+    /// computed once.
+    pub occlusion: Vec<f32>,
+    pub occlusion_inputs: usize,
     /// The light scale (1 for AO); outputs times it are in the label's units.
     pub scale: f32,
     pub r0: f32,
@@ -151,6 +164,8 @@ pub struct Prepared {
     pub q: Tensor,
     /// Normalised labels [channels * Nq, 1] (channel-major).
     pub target: Tensor,
+    /// As [`PreparedGeometry::weight`].
+    pub weight: Tensor,
     pub l0: Vec<u32>,
     pub queries: Vec<u32>,
     /// The light scale (1 for AO); outputs times it are in the label's units.
@@ -210,23 +225,27 @@ pub fn prepare_geometry(
     let geometry =
         NetGeometry::from_hierarchy(config, &levels, &l0_pos, &l0_nrm, r0, &q_pos, &q_nrm, dtype)?;
     let occlusion = match config.occlusion_radius {
-        Some(radius) => Some(query_occlusion(config, rec, &queries, radius)?),
-        None => None,
+        Some(radius) => query_occlusion(config, rec, &queries, radius)?,
+        None => Vec::new(),
     };
     let channels = rec.effect.channels();
     let mut target = Vec::with_capacity(channels * queries.len());
+    let mut weight = Vec::with_capacity(channels * queries.len());
     for c in 0..channels {
         for &i in &queries {
             target.push(rec.label[i as usize][c] / divisor);
+            weight.push(rec.exposed[i as usize]);
         }
     }
+    let rows = (channels * queries.len(), 1);
     Ok(PreparedGeometry {
-        target: Tensor::from_vec(target, (channels * queries.len(), 1), &Device::Cpu)?
-            .to_dtype(dtype)?,
+        target: Tensor::from_vec(target, rows, &Device::Cpu)?.to_dtype(dtype)?,
+        weight: Tensor::from_vec(weight, rows, &Device::Cpu)?.to_dtype(dtype)?,
         geometry,
         l0,
         queries,
         occlusion,
+        occlusion_inputs: config.occlusion_inputs(),
         scale,
         r0,
     })
@@ -258,17 +277,25 @@ impl PreparedGeometry {
             }
             for (k, &i) in self.queries.iter().enumerate() {
                 let n = q_rot * rec.normals[i as usize];
-                let occlusion = self.occlusion.as_ref().map(|o| o[k]);
-                query_row(rec, i as usize, ch, n, occlusion, &mut q);
+                let m = self.occlusion_inputs;
+                query_row(
+                    rec,
+                    i as usize,
+                    ch,
+                    n,
+                    &self.occlusion[k * m..(k + 1) * m],
+                    &mut q,
+                );
             }
         }
         let dev = Device::Cpu;
         let fin = rec.effect.point_inputs();
-        let fq = rec.effect.query_inputs() + usize::from(self.occlusion.is_some());
+        let fq = rec.effect.query_inputs() + self.occlusion_inputs;
         Ok(Prepared {
             x0: Tensor::from_vec(x0, (channels * self.l0.len(), fin), &dev)?.to_dtype(dtype)?,
             q: Tensor::from_vec(q, (channels * self.queries.len(), fq), &dev)?.to_dtype(dtype)?,
             target: self.target.clone(),
+            weight: self.weight.clone(),
             geometry,
             l0: self.l0.clone(),
             queries: self.queries.clone(),
@@ -281,7 +308,7 @@ impl PreparedGeometry {
         self.geometry.bytes()
             + 4 * (self.l0.len()
                 + self.queries.len()
-                + self.occlusion.as_ref().map_or(0, Vec::len)
-                + self.target.elem_count())
+                + self.occlusion.len()
+                + 2 * self.target.elem_count())
     }
 }

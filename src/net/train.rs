@@ -81,9 +81,16 @@ pub struct Trainer {
     epoch: usize,
 }
 
-/// Mean squared error of the normalised prediction.
-pub fn mse(pred: &Tensor, target: &Tensor) -> Result<Tensor> {
-    (pred - target)?.sqr()?.mean_all()
+/// Mean squared error of the normalised prediction over the rows of
+/// weight 1 (`PreparedGeometry::weight`: the exposed points); 0 when
+/// every row has weight 0.
+pub fn mse(pred: &Tensor, target: &Tensor, weight: &Tensor) -> Result<Tensor> {
+    let rows = weight.to_dtype(DType::F32)?.sum_all()?.to_scalar::<f32>()?;
+    (pred - target)?
+        .sqr()?
+        .mul(weight)?
+        .sum_all()?
+        .affine(1.0 / f64::from(rows.max(1.0)), 0.0)
 }
 
 impl Trainer {
@@ -171,7 +178,7 @@ impl Trainer {
         let p = geometry.rotated(rec, rotation, self.params.dtype)?;
         let t1 = Instant::now();
         let pred = self.net.forward(&p.x0, &p.q, &p.geometry, true)?;
-        let loss = mse(&pred, &p.target)?;
+        let loss = mse(&pred, &p.target, &p.weight)?;
         let t2 = Instant::now();
         let grads = loss.backward()?;
         let t3 = Instant::now();
@@ -220,7 +227,7 @@ impl Trainer {
         for rec in records {
             let p = self.unrotated(rec, r0)?;
             let pred = self.net.forward(&p.x0, &p.q, &p.geometry, batch_stats)?;
-            total += mse(&pred, &p.target)?
+            total += mse(&pred, &p.target, &p.weight)?
                 .to_dtype(DType::F32)?
                 .to_scalar::<f32>()?;
         }

@@ -241,17 +241,21 @@ pub fn load_checkpoint(
             );
         }
     }
-    // Checkpoints from before the occlusion input have no such key: none.
-    let want = config_metadata(&net.config)
-        .get("occlusion_radius")
-        .cloned();
-    let have = meta.get("occlusion_radius").cloned();
-    if have != want {
-        bail!(
-            "{p}: checkpoint occlusion_radius is {}, this run needs {}: resume with the options it was trained with (--occlusion-input), or start anew (--init-from)",
-            have.as_deref().unwrap_or("none"),
-            want.as_deref().unwrap_or("none")
-        );
+    // Checkpoints from before the occlusion input (or its horizon) have no
+    // such key: none.
+    for (key, option) in [
+        ("occlusion_radius", "--occlusion-input"),
+        ("occlusion_horizon_bins", "--occlusion-horizon"),
+    ] {
+        let want = config_metadata(&net.config).get(key).cloned();
+        let have = meta.get(key).cloned();
+        if have != want {
+            bail!(
+                "{p}: checkpoint {key} is {}, this run needs {}: resume with the options it was trained with ({option}), or start anew (--init-from)",
+                have.as_deref().unwrap_or("none"),
+                want.as_deref().unwrap_or("none")
+            );
+        }
     }
     let set = |name: &str, dims: &[usize]| -> anyhow::Result<Tensor> {
         Ok(stored_tensor(&tensors, path, name, dims)?.to_dtype(params.dtype)?)

@@ -13,6 +13,13 @@
 //! `net_gather.comp` evaluates the same sum at every pixel (a per-sample
 //! sum splatted to the pixels was 8x cheaper and lost most of the gain in
 //! the images: docs/training.md).
+//!
+//! The sum counts overlapping occluders twice. A second attribute
+//! (`NetConfig::occlusion_horizon`) takes the highest one instead: a
+//! horizon per direction around the normal, as horizon-based screen-space
+//! AO does, but over every sample within the radius, seen or not
+//! ([`horizon_term`]). On the baked points it predicts AO with 45% less
+//! error than the sum (docs/training.md, "AO's horizon input").
 
 use super::HashGrid;
 use glam::Vec3;
@@ -42,6 +49,64 @@ pub fn form_factor_term(
 /// in (0, 1] like AO itself (1 with nothing in reach).
 pub fn occlusion_attribute(form_factor: f32) -> f32 {
     (-form_factor.max(0.0)).exp()
+}
+
+/// Azimuth bins of the horizon estimate over the tangent plane.
+pub use crate::core::HORIZON_BINS;
+/// A sample's share of a bin falls linearly from 1 at the bin's centre to
+/// 0 this many bins away: every sample reaches its 3-4 nearest bins, so the
+/// estimate is continuous as samples move in azimuth (no bin edges).
+const HORIZON_BIN_REACH: f32 = 2.0;
+/// The tangent frame's reference axis: skew, so no shipped surface
+/// (ground +Y, axis-aligned walls) has its normal along it, where the
+/// frame turns fast.
+const FRAME_AXIS: Vec3 = Vec3::new(0.267_261_24, 0.534_522_5, 0.801_783_7);
+
+/// A tangent frame (t, b) of unit normal `n`, a continuous function of `n`
+/// away from ±[`FRAME_AXIS`].
+pub fn tangent_frame(n: Vec3) -> (Vec3, Vec3) {
+    let t = n.cross(FRAME_AXIS);
+    // n along the axis (never on a shipped surface): X is then far from n.
+    let t = if t.length_squared() > 1e-12 {
+        t.normalize()
+    } else {
+        n.cross(Vec3::X).normalize()
+    };
+    (t, n.cross(t))
+}
+
+/// One sample's part of the horizon estimate: sin² of its elevation above
+/// the receiver's tangent plane (the cosine-weighted share of the
+/// hemisphere below that horizon), faded by 1 - d²/R² to 0 at the radius,
+/// kept in each azimuth bin where it is the highest (weighted by the bin's
+/// window). `offset` = sample - query, `d2` = |offset|².
+pub fn horizon_term(
+    offset: Vec3,
+    d2: f32,
+    frame: (Vec3, Vec3, Vec3),
+    radius: f32,
+    bins: &mut [f32; HORIZON_BINS],
+) {
+    let (n, t, b) = frame;
+    let fade = 1.0 - d2 / (radius * radius);
+    let h = offset.dot(n);
+    if d2 <= 0.0 || fade <= 0.0 || h <= 0.0 {
+        return;
+    }
+    let occluded = h * h / d2 * fade;
+    let k = HORIZON_BINS as f32;
+    let u = offset.dot(b).atan2(offset.dot(t)) * (k / std::f32::consts::TAU);
+    for (c, bin) in bins.iter_mut().enumerate() {
+        let dist = ((u - c as f32 + 0.5 * k).rem_euclid(k) - 0.5 * k).abs();
+        let w = (1.0 - dist / HORIZON_BIN_REACH).max(0.0);
+        *bin = bin.max(w * occluded);
+    }
+}
+
+/// The horizon attribute: the unoccluded share, 1 - the bins' mean, in
+/// [0, 1] (1 with nothing above the tangent plane in reach).
+pub fn horizon_attribute(bins: &[f32; HORIZON_BINS]) -> f32 {
+    1.0 - bins.iter().sum::<f32>() / HORIZON_BINS as f32
 }
 
 /// The area one sample stands for: the sampled area over the samples.
@@ -114,6 +179,22 @@ impl<'a> OcclusionField<'a> {
     /// [`occlusion_attribute`] at `x`, `n`.
     pub fn attribute(&self, x: Vec3, n: Vec3, ground_query: bool) -> f32 {
         occlusion_attribute(self.form_factor(x, n, ground_query))
+    }
+
+    /// [`horizon_attribute`] at `x`, `n` over the same samples as
+    /// [`OcclusionField::form_factor`].
+    pub fn horizon(&self, x: Vec3, n: Vec3, ground_query: bool) -> f32 {
+        let (t, b) = tangent_frame(n);
+        let mut bins = [0.0; HORIZON_BINS];
+        self.grid
+            .for_each_within(self.positions, x, self.radius, |j, d2| {
+                if ground_query && self.ground[j as usize] {
+                    return;
+                }
+                let offset = self.positions[j as usize] - x;
+                horizon_term(offset, d2, (n, t, b), self.radius, &mut bins);
+            });
+        horizon_attribute(&bins)
     }
 }
 
@@ -232,5 +313,98 @@ mod tests {
             assert_eq!(a, b, "at x = {x}");
         }
         assert!(split.form_factor(Vec3::new(0.0, 0.0, 0.01), Vec3::Y, true) > 0.3);
+    }
+
+    #[test]
+    fn the_horizon_sees_one_wall_once_and_fades_at_the_radius() {
+        // A receiver at the origin facing +Y; a vertical wall (normal -X)
+        // at distance x, 0.4 wide and tall from the tangent plane up.
+        let wall = |x: f32, layers: usize| {
+            let mut p = Vec::new();
+            for l in 0..layers {
+                let (q, _) = plane(3000, 0.4, 0.0, 2 + l as u64);
+                p.extend(
+                    q.iter()
+                        .map(|q| Vec3::new(x + 0.004 * l as f32, q.x.abs(), q.z)),
+                );
+            }
+            let n = vec![-Vec3::X; p.len()];
+            let field = OcclusionField::new(&p, &n, vec![false; p.len()], 0.1, 1e-4);
+            (
+                field.horizon(Vec3::ZERO, Vec3::Y, false),
+                field.form_factor(Vec3::ZERO, Vec3::Y, false),
+            )
+        };
+        let h: Vec<f32> = [0.01, 0.03, 0.06, 0.0999, 0.1]
+            .map(|x| wall(x, 1).0)
+            .to_vec();
+        assert!(h[0] < h[1] && h[1] < h[2] && h[2] < h[3], "{h:?}");
+        assert!(h[3] > 1.0 - 1e-6 && h[4] == 1.0, "{h:?}");
+        // A near wall hides about the azimuths it spans, not the whole sky:
+        // the bins within reach of +X see it.
+        assert!(h[0] > 0.4 && h[0] < 0.8, "{h:?}");
+        // Three walls one behind the other: the sum triples, the horizon
+        // barely moves (the nearest wall is the highest).
+        let (one, three) = (wall(0.03, 1), wall(0.03, 3));
+        assert!(three.1 > 2.0 * one.1, "{one:?} {three:?}");
+        assert!((three.0 - one.0).abs() < 0.02, "{one:?} {three:?}");
+    }
+
+    #[test]
+    fn the_horizon_is_continuous_in_azimuth_and_in_position() {
+        // One sample circling the receiver at a fixed elevation: its bin
+        // weights vary continuously, so the attribute has no jumps.
+        let frame = (Vec3::Y, Vec3::X, -Vec3::Z);
+        let at = |phi: f32| {
+            let o = Vec3::new(0.05 * phi.cos(), 0.03, -0.05 * phi.sin());
+            let mut bins = [0.0; HORIZON_BINS];
+            horizon_term(o, o.length_squared(), frame, 0.1, &mut bins);
+            horizon_attribute(&bins)
+        };
+        let steps = 4000;
+        let values: Vec<f32> = (0..=steps)
+            .map(|i| at(i as f32 / steps as f32 * std::f32::consts::TAU))
+            .collect();
+        let jump = values
+            .windows(2)
+            .map(|w| (w[1] - w[0]).abs())
+            .fold(0.0, f32::max);
+        assert!(jump < 1e-3, "largest step {jump}");
+        assert!(values.iter().all(|v| (0.0..=1.0).contains(v)));
+        // Moving the receiver over a bumpy cloud: small moves, small changes.
+        let (mut p, n) = plane(4000, 0.6, 0.0, 4);
+        for (i, q) in p.iter_mut().enumerate() {
+            q.y = 0.03 * ((q.x * 40.0).sin() * (q.z * 37.0).cos()) + 0.001 * (i % 3) as f32;
+        }
+        let field = OcclusionField::new(&p, &n, vec![false; p.len()], 0.1, 1e-4);
+        let mut worst = 0.0f32;
+        for i in 0..400 {
+            let x = Vec3::new(-0.1 + 0.0005 * i as f32, -0.02, 0.013);
+            let (a, b) = (
+                field.horizon(x, Vec3::Y, false),
+                field.horizon(x + Vec3::X * 1e-5, Vec3::Y, false),
+            );
+            worst = worst.max((a - b).abs());
+        }
+        assert!(worst < 5e-3, "a 1e-5 move changed the horizon by {worst}");
+    }
+
+    #[test]
+    fn the_tangent_frame_is_orthonormal_everywhere() {
+        let mut r = Pcg32::new(11, 2);
+        for n in [Vec3::Y, -Vec3::Y, Vec3::X, FRAME_AXIS, -FRAME_AXIS]
+            .into_iter()
+            .chain((0..100).map(|_| {
+                Vec3::new(r.next_f32() - 0.5, r.next_f32() - 0.5, r.next_f32() - 0.5).normalize()
+            }))
+        {
+            let (t, b) = tangent_frame(n);
+            for (u, v) in [(t, n), (b, n), (t, b)] {
+                assert!(
+                    u.dot(v).abs() < 1e-5 && (u.length() - 1.0).abs() < 1e-5,
+                    "{n}"
+                );
+            }
+        }
     }
 }

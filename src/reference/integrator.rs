@@ -19,6 +19,7 @@ const TAG_DIRECT: u64 = 2;
 const TAG_INDIRECT: u64 = 3;
 const TAG_SSS: u64 = 4;
 const TAG_RADIANCE: u64 = 5;
+const TAG_EXPOSURE: u64 = 6;
 
 /// A shading point: position, geometric normal and shading normal, both
 /// unit and turned to the side the query comes from (for a ray hit: the
@@ -123,6 +124,21 @@ impl TraceScene {
             }
         }
         open as f32 / item.spp() as f32
+    }
+
+    /// 1 if one of `rays` cosine-distributed rays from `s` leaves the scene
+    /// (no hit at any distance), else 0: whether any camera outside the
+    /// geometry could see the point. Stops at the first ray that escapes.
+    pub(crate) fn exposed_at(&self, s: &Surf, rays: u32, item: Item, c: &mut TraceStats) -> f32 {
+        let (mut rng, _) = item.stream(TAG_EXPOSURE);
+        for _ in 0..rays {
+            let d = cosine_hemisphere(s.ns, rng.next_2d());
+            c.shadow_rays += 1;
+            if !self.accel.occluded(self.offset(s, d), d, f32::INFINITY) {
+                return 1.0;
+            }
+        }
+        0.0
     }
 
     // ------------------------------------------------------ direct light

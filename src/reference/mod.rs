@@ -345,6 +345,20 @@ impl TraceScene {
         self.per_point(points, params, |s, item, c| self.ao_at(s, radius, item, c))
     }
 
+    /// Per point 1 if one of `rays` cosine-distributed rays of unbounded
+    /// length escapes the scene, else 0 (the point is hidden inside the
+    /// geometry: no camera sees it, so its label is not a target).
+    pub fn exposure(
+        &self,
+        points: &[SurfacePoint],
+        rays: u32,
+        params: &TraceParams,
+    ) -> Result<Vec<f32>, ReferenceError> {
+        self.per_point(points, params, |s, item, c| {
+            self.exposed_at(s, rays, item, c)
+        })
+    }
+
     /// Direct irradiance E_direct (W/m^2, RGB) at each point.
     pub fn direct(
         &self,

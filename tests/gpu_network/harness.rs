@@ -120,7 +120,7 @@ pub(super) struct Setup {
     pub(super) level_sizes: [usize; POINT_SETS],
     /// The area a sample stands for (the occlusion input's).
     pub(super) sample_area: f32,
-    /// CPU queries whose occlusion attribute is below 0.95.
+    /// CPU queries whose occlusion attributes are all below 0.95.
     pub(super) occluded_queries: usize,
     /// The cloud's object samples (they come first).
     pub(super) object_samples: u32,
@@ -203,9 +203,10 @@ pub(super) fn setup(
     )
     .unwrap();
     geometry.stat_queries = stat_ids.len();
-    // The occlusion attribute (points::occlusion) over every sample.
+    // The occlusion attributes (points::occlusion) over every sample: the
+    // sum, and with occlusion_horizon the horizon.
     let sample_area = record_sample_area(rec, config.ground_patch).unwrap();
-    let occlusion: Option<Vec<f32>> = config.occlusion_radius.map(|radius| {
+    let occlusion: Option<Vec<Vec<f32>>> = config.occlusion_radius.map(|radius| {
         let ground: Vec<bool> = cloud.on_object.iter().map(|&o| !o).collect();
         let field = OcclusionField::new(
             &cloud.positions,
@@ -216,12 +217,18 @@ pub(super) fn setup(
         );
         queries
             .iter()
-            .map(|&(x, n, object)| field.attribute(x, n, !object))
+            .map(|&(x, n, object)| {
+                let mut a = vec![field.attribute(x, n, !object)];
+                if config.occlusion_horizon {
+                    a.push(field.horizon(x, n, !object));
+                }
+                a
+            })
             .collect()
     });
-    let occluded_queries = occlusion
-        .as_ref()
-        .map_or(0, |o| o.iter().filter(|&&v| v < 0.95).count());
+    let occluded_queries = occlusion.as_ref().map_or(0, |o| {
+        o.iter().filter(|a| a.iter().all(|&v| v < 0.95)).count()
+    });
     // Query rows as features::query_row: normal; SSS: the medium (zeros on
     // the ground); the occlusion attribute.
     let (ma, ms) = (MEDIUM.sigma_a, MEDIUM.sigma_s);
@@ -239,7 +246,9 @@ pub(super) fn setup(
                 q.push((1.0 + m[1].max(0.0)).ln());
                 q.push(m[2] - 1.0);
             }
-            q.extend(occlusion.as_ref().map(|o| o[j]));
+            if let Some(o) = &occlusion {
+                q.extend_from_slice(&o[j]);
+            }
         }
     }
     let q_cpu = Tensor::from_vec(

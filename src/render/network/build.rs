@@ -465,6 +465,7 @@ impl<'a> Builder<'a> {
                 instance: instance as u32,
                 stat_max: STAT_QUERIES,
                 occlusion: config.occlusion_radius.is_some() as u32,
+                horizon: config.occlusion_horizon as u32,
             };
             let stat_buffers = if instance {
                 let floats = |n: u32| n as u64 * 4;

@@ -237,6 +237,7 @@ crate::gpu_struct! {
         instance: u32,
         stat_max: u32,
         occlusion: u32,
+        horizon: u32,
     }
 }
 
