@@ -54,6 +54,7 @@ fn tiny_bakes_are_valid_reproducible_and_resumable() {
         let s = bake(&options(effect, &a, 1), &cancel).unwrap();
         assert_eq!(s.baked, 2, "{:?}", s.skipped);
         let m = Manifest::read(&a).unwrap();
+        let mut hidden = 0;
         assert_eq!(m.objects.len(), 2);
         assert_eq!(m.files(&a, "train").len() + m.files(&a, "val").len(), 2);
         for o in &m.objects {
@@ -71,6 +72,14 @@ fn tiny_bakes_are_valid_reproducible_and_resumable() {
                 .iter()
                 .all(|p| p.y >= -1e-4 && p.y <= 1.0 + 1e-4));
             assert!(r.on_object.contains(&1.0) && r.on_object.contains(&0.0));
+            // The exposure flag of every point; an object standing on open
+            // ground is mostly seen.
+            assert_eq!(r.exposed.len(), r.len());
+            assert!(r.exposed.iter().all(|&e| e == 0.0 || e == 1.0));
+            let seen = r.exposed.iter().filter(|&&e| e == 1.0).count();
+            assert!(seen > r.len() * 3 / 4, "{seen} of {} exposed", r.len());
+            hidden += r.len() - seen;
+            assert_eq!(r.metadata["exposure_rays"], "64");
             if effect != Effect::Ao {
                 assert!(r.direct.iter().any(|d| d.x > 0.0), "no direct light at all");
             }
@@ -82,6 +91,7 @@ fn tiny_bakes_are_valid_reproducible_and_resumable() {
                     .any(|(l, &o)| o == 1.0 && l[0] > 0.0));
             }
         }
+        assert_eq!(s.hidden_points, hidden);
         // Same seed: byte-identical; other seed: different.
         let b = tmp(&format!("b-{}", effect.name()));
         bake(&options(effect, &b, 1), &cancel).unwrap();

@@ -87,6 +87,8 @@ pub fn run_dataset_stats(a: DatasetStatsArgs) -> anyhow::Result<()> {
     // Per-object draws (absent in bakes before they were recorded).
     let mut draws: BTreeMap<&str, Vec<f32>> = BTreeMap::new();
     let mut sources: BTreeMap<&str, usize> = BTreeMap::new();
+    // Hidden points (`ObjectRecord::exposed` 0) on the object and the ground.
+    let mut hidden = [[0usize; 2]; 2];
     for o in &m.objects {
         let r = read_object(&a.data, &a.data.join(&o.file))?;
         for key in ["ground_size", "light_irradiance", "envmap_scale"] {
@@ -102,6 +104,11 @@ pub fn run_dataset_stats(a: DatasetStatsArgs) -> anyhow::Result<()> {
             crate::bake::baker::Source::Mesh(_) => "mesh",
         };
         *sources.entry(kind).or_default() += 1;
+        for (&on, &e) in r.on_object.iter().zip(&r.exposed) {
+            let part = &mut hidden[usize::from(on > 0.5)];
+            part[0] += 1;
+            part[1] += usize::from(e == 0.0);
+        }
         let e = counts.entry(o.split.clone()).or_default();
         e.0 += 1;
         e.1 += r.len();
@@ -127,6 +134,12 @@ pub fn run_dataset_stats(a: DatasetStatsArgs) -> anyhow::Result<()> {
         println!("  {split:<5} {objects:>5} objects {points:>9} points");
     }
     println!("  label max {max_label:.4}; histogram (10 bins of max/10): {hist:?}");
+    let share = |[all, h]: [usize; 2]| 100.0 * h as f64 / all.max(1) as f64;
+    println!(
+        "  hidden inside the geometry (not targets): {:.1}% of the object's points, {:.1}% of the ground's",
+        share(hidden[1]),
+        share(hidden[0])
+    );
     println!(
         "  sources: {}",
         sources
