@@ -545,13 +545,7 @@ fn assert_matches_cpu_network(
             .iter()
             .zip(&q_nrm)
             .zip(&q_ground)
-            .map(|((&x, &n), &g)| {
-                let mut a = vec![field.attribute(x, n, g)];
-                if config.occlusion_horizon {
-                    a.push(field.horizon(x, n, g));
-                }
-                a
-            })
+            .map(|((&x, &n), &g)| field.attributes(x, n, g)[..config.occlusion_inputs()].to_vec())
             .collect()
     });
     if let Some(o) = &occlusion {

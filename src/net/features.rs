@@ -117,17 +117,11 @@ fn query_occlusion(
     let area = record_sample_area(rec, config.ground_patch)?;
     let ground: Vec<bool> = rec.on_object.iter().map(|&o| o < 0.5).collect();
     let field = OcclusionField::new(&rec.positions, &rec.normals, ground.clone(), radius, area);
-    let mut out = Vec::with_capacity(queries.len() * config.occlusion_inputs());
+    let m = config.occlusion_inputs();
+    let mut out = Vec::with_capacity(queries.len() * m);
     for &i in queries {
-        let (x, n, g) = (
-            rec.positions[i as usize],
-            rec.normals[i as usize],
-            ground[i as usize],
-        );
-        out.push(field.attribute(x, n, g));
-        if config.occlusion_horizon {
-            out.push(field.horizon(x, n, g));
-        }
+        let i = i as usize;
+        out.extend_from_slice(&field.attributes(rec.positions[i], rec.normals[i], ground[i])[..m]);
     }
     Ok(out)
 }

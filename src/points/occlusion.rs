@@ -184,17 +184,33 @@ impl<'a> OcclusionField<'a> {
     /// [`horizon_attribute`] at `x`, `n` over the same samples as
     /// [`OcclusionField::form_factor`].
     pub fn horizon(&self, x: Vec3, n: Vec3, ground_query: bool) -> f32 {
+        self.attributes(x, n, ground_query)[1]
+    }
+
+    /// Both attributes in one pass over the samples, as the network's
+    /// query row takes them: [`OcclusionField::attribute`], then
+    /// [`OcclusionField::horizon`].
+    pub fn attributes(&self, x: Vec3, n: Vec3, ground_query: bool) -> [f32; 2] {
         let (t, b) = tangent_frame(n);
         let mut bins = [0.0; HORIZON_BINS];
+        let mut sum = 0.0f32;
         self.grid
             .for_each_within(self.positions, x, self.radius, |j, d2| {
                 if ground_query && self.ground[j as usize] {
                     return;
                 }
                 let offset = self.positions[j as usize] - x;
+                sum += form_factor_term(
+                    offset,
+                    d2,
+                    n,
+                    self.normals[j as usize],
+                    self.radius,
+                    self.area,
+                );
                 horizon_term(offset, d2, (n, t, b), self.radius, &mut bins);
             });
-        horizon_attribute(&bins)
+        [occlusion_attribute(sum), horizon_attribute(&bins)]
     }
 }
 
@@ -406,5 +422,18 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn one_pass_gives_both_attributes() {
+        let (mut p, n) = plane(3000, 0.6, 0.0, 6);
+        for q in p.iter_mut().take(1000) {
+            q.y = 0.04 + 0.1 * q.x;
+        }
+        let field = OcclusionField::new(&p, &n, vec![false; p.len()], 0.1, 1e-4);
+        let x = Vec3::new(0.01, 0.0, 0.02);
+        let [occ, hor] = field.attributes(x, Vec3::Y, false);
+        assert_eq!(occ, field.attribute(x, Vec3::Y, false));
+        assert!(occ < 0.99 && hor < 0.99, "{occ} {hor}");
     }
 }

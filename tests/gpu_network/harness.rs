@@ -218,11 +218,7 @@ pub(super) fn setup(
         queries
             .iter()
             .map(|&(x, n, object)| {
-                let mut a = vec![field.attribute(x, n, !object)];
-                if config.occlusion_horizon {
-                    a.push(field.horizon(x, n, !object));
-                }
-                a
+                field.attributes(x, n, !object)[..config.occlusion_inputs()].to_vec()
             })
             .collect()
     });
