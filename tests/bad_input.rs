@@ -455,10 +455,11 @@ fn weights_files() {
     let occlusion_nan = edited_weights(d, "occlusion_nan.safetensors", |_, m| {
         m.insert("occlusion_radius".into(), "NaN".into());
     });
-    // The head's occlusion row without the occlusion input (the shipped
-    // AO ours takes it).
+    // The head's occlusion rows without the occlusion input (the shipped
+    // AO ours takes the sum and the horizon).
     let occlusion_rows = edited_weights(d, "occlusion_rows.safetensors", |_, m| {
         assert!(m.remove("occlusion_radius").is_some());
+        assert!(m.remove("occlusion_horizon_bins").is_some());
     });
     // A horizon in another bin count; a horizon without the sum.
     let horizon_bins = edited_weights(d, "horizon_bins.safetensors", |_, m| {
@@ -466,7 +467,6 @@ fn weights_files() {
     });
     let horizon_alone = edited_weights(d, "horizon_alone.safetensors", |_, m| {
         assert!(m.remove("occlusion_radius").is_some());
-        m.insert("occlusion_horizon_bins".into(), "8".into());
     });
     let gi = asset("weights/gi.safetensors");
     let dataset_file = object_files(Path::new(&data))[0]
@@ -543,7 +543,7 @@ fn weights_files() {
         ),
         (
             &occlusion_rows,
-            vec!["occlusion_rows.safetensors: tensor 'f2d.d.w' has shape [12, 8], expected [11, 8]"],
+            vec!["occlusion_rows.safetensors: tensor 'f2d.d.w' has shape [13, 8], expected [11, 8]"],
         ),
         (
             &horizon_bins,
