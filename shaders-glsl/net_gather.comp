@@ -179,8 +179,8 @@ vec2 sample_occlusion(vec3 x, vec3 n, bool ground) {
     float sum = 0.0;
     float bins[HORIZON_BINS];
     [[unroll]] for (uint c = 0u; c < HORIZON_BINS; ++c) bins[c] = 0.0;
-    vec3 t, b;
-    tangent_frame(n, t, b);
+    vec3 t = vec3(0.0), b = vec3(0.0);
+    if (HORIZON) tangent_frame(n, t, b);
     if (net_searchable(x, g))
     NET_GRID_FOR_EACH_BELOW(g, sample_starts, sample_entries, samples, x, radius, end, j, d2, {
         vec3 offset = samples[j].position.xyz - x;

@@ -545,7 +545,10 @@ fn assert_matches_cpu_network(
             .iter()
             .zip(&q_nrm)
             .zip(&q_ground)
-            .map(|((&x, &n), &g)| field.attributes(x, n, g)[..config.occlusion_inputs()].to_vec())
+            .map(|((&x, &n), &g)| {
+                field.attributes(x, n, g, config.occlusion_horizon)[..config.occlusion_inputs()]
+                    .to_vec()
+            })
             .collect()
     });
     if let Some(o) = &occlusion {

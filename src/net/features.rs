@@ -121,7 +121,14 @@ fn query_occlusion(
     let mut out = Vec::with_capacity(queries.len() * m);
     for &i in queries {
         let i = i as usize;
-        out.extend_from_slice(&field.attributes(rec.positions[i], rec.normals[i], ground[i])[..m]);
+        out.extend_from_slice(
+            &field.attributes(
+                rec.positions[i],
+                rec.normals[i],
+                ground[i],
+                config.occlusion_horizon,
+            )[..m],
+        );
     }
     Ok(out)
 }

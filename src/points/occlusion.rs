@@ -150,6 +150,18 @@ impl<'a> OcclusionField<'a> {
         }
     }
 
+    /// Calls `f(j, offset, d2)` for every sample j within the radius of `x`
+    /// (offset = sample - x), the ground's left out for a ground query.
+    fn for_each_sample(&self, x: Vec3, ground_query: bool, mut f: impl FnMut(usize, Vec3, f32)) {
+        self.grid
+            .for_each_within(self.positions, x, self.radius, |j, d2| {
+                let j = j as usize;
+                if !(ground_query && self.ground[j]) {
+                    f(j, self.positions[j] - x, d2);
+                }
+            });
+    }
+
     /// The summed form factor at `x` with normal `n`. A sample at exactly
     /// `x` (the query's own sample) has no direction and adds nothing; a
     /// query on the ground (`ground_query`) sums the object's samples
@@ -157,23 +169,7 @@ impl<'a> OcclusionField<'a> {
     /// the baked ground; the renderer's pixels sit within rounding of it,
     /// and skipping them halves the GPU's cost: docs/training.md).
     pub fn form_factor(&self, x: Vec3, n: Vec3, ground_query: bool) -> f32 {
-        let mut sum = 0.0f32;
-        self.grid
-            .for_each_within(self.positions, x, self.radius, |j, d2| {
-                if ground_query && self.ground[j as usize] {
-                    return;
-                }
-                let offset = self.positions[j as usize] - x;
-                sum += form_factor_term(
-                    offset,
-                    d2,
-                    n,
-                    self.normals[j as usize],
-                    self.radius,
-                    self.area,
-                );
-            });
-        sum
+        self.attributes_raw(x, n, ground_query, false).0
     }
 
     /// [`occlusion_attribute`] at `x`, `n`.
@@ -184,33 +180,40 @@ impl<'a> OcclusionField<'a> {
     /// [`horizon_attribute`] at `x`, `n` over the same samples as
     /// [`OcclusionField::form_factor`].
     pub fn horizon(&self, x: Vec3, n: Vec3, ground_query: bool) -> f32 {
-        self.attributes(x, n, ground_query)[1]
+        self.attributes(x, n, ground_query, true)[1]
     }
 
-    /// Both attributes in one pass over the samples, as the network's
-    /// query row takes them: [`OcclusionField::attribute`], then
-    /// [`OcclusionField::horizon`].
-    pub fn attributes(&self, x: Vec3, n: Vec3, ground_query: bool) -> [f32; 2] {
-        let (t, b) = tangent_frame(n);
+    /// The attributes in one pass over the samples, as the network's query
+    /// row takes them: [`OcclusionField::attribute`], then (with
+    /// `with_horizon`; 1 otherwise) [`OcclusionField::horizon`].
+    pub fn attributes(&self, x: Vec3, n: Vec3, ground_query: bool, with_horizon: bool) -> [f32; 2] {
+        let (sum, bins) = self.attributes_raw(x, n, ground_query, with_horizon);
+        [occlusion_attribute(sum), horizon_attribute(&bins)]
+    }
+
+    /// The summed form factor and the horizon bins (all 0 without
+    /// `with_horizon`: the horizon's terms cost an atan per sample).
+    fn attributes_raw(
+        &self,
+        x: Vec3,
+        n: Vec3,
+        ground_query: bool,
+        with_horizon: bool,
+    ) -> (f32, [f32; HORIZON_BINS]) {
+        let (t, b) = if with_horizon {
+            tangent_frame(n)
+        } else {
+            (Vec3::ZERO, Vec3::ZERO)
+        };
         let mut bins = [0.0; HORIZON_BINS];
         let mut sum = 0.0f32;
-        self.grid
-            .for_each_within(self.positions, x, self.radius, |j, d2| {
-                if ground_query && self.ground[j as usize] {
-                    return;
-                }
-                let offset = self.positions[j as usize] - x;
-                sum += form_factor_term(
-                    offset,
-                    d2,
-                    n,
-                    self.normals[j as usize],
-                    self.radius,
-                    self.area,
-                );
+        self.for_each_sample(x, ground_query, |j, offset, d2| {
+            sum += form_factor_term(offset, d2, n, self.normals[j], self.radius, self.area);
+            if with_horizon {
                 horizon_term(offset, d2, (n, t, b), self.radius, &mut bins);
-            });
-        [occlusion_attribute(sum), horizon_attribute(&bins)]
+            }
+        });
+        (sum, bins)
     }
 }
 
@@ -432,7 +435,8 @@ mod tests {
         }
         let field = OcclusionField::new(&p, &n, vec![false; p.len()], 0.1, 1e-4);
         let x = Vec3::new(0.01, 0.0, 0.02);
-        let [occ, hor] = field.attributes(x, Vec3::Y, false);
+        let [occ, hor] = field.attributes(x, Vec3::Y, false, true);
+        assert_eq!(field.attributes(x, Vec3::Y, false, false), [occ, 1.0]);
         assert_eq!(occ, field.attribute(x, Vec3::Y, false));
         assert!(occ < 0.99 && hor < 0.99, "{occ} {hor}");
     }

@@ -218,7 +218,9 @@ pub(super) fn setup(
         queries
             .iter()
             .map(|&(x, n, object)| {
-                field.attributes(x, n, !object)[..config.occlusion_inputs()].to_vec()
+                field.attributes(x, n, !object, config.occlusion_horizon)
+                    [..config.occlusion_inputs()]
+                    .to_vec()
             })
             .collect()
     });
